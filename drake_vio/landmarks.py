@@ -1,0 +1,37 @@
+"""Known landmark positions p_i in world (paper §II, assumption n ≥ 3,
+non-collinear)."""
+
+import numpy as np
+
+from drake_vio.validation import require_finite
+
+# Relative size of the second principal axis below which a layout counts as
+# collinear: the observer's attitude is then unobservable about that line
+# (math.md §2.2, λ2 > 0).
+_COLLINEAR_TOLERANCE = 1e-6
+
+
+def validate_landmarks(p_W, name="landmarks"):
+    """Returns the landmarks as an (n, 3) float array.
+
+    Raises:
+        ValueError: with a one-line message naming ``name``, if there are
+            fewer than 3 landmarks, an entry is not finite, a row is not
+            [x, y, z], or all landmarks lie on one line.
+    """
+    array = require_finite(name, p_W)
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise ValueError(
+            f"{name} must be a list of [x, y, z] points (got shape "
+            f"{array.shape})")
+    if array.shape[0] < 3:
+        raise ValueError(
+            f"{name} needs at least 3 non-collinear points (got "
+            f"{array.shape[0]})")
+    centered = array - array.mean(axis=0)
+    sigma = np.linalg.svd(centered, compute_uv=False)
+    if sigma[1] <= _COLLINEAR_TOLERANCE * max(1.0, sigma[0]):
+        raise ValueError(
+            f"{name} are collinear; the attitude about their line is "
+            f"unobservable — add a point off that line")
+    return array

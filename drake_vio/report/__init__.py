@@ -1,0 +1,1 @@
+"""What a run leaves behind: figures, the Meshcat replay, output files."""

@@ -1,0 +1,45 @@
+"""Writing a run's results all at once or not at all."""
+
+import contextlib
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+
+def check_output_dir(out, name="--out"):
+    """Returns ``out`` as a Path, or raises ValueError if its parent folder
+    does not exist or it is a file."""
+    out = Path(out)
+    parent = out.resolve().parent
+    if not parent.is_dir():
+        raise ValueError(
+            f"{name}: the parent folder {parent} does not exist; create it "
+            f"or choose another output folder")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{name}: {out} is a file, not a folder")
+    return out
+
+
+@contextlib.contextmanager
+def staged_output_dir(out, name="--out"):
+    """Yields a scratch folder beside ``out``; on success its files replace
+    those of the same name in ``out``, on failure it is removed, so a failed
+    run leaves nothing half-written behind."""
+    out = check_output_dir(out, name)
+    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-",
+                                  dir=out.resolve().parent))
+    try:
+        yield stage
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    if not out.exists():
+        os.replace(stage, out)
+        return
+    for item in stage.iterdir():
+        target = out / item.name
+        if target.is_dir():
+            shutil.rmtree(target)
+        os.replace(item, target)
+    stage.rmdir()

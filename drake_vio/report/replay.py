@@ -1,0 +1,89 @@
+"""Meshcat scene helpers and the standalone replay file.
+
+Uses Drake's own Meshcat (drake-style.md §7): the arm comes from a
+``MeshcatVisualizer`` recording; landmarks, the camera frustum, paths and
+extra frames are added here, animated with ``time_in_recording`` and
+saved by ``StaticHtml()`` as one offline HTML file.
+"""
+
+import numpy as np
+from pydrake.geometry import (
+    Cylinder,
+    Meshcat,
+    MeshcatParams,
+    Rgba,
+    Sphere,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+
+LANDMARK_COLOR = Rgba(0.9, 0.6, 0.1, 1.0)
+FRUSTUM_COLOR = Rgba(0.1, 0.4, 0.9, 1.0)
+
+
+def make_meshcat(port=None):
+    """A Meshcat server that listens on localhost only."""
+    params = MeshcatParams()
+    params.host = "localhost"
+    if port is not None:
+        params.port = port
+    return Meshcat(params)
+
+
+def add_landmarks(meshcat, landmarks_W, radius=0.03, path="landmarks"):
+    """Draws each landmark p_i as a sphere."""
+    for i, p_W in enumerate(np.asarray(landmarks_W)):
+        meshcat.SetObject(f"{path}/{i}", Sphere(radius), LANDMARK_COLOR)
+        meshcat.SetTransform(f"{path}/{i}", RigidTransform(p_W))
+
+
+def frustum_segments(stereo_config, depth):
+    """The left camera's view pyramid to ``depth`` as 3×N start/end
+    points in the camera frame (Drake convention, +z forward)."""
+    f = stereo_config.focal_px
+    cx, cy = stereo_config.principal_point_px
+    w, h = stereo_config.width_px, stereo_config.height_px
+    corners = np.array([[(u - cx) * depth / f, (v - cy) * depth / f, depth]
+                        for u, v in ((0, 0), (w, 0), (w, h), (0, h))]).T
+    apex = np.zeros((3, 4))
+    rim_start = corners
+    rim_end = corners[:, [1, 2, 3, 0]]
+    return (np.hstack([apex, rim_start]), np.hstack([corners, rim_end]))
+
+
+def add_frustum(meshcat, stereo_config, depth=1.5, path="camera"):
+    """Draws the camera frustum at ``path`` (move it with SetTransform)."""
+    start, end = frustum_segments(stereo_config, depth)
+    meshcat.SetLineSegments(f"{path}/frustum", start, end, 2.0,
+                            FRUSTUM_COLOR)
+
+
+def add_triad(meshcat, path, length=0.25, radius=0.01, opacity=1.0):
+    """Draws an x/y/z (red/green/blue) triad at ``path``."""
+    axes = (("x", RotationMatrix.MakeYRotation(np.pi / 2), [1, 0, 0]),
+            ("y", RotationMatrix.MakeXRotation(-np.pi / 2), [0, 1, 0]),
+            ("z", RotationMatrix(), [0, 0, 1]))
+    for name, R, direction in axes:
+        color = Rgba(*direction, opacity)
+        meshcat.SetObject(f"{path}/{name}", Cylinder(radius, length), color)
+        meshcat.SetTransform(f"{path}/{name}", RigidTransform(
+            R, 0.5 * length * np.asarray(direction, dtype=float)))
+
+
+def add_polyline(meshcat, path, points_W, rgba, width=2.0):
+    """Draws a path through the 3×N points."""
+    points_W = np.asarray(points_W, dtype=float)
+    meshcat.SetLineSegments(path, points_W[:, :-1], points_W[:, 1:], width,
+                            rgba)
+
+
+def animate(meshcat, path, times, poses):
+    """Records ``path`` at each (t, X) into the current recording."""
+    for t, X in zip(times, poses, strict=True):
+        meshcat.SetTransform(path, X, time_in_recording=float(t))
+
+
+def write_replay(meshcat, filename):
+    """Publishes the recording and writes the self-contained replay."""
+    meshcat.PublishRecording()
+    with open(filename, "w", encoding="utf-8") as f:
+        f.write(meshcat.StaticHtml())

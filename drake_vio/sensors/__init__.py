@@ -1,0 +1,1 @@
+"""Sensor blocks of the block diagram: IMU, stereo landmark sensor."""

@@ -1,0 +1,260 @@
+"""The stereo landmark sensor block.
+
+A rectified stereo pair looks along +z of the left camera frame C (Drake's
+camera convention: +x right, +y down); the right camera sits at +b·x_C. Each
+frame the sensor projects every known landmark p_i into both pinhole cameras,
+keeps those in front of the camera and inside both images, adds pixel noise,
+triangulates, and outputs the paper's measurement (eq. 12; math.md §2.1)
+
+    y_i = R_WSᵀ (p_i − p_WS)          (expressed in the IMU frame S).
+
+Pixel model (arm-and-scenario.md §4): left pixel (u, v) with noise σ_uv,
+disparity d = u_L − u_R = f·b/z with noise σ_d; triangulation
+z = f·b/d, x = (u − c_x)·z/f, y = (v − c_y)·z/f. To first order the depth
+error is σ_z ≈ z²·σ_d/(f·b) and the lateral error ≈ z·σ_uv/f.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common import RandomDistribution
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import RandomSource
+
+from drake_vio.landmarks import validate_landmarks
+from drake_vio.validation import (
+    require_nonnegative,
+    require_positive,
+    require_shape,
+)
+
+
+@dataclass
+class StereoConfig:
+    """Stereo camera parameters (defaults: arm-and-scenario.md §4, a
+    ZED-class 1280×720 rig).
+
+    Attributes:
+        ideal: no pixel noise (the paper's assumption); set ``rate_hz`` to the
+            control rate to mimic continuous measurements.
+        rate_hz: frame rate.
+        focal_px: focal length f in pixels (both cameras).
+        principal_point_px: [c_x, c_y] in pixels.
+        width_px, height_px: image size.
+        baseline_m: stereo baseline b.
+        pixel_noise_px: σ_uv of the left-image feature position.
+        disparity_noise_px: σ_d of the disparity.
+        min_depth_m: landmarks closer than this (or behind) are not seen.
+    """
+
+    ideal: bool = False
+    rate_hz: float = 30.0
+    focal_px: float = 700.0
+    principal_point_px: list[float] = field(
+        default_factory=lambda: [640.0, 360.0])
+    width_px: float = 1280.0
+    height_px: float = 720.0
+    baseline_m: float = 0.12
+    pixel_noise_px: float = 0.3
+    disparity_noise_px: float = 0.3
+    min_depth_m: float = 0.1
+
+    def validate(self, prefix="stereo"):
+        """Raises ValueError naming the first bad field."""
+        for name in ("rate_hz", "focal_px", "width_px", "height_px",
+                     "baseline_m", "min_depth_m"):
+            require_positive(f"{prefix}.{name}", getattr(self, name))
+        require_shape(f"{prefix}.principal_point_px",
+                      self.principal_point_px, (2,))
+        for name in ("pixel_noise_px", "disparity_noise_px"):
+            require_nonnegative(f"{prefix}.{name}", getattr(self, name))
+
+
+def project(p_C, config: StereoConfig):
+    """Projects points p_C (n×3, left camera frame) into the stereo pair.
+
+    Returns:
+        (pixels, visible): pixels is n×3 [u_L, v_L, disparity]; visible is a
+        bool n-vector, true where the point is at least ``min_depth_m`` in
+        front of the camera and inside both images.
+    """
+    p_C = np.asarray(p_C, dtype=float)
+    f, b = config.focal_px, config.baseline_m
+    cx, cy = config.principal_point_px
+    z = p_C[:, 2]
+    in_front = z >= config.min_depth_m
+    z_safe = np.where(in_front, z, 1.0)
+    u = f * p_C[:, 0] / z_safe + cx
+    v = f * p_C[:, 1] / z_safe + cy
+    d = f * b / z_safe
+    u_right = u - d
+    visible = (in_front
+               & (u >= 0) & (u < config.width_px)
+               & (u_right >= 0) & (u_right < config.width_px)
+               & (v >= 0) & (v < config.height_px))
+    return np.column_stack([u, v, d]), visible
+
+
+def triangulate(pixels, config: StereoConfig):
+    """Inverts ``project``: pixels n×3 [u_L, v_L, d] (d > 0) → p_C n×3."""
+    pixels = np.asarray(pixels, dtype=float)
+    f, b = config.focal_px, config.baseline_m
+    cx, cy = config.principal_point_px
+    z = f * b / pixels[:, 2]
+    return np.column_stack([(pixels[:, 0] - cx) * z / f,
+                            (pixels[:, 1] - cy) * z / f, z])
+
+
+class StereoLandmarkCamera(LeafSystem):
+    """The sensor model of the module docstring, sampled at ``rate_hz``.
+
+    Input ports: ``body_poses`` (the plant's), and ``noise`` (3n standard
+    normals, one [u, v, d] triple per landmark) unless ideal.
+    Output ports: ``landmarks`` (3n: y_i in the IMU frame, stacked; zeros
+    where invalid), ``landmark_valid`` (n of 0/1), ``capture_time`` (1: the
+    time the held frame was taken).
+
+    Before the first periodic capture (at t = 0) the outputs are computed
+    from the current pose, so that initialization events of downstream
+    systems already see the t = 0 frame (drake-style.md §3).
+    """
+
+    def __init__(self, camera_body_index, X_BC, imu_body_index, X_BS,
+                 landmarks_W, config: StereoConfig):
+        super().__init__()
+        config.validate()
+        self._p_W = validate_landmarks(landmarks_W)
+        n = self._p_W.shape[0]
+        self._n = n
+        self._config = config
+        self._camera_body = int(camera_body_index)
+        self._imu_body = int(imu_body_index)
+        self._X_BC = RigidTransform(X_BC)
+        self._X_BS = RigidTransform(X_BS)
+        self._sigma = np.array([config.pixel_noise_px,
+                                config.pixel_noise_px,
+                                config.disparity_noise_px])
+        self._poses = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()]))
+        self._noise = None
+        if not config.ideal:
+            self._noise = self.DeclareVectorInputPort("noise", 3 * n)
+        # [y (3n), valid (n), capture time, has-captured flag]
+        self._state = self.DeclareDiscreteState(4 * n + 2)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=1.0 / config.rate_hz, offset_sec=0.0,
+            update=self._capture)
+        prerequisites = {self.discrete_state_ticket(self._state),
+                         self._poses.ticket(), self.time_ticket()}
+        if self._noise is not None:
+            prerequisites.add(self._noise.ticket())
+        self.DeclareVectorOutputPort(
+            "landmarks", 3 * n,
+            lambda c, out: out.SetFromVector(self._frame(c)[:3 * n]),
+            prerequisites_of_calc=prerequisites)
+        self.DeclareVectorOutputPort(
+            "landmark_valid", n,
+            lambda c, out: out.SetFromVector(
+                self._frame(c)[3 * n:4 * n]),
+            prerequisites_of_calc=prerequisites)
+        self.DeclareVectorOutputPort(
+            "capture_time", 1,
+            lambda c, out: out.SetFromVector(
+                self._frame(c)[4 * n:4 * n + 1]),
+            prerequisites_of_calc=prerequisites)
+
+    @property
+    def num_landmarks(self):
+        return self._n
+
+    def measure(self, X_WC, X_WS, noise=None):
+        """One frame from camera pose X_WC and IMU pose X_WS.
+
+        Args:
+            noise: n×3 standard normals (ignored when ideal).
+
+        Returns:
+            (y_S n×3, valid bool n): y_S[i] = R_WSᵀ(p_i − p_WS) measured.
+        """
+        p_C = X_WC.inverse().multiply(self._p_W.T).T
+        pixels, valid = project(p_C, self._config)
+        if noise is not None and not self._config.ideal:
+            pixels = pixels + self._sigma * np.reshape(noise, (-1, 3))
+            valid &= pixels[:, 2] > 0.0
+        pixels[~valid, 2] = 1.0
+        p_C_measured = triangulate(pixels, self._config)
+        X_SC = X_WS.InvertAndCompose(X_WC)
+        y_S = X_SC.multiply(p_C_measured.T).T
+        y_S[~valid] = 0.0
+        return y_S, valid
+
+    def _measure_now(self, context):
+        poses = self._poses.Eval(context)
+        X_WC = poses[self._camera_body].multiply(self._X_BC)
+        X_WS = poses[self._imu_body].multiply(self._X_BS)
+        noise = None if self._noise is None else self._noise.Eval(context)
+        y_S, valid = self.measure(X_WC, X_WS, noise)
+        return np.concatenate([y_S.ravel(), valid.astype(float),
+                               [context.get_time(), 1.0]])
+
+    def _capture(self, context, discrete_state):
+        discrete_state.set_value(self._state, self._measure_now(context))
+
+    def _frame(self, context):
+        x = context.get_discrete_state(self._state).value()
+        if x[-1] == 0.0:
+            return self._measure_now(context)
+        return x
+
+
+class StereoLandmarkSensor(Diagram):
+    """The stereo landmark sensor block: the camera model plus its noise
+    source (Drake's ``RandomSource``, seeded through the random context).
+
+    Input port ``body_poses``; output ports ``landmarks``, ``landmark_valid``,
+    ``capture_time`` (see StereoLandmarkCamera).
+
+    Args:
+        camera_frame: the left camera frame C (Drake camera convention).
+        imu_frame: the frame S the measurements are expressed in.
+        landmarks_W: n×3 known landmark positions in world.
+        config: StereoConfig.
+    """
+
+    def __init__(self, camera_frame, imu_frame, landmarks_W,
+                 config: StereoConfig):
+        super().__init__()
+        builder = DiagramBuilder()
+        camera = builder.AddNamedSystem("stereo_camera", StereoLandmarkCamera(
+            camera_frame.body().index(), camera_frame.GetFixedPoseInBodyFrame(),
+            imu_frame.body().index(), imu_frame.GetFixedPoseInBodyFrame(),
+            landmarks_W, config))
+        builder.ExportInput(camera.GetInputPort("body_poses"), "body_poses")
+        if not config.ideal:
+            source = builder.AddNamedSystem("stereo_noise_source", RandomSource(
+                RandomDistribution.kGaussian, 3 * camera.num_landmarks,
+                1.0 / config.rate_hz))
+            builder.Connect(source.get_output_port(),
+                            camera.GetInputPort("noise"))
+        for name in ("landmarks", "landmark_valid", "capture_time"):
+            builder.ExportOutput(camera.GetOutputPort(name), name)
+        builder.BuildInto(self)
+        self._camera = camera
+
+    @property
+    def camera(self):
+        """The StereoLandmarkCamera inside this diagram."""
+        return self._camera
+
+
+def add_stereo_landmark_sensor(builder, plant, camera_frame, imu_frame,
+                               landmarks_W, config: StereoConfig,
+                               name="stereo"):
+    """Adds a StereoLandmarkSensor to ``builder``, wired to ``plant``."""
+    sensor = builder.AddNamedSystem(name, StereoLandmarkSensor(
+        camera_frame, imu_frame, landmarks_W, config))
+    builder.Connect(plant.get_body_poses_output_port(),
+                    sensor.GetInputPort("body_poses"))
+    return sensor

@@ -1,0 +1,42 @@
+"""Small checks that turn bad configuration into one-line errors.
+
+Every check raises ``ValueError`` with a message that names the field and
+says what would fix it, so the command-line front end can print it as is.
+"""
+
+import numpy as np
+
+
+def require_finite(name, value):
+    """Returns ``value`` as a float array, or raises if any entry is not
+    finite."""
+    array = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite numbers (got {value!r})")
+    return array
+
+
+def require_positive(name, value):
+    """Returns ``value`` as a float, or raises unless it is finite and > 0."""
+    number = float(require_finite(name, value))
+    if not number > 0.0:
+        raise ValueError(f"{name} must be a positive number (got {value!r})")
+    return number
+
+
+def require_nonnegative(name, value):
+    """Returns ``value`` as a float array, or raises unless all entries are
+    finite and >= 0."""
+    array = require_finite(name, value)
+    if np.any(array < 0.0):
+        raise ValueError(f"{name} must not be negative (got {value!r})")
+    return array
+
+
+def require_shape(name, value, shape):
+    """Returns ``value`` as a finite float array of the given shape."""
+    array = require_finite(name, value)
+    if array.shape != tuple(shape):
+        raise ValueError(
+            f"{name} must have shape {tuple(shape)} (got {array.shape})")
+    return array
