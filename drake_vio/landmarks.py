@@ -35,3 +35,17 @@ def validate_landmarks(p_W, name="landmarks"):
             f"{name} are collinear; the attitude about their line is "
             f"unobservable — add a point off that line")
     return array
+
+
+# Six landmarks below the paper's square [A]: four on the ground and two on
+# posts 0.25–0.30 m high, so that the layout spreads in all three directions
+# and stays inside the camera's view (it looks straight down from 0.85–1.35 m
+# above the ground) along the whole lap.
+DEFAULT_LANDMARKS_W = np.array([
+    [3.20, -0.50, 0.00],
+    [3.54, -0.45, 0.00],
+    [3.20, 0.55, 0.00],
+    [3.54, 0.50, 0.00],
+    [3.37, 0.25, 0.30],
+    [3.37, -0.20, 0.25],
+])

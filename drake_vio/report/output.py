@@ -29,6 +29,9 @@ def staged_output_dir(out, name="--out"):
     out = check_output_dir(out, name)
     stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-",
                                   dir=out.resolve().parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    stage.chmod(0o777 & ~umask)  # mkdtemp makes it private
     try:
         yield stage
     except BaseException:

@@ -83,6 +83,10 @@ class ImuNoise(LeafSystem):
         self._state = self.DeclareDiscreteState(12)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._dt, offset_sec=0.0, update=self._sample)
+        # The first reading is taken at initialization, so the outputs hold
+        # a real sample (not zeros) from the start of the simulation.
+        self.DeclareInitializationDiscreteUpdateEvent(
+            update=self._first_sample)
         ticket = {self.discrete_state_ticket(self._state)}
         self.DeclareVectorOutputPort(
             "gyro", 3, lambda c, out: out.SetFromVector(
@@ -98,16 +102,20 @@ class ImuNoise(LeafSystem):
         """The sample period Δt in seconds."""
         return self._dt
 
-    def _sample(self, context, discrete_state):
+    def _sample(self, context, discrete_state, advance_bias=True):
         x = context.get_discrete_state(self._state).value()
         w = self._noise.Eval(context)
         bias = x[6:12]
         truth = np.concatenate([self._gyro_true.Eval(context),
                                 self._accel_true.Eval(context)])
         reading = truth + bias + self._white * w[0:6]
-        new_bias = bias + self._walk * w[6:12]
+        if advance_bias:
+            bias = bias + self._walk * w[6:12]
         discrete_state.set_value(
-            self._state, np.concatenate([reading, new_bias]))
+            self._state, np.concatenate([reading, bias]))
+
+    def _first_sample(self, context, discrete_state):
+        self._sample(context, discrete_state, advance_bias=False)
 
 
 class Imu(Diagram):

@@ -1,0 +1,391 @@
+"""The 6R hydraulic arm: loading it into a plant, its frames, its friction.
+
+The arm (``models/hydraulic_arm.urdf``) is a HIAB XS 031 loader crane (slew,
+lift, tilt; telescope locked retracted) plus a roll-pitch-roll wrist and a
+welded gripper that carries a stereo camera and an IMU. See the comments in
+the URDF for the provenance of every number.
+
+Frames (monogram notation): W world, G gripper body, T tool centre point,
+S IMU sensor, C left camera optical frame (Drake camera convention: +z
+forward, +x right, +y down).
+
+Typical use::
+
+    plant = MultibodyPlant(time_step=0.0)
+    arm = add_hydraulic_arm(plant)
+    plant.Finalize()
+    friction = builder.AddSystem(Friction(plant, arm.model_instance))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import (
+    Body,
+    Frame,
+    JacobianWrtVariable,
+    ModelInstanceIndex,
+    RevoluteJoint,
+)
+from pydrake.solvers import Solve
+from pydrake.systems.framework import LeafSystem
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+"""The repository's ``models/`` folder (holds ``package.xml``)."""
+
+PACKAGE_NAME = "drake_vio"
+MODEL_URL = f"package://{PACKAGE_NAME}/hydraulic_arm.urdf"
+
+JOINT_NAMES = (
+    "slew",
+    "lift",
+    "tilt",
+    "wrist_roll",
+    "wrist_pitch",
+    "tool_roll",
+)
+"""The arm's revolute joints, base to tip (also the actuator order)."""
+
+BASE_LINK = "base"
+GRIPPER_LINK = "gripper"
+TOOL_FRAME = "tool"
+IMU_FRAME = "imu"
+CAMERA_FRAME = "camera"
+
+
+def configure_parser(parser: Parser) -> Parser:
+    """Registers ``models/package.xml`` with ``parser``'s package map.
+
+    Afterwards ``package://drake_vio/...`` URLs resolve. Calling this twice
+    on the same parser is harmless.
+
+    Args:
+        parser: The parser to configure.
+
+    Returns:
+        The same parser, for chaining.
+    """
+    package_map = parser.package_map()
+    if not package_map.Contains(PACKAGE_NAME):
+        package_map.AddPackageXml(str(MODELS_DIR / "package.xml"))
+    return parser
+
+
+@dataclass(frozen=True)
+class Arm:
+    """Handles to the arm inside a MultibodyPlant.
+
+    Attributes:
+        model_instance: The arm's model instance.
+        tool_frame: T, the tool centre point (x-axis along the tool).
+        imu_frame: S, the IMU sensor frame.
+        camera_frame: C, the left camera's optical frame.
+        gripper_body: G, the rigid body that carries T, S and C.
+        joints: The six revolute joints, in ``JOINT_NAMES`` order.
+    """
+
+    model_instance: ModelInstanceIndex
+    tool_frame: Frame
+    imu_frame: Frame
+    camera_frame: Frame
+    gripper_body: Body
+    joints: tuple[RevoluteJoint, ...]
+
+    def pose_in_gripper(self, plant: MultibodyPlant,
+                        frame: Frame) -> RigidTransform:
+        """Returns X_GF, the fixed pose of ``frame`` in the gripper body.
+
+        Use it to place sensors on the gripper body, e.g.
+        ``Gyroscope(arm.gripper_body, arm.pose_in_gripper(plant,
+        arm.imu_frame))``. The plant must be finalized.
+
+        Args:
+            plant: The finalized plant holding the arm.
+            frame: A frame welded to the gripper (tool, imu or camera).
+        """
+        context = plant.CreateDefaultContext()
+        return plant.CalcRelativeTransform(
+            context, self.gripper_body.body_frame(), frame)
+
+
+def add_hydraulic_arm(plant: MultibodyPlant,
+                      parser: Parser | None = None) -> Arm:
+    """Adds the hydraulic arm to ``plant``, its base welded to the world.
+
+    Parses ``package://drake_vio/hydraulic_arm.urdf``. The URDF's root link
+    ``base`` is welded to the world frame at the origin (the URDF has no
+    world link, so that other tools read it as a fixed-base tree). Does not
+    finalize the plant.
+
+    Args:
+        plant: An unfinalized plant.
+        parser: A parser for ``plant``; a new one if None. It is configured
+            with ``configure_parser``.
+
+    Returns:
+        Handles to the arm's model instance, frames, gripper and joints.
+
+    Raises:
+        ValueError: If the plant is finalized or the parser is for another
+            plant.
+    """
+    if plant.is_finalized():
+        raise ValueError("add_hydraulic_arm needs an unfinalized plant")
+    if parser is None:
+        parser = Parser(plant)
+    elif parser.plant() is not plant:
+        raise ValueError("add_hydraulic_arm: parser is for another plant")
+    configure_parser(parser)
+    (model,) = parser.AddModelsFromUrl(MODEL_URL)
+    base = plant.GetBodyByName(BASE_LINK, model)
+    welded = any(
+        plant.get_joint(j).child_body().index() == base.index()
+        for j in plant.GetJointIndices(model))
+    if not welded:
+        plant.WeldFrames(plant.world_frame(), base.body_frame(),
+                         RigidTransform())
+    joints = tuple(plant.GetJointByName(name, model) for name in JOINT_NAMES)
+    return Arm(
+        model_instance=model,
+        tool_frame=plant.GetFrameByName(TOOL_FRAME, model),
+        imu_frame=plant.GetFrameByName(IMU_FRAME, model),
+        camera_frame=plant.GetFrameByName(CAMERA_FRAME, model),
+        gripper_body=plant.GetBodyByName(GRIPPER_LINK, model),
+        joints=joints,
+    )
+
+
+def solve_tool_pose_ik(plant: MultibodyPlant, arm: Arm,
+                       X_WT_desired: RigidTransform,
+                       q_guess: np.ndarray,
+                       tolerance: float = 1e-9) -> np.ndarray:
+    """Finds joint positions that put the tool frame T at ``X_WT_desired``.
+
+    Solves an InverseKinematics program (tool position and orientation
+    equality constraints, joint limits) from ``q_guess``, then refines the
+    result with Gauss-Newton steps on the arm's joints, because the solver's
+    orientation constraint is only accurate to about the square root of its
+    feasibility tolerance.
+
+    Args:
+        plant: The finalized plant holding the arm.
+        arm: The arm's handles.
+        X_WT_desired: The desired pose of T in the world.
+        q_guess: Initial guess, all of the plant's generalized positions.
+        tolerance: Largest accepted position error [m] and orientation
+            error [rad].
+
+    Returns:
+        All of the plant's generalized positions (``plant.num_positions()``)
+        with the tool at the desired pose and within the joint limits.
+
+    Raises:
+        ValueError: If ``q_guess`` has the wrong shape.
+        RuntimeError: If no such configuration was found from ``q_guess``.
+    """
+    q_guess = np.asarray(q_guess, dtype=float)
+    if q_guess.shape != (plant.num_positions(),):
+        raise ValueError(
+            f"q_guess must have shape ({plant.num_positions()},), "
+            f"got {q_guess.shape}")
+    world = plant.world_frame()
+    p_WT = X_WT_desired.translation()
+    R_WT = X_WT_desired.rotation()
+    ik = InverseKinematics(plant, with_joint_limits=True)
+    ik.AddPositionConstraint(
+        frameB=arm.tool_frame, p_BQ=np.zeros(3), frameA=world,
+        p_AQ_lower=p_WT, p_AQ_upper=p_WT)
+    ik.AddOrientationConstraint(
+        frameAbar=world, R_AbarA=R_WT, frameBbar=arm.tool_frame,
+        R_BbarB=RotationMatrix(), theta_bound=0.0)
+    prog = ik.get_mutable_prog()
+    prog.SetInitialGuess(ik.q(), q_guess)
+    result = Solve(prog)
+    q = result.GetSolution(ik.q())
+
+    # Gauss-Newton refinement on the arm's joints only.
+    q_index = np.array([j.position_start() for j in arm.joints])
+    v_index = np.array([j.velocity_start() for j in arm.joints])
+    lower = np.array([j.position_lower_limits()[0] for j in arm.joints])
+    upper = np.array([j.position_upper_limits()[0] for j in arm.joints])
+    context = plant.CreateDefaultContext()
+    for _ in range(20):
+        plant.SetPositions(context, q)
+        X_WT = plant.CalcRelativeTransform(context, world, arm.tool_frame)
+        error = _pose_error(X_WT, X_WT_desired)
+        if np.max(np.abs(error)) < 1e-3 * tolerance:
+            break
+        J = plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kV, arm.tool_frame, np.zeros(3),
+            world, world)
+        dq = np.linalg.lstsq(J[:, v_index], error, rcond=None)[0]
+        q[q_index] = np.clip(q[q_index] + dq, lower, upper)
+
+    plant.SetPositions(context, q)
+    X_WT = plant.CalcRelativeTransform(context, world, arm.tool_frame)
+    angle_error, position_error = _pose_error_norms(X_WT, X_WT_desired)
+    if angle_error > tolerance or position_error > tolerance:
+        raise RuntimeError(
+            f"solve_tool_pose_ik failed ({result.get_solver_id().name()}: "
+            f"{result.get_solution_result()}): position error "
+            f"{position_error:.3g} m, orientation error {angle_error:.3g} rad")
+    return q
+
+
+def _pose_error(X_WT: RigidTransform,
+                X_WT_desired: RigidTransform) -> np.ndarray:
+    """Returns [w; dp] with exp(w^) R_WT = R_WT_desired, both in W."""
+    R_err = X_WT_desired.rotation().multiply(X_WT.rotation().inverse())
+    angle_axis = R_err.ToAngleAxis()
+    w = angle_axis.angle() * angle_axis.axis()
+    dp = X_WT_desired.translation() - X_WT.translation()
+    return np.concatenate([w, dp])
+
+
+def _pose_error_norms(X_WT: RigidTransform,
+                      X_WT_desired: RigidTransform) -> tuple[float, float]:
+    """Returns (orientation error [rad], position error [m])."""
+    error = _pose_error(X_WT, X_WT_desired)
+    return float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))
+
+
+# Joint-level friction (see the URDF comment and arm-and-scenario.md §2).
+_DEFAULT_COULOMB = (500.0, 1300.0, 1300.0, 50.0, 50.0, 20.0)  # N·m
+_DEFAULT_VISCOUS = (200.0, 330.0, 330.0, 20.0, 20.0, 10.0)  # N·m·s/rad
+
+
+@dataclass
+class FrictionParams:
+    """Joint friction F(q̇) = F_C·tanh(q̇/ε) + b·q̇, per joint.
+
+    The defaults are the design table's values: lift/tilt [D] from the
+    crane's cylinder friction, the others [A].
+
+    Attributes:
+        coulomb: Coulomb friction F_C per joint [N·m], >= 0.
+        viscous: Viscous friction b per joint [N·m·s/rad], >= 0.
+        epsilon: Velocity scale ε of the tanh smoothing [rad/s], > 0.
+    """
+
+    coulomb: list[float] = field(
+        default_factory=lambda: list(_DEFAULT_COULOMB))
+    viscous: list[float] = field(
+        default_factory=lambda: list(_DEFAULT_VISCOUS))
+    epsilon: float = 0.02
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self, num_joints: int = len(JOINT_NAMES)) -> None:
+        """Checks shapes, finiteness and signs.
+
+        Args:
+            num_joints: The expected number of per-joint values.
+
+        Raises:
+            ValueError: Naming the first offending field.
+        """
+        for name in ("coulomb", "viscous"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (num_joints,):
+                raise ValueError(
+                    f"FrictionParams.{name} must have {num_joints} values, "
+                    f"got shape {value.shape}")
+            if not np.all(np.isfinite(value)) or np.any(value < 0):
+                raise ValueError(
+                    f"FrictionParams.{name} must be finite and >= 0, "
+                    f"got {value.tolist()}")
+        epsilon = float(self.epsilon)
+        if not np.isfinite(epsilon) or epsilon <= 0:
+            raise ValueError(
+                f"FrictionParams.epsilon must be finite and > 0, "
+                f"got {self.epsilon}")
+
+
+def default_friction() -> FrictionParams:
+    """Returns the design table's joint friction values."""
+    return FrictionParams()
+
+
+def friction_torque(v: np.ndarray, params: FrictionParams) -> np.ndarray:
+    """Returns the friction magnitude F(v) = F_C·tanh(v/ε) + b·v.
+
+    It has the sign of v; the generalized force friction applies to the
+    joints is its negative. Does not validate ``params``.
+
+    Args:
+        v: Joint velocities [rad/s], shape (..., num_joints).
+        params: Friction coefficients.
+
+    Returns:
+        Friction torques [N·m], the shape of ``v``.
+    """
+    return _friction_torque(
+        np.asarray(v, dtype=float), np.asarray(params.coulomb, dtype=float),
+        np.asarray(params.viscous, dtype=float), float(params.epsilon))
+
+
+def _friction_torque(v, coulomb, viscous, epsilon):
+    return coulomb * np.tanh(v / epsilon) + viscous * v
+
+
+class Friction(LeafSystem):
+    """Joint friction of the arm as an applied generalized force.
+
+    Input ``state``: the arm's state [q; v] (connect
+    ``plant.get_state_output_port(arm.model_instance)``).
+
+    Output ``generalized_force``: −F(v) in the arm's velocity slots and zero
+    elsewhere, sized ``plant.num_velocities()`` (connect to
+    ``plant.get_applied_generalized_force_input_port()``). The output
+    depends only on the input (no state), so it adds no algebraic loop:
+    the plant's state output has no direct feedthrough.
+    """
+
+    def __init__(self, plant: MultibodyPlant,
+                 model_instance: ModelInstanceIndex,
+                 params: FrictionParams | None = None):
+        """Constructs the friction system.
+
+        Args:
+            plant: The finalized plant holding the arm (read here only;
+                no reference is kept).
+            model_instance: The arm's model instance.
+            params: Friction coefficients; ``default_friction()`` if None.
+
+        Raises:
+            ValueError: If ``params`` is malformed.
+        """
+        super().__init__()
+        if params is None:
+            params = default_friction()
+        nq = plant.num_positions(model_instance)
+        nv = plant.num_velocities(model_instance)
+        params.validate(num_joints=nv)
+        self._nq = nq
+        self._coulomb = np.array(params.coulomb, dtype=float)
+        self._viscous = np.array(params.viscous, dtype=float)
+        self._epsilon = float(params.epsilon)
+        self._num_velocities = plant.num_velocities()
+        self._v_index = plant.GetVelocitiesFromArray(
+            model_instance,
+            np.arange(self._num_velocities, dtype=float)).astype(int)
+        self._state = self.DeclareVectorInputPort("state", nq + nv)
+        self.DeclareVectorOutputPort(
+            "generalized_force", self._num_velocities,
+            self._calc_generalized_force,
+            prerequisites_of_calc={self._state.ticket()})
+
+    def _calc_generalized_force(self, context, output):
+        v = self._state.Eval(context)[self._nq:]
+        tau = np.zeros(self._num_velocities)
+        tau[self._v_index] = -_friction_torque(
+            v, self._coulomb, self._viscous, self._epsilon)
+        output.SetFromVector(tau)

@@ -1,0 +1,85 @@
+"""The ``drake-vio`` command line.
+
+Knows nothing about dynamics: each subcommand parses its arguments, calls a
+``run`` function and prints where the results went. Bad input ends with a
+one-line error on stderr and exit status 2, never a traceback.
+"""
+
+import argparse
+import json
+import sys
+
+
+def _sensors_demo(args):
+    from drake_vio.demos.sensors_demo import SensorsDemoConfig, run
+    from drake_vio.report.output import check_output_dir
+    from drake_vio.report.replay import make_meshcat
+
+    check_output_dir(args.out)
+    config = SensorsDemoConfig(seed=args.seed)
+    if args.seconds_per_side is not None:
+        config.seconds_per_side = args.seconds_per_side
+    config.imu.validate()
+    config.stereo.validate()
+    meshcat = None if args.no_replay else make_meshcat()
+    if meshcat is not None:
+        print(f"Meshcat (live, localhost only): {meshcat.web_url()}",
+              file=sys.stderr)
+    metrics = run(config, args.out, meshcat=meshcat)
+    print(json.dumps(metrics, indent=2))
+    print(f"results written to {args.out}/", file=sys.stderr)
+
+
+def _positive_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def make_parser():
+    parser = argparse.ArgumentParser(
+        prog="drake-vio",
+        description="Hybrid visual-inertial task-space control of a "
+                    "hydraulic manipulator (Hashemi & Mattila 2023) on "
+                    "Drake.")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    demo = commands.add_parser(
+        "sensors-demo",
+        help="move the arm through the square's corners and record the "
+             "IMU and stereo landmark sensor")
+    demo.add_argument("--out", default="results/sensors",
+                      help="output folder (default: %(default)s)")
+    demo.add_argument("--seed", type=int, default=0,
+                      help="seed of the sensor noise (default: %(default)s)")
+    demo.add_argument("--seconds-per-side", type=_positive_float,
+                      default=None, help="time per side of the square [s]")
+    demo.add_argument("--no-replay", action="store_true",
+                      help="skip the Meshcat replay (replay.html)")
+    demo.set_defaults(func=_sensors_demo)
+    return parser
+
+
+def main(argv=None):
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    try:
+        args.func(args)
+    except (ValueError, OSError, RuntimeError) as e:
+        message = str(e).strip().splitlines()[0] if str(e).strip() else (
+            type(e).__name__)
+        print(f"drake-vio: error: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("drake-vio: interrupted; nothing written", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Demonstrations run from the command line."""
