@@ -27,6 +27,8 @@ def _sensors_demo(args):
               file=sys.stderr)
     metrics = run(config, args.out, meshcat=meshcat)
     print(json.dumps(metrics, indent=2))
+    for warning in metrics["warnings"]:
+        print(f"drake-vio: warning: {warning}", file=sys.stderr)
     print(f"results written to {args.out}/", file=sys.stderr)
 
 

@@ -227,7 +227,19 @@ def sensor_metrics(config, handles, data, wall):
     v = data["state"][1][:, plant.num_positions():]
     speed_limit = np.array([j.velocity_upper_limits()[0]
                             for j in arm.joints])
+    demand = float((np.abs(torque).max(axis=0) / effort).max())
+    speed = float((np.abs(v).max(axis=0) / speed_limit).max())
+    warnings = []
+    if demand > 1.0:
+        warnings.append(f"torque demand reached {demand:.2f}× the effort "
+                        f"limit (the plant clamps it)")
+    if speed > 1.0:
+        warnings.append(f"joint speed reached {speed:.2f}× the velocity "
+                        f"limit (the plant does not enforce it)")
+    if not np.all(np.isfinite(data["state"][1])):
+        warnings.append("the joint state became NaN or infinite")
     return {
+        "warnings": warnings,
         "duration_s": config.duration,
         "realtime_factor": config.duration / wall,
         "imu": {
@@ -245,12 +257,10 @@ def sensor_metrics(config, handles, data, wall):
         "torque": {
             "peak_abs_nm": np.abs(torque).max(axis=0).tolist(),
             "effort_limit_nm": effort.tolist(),
-            "peak_demand_fraction": float(
-                (np.abs(torque).max(axis=0) / effort).max()),
+            "peak_demand_fraction": demand,
         },
         "joints": {
-            "peak_speed_fraction": float(
-                (np.abs(v).max(axis=0) / speed_limit).max()),
+            "peak_speed_fraction": speed,
         },
     }
 
