@@ -1,0 +1,1 @@
+"""The HybridObserver block (math.md §2)."""

@@ -1,0 +1,318 @@
+"""The HybridObserver block: math.md §2 as a Drake LeafSystem.
+
+Flows in ``DoCalcTimeDerivatives``; jumps through a witness function on the
+jump set with an ``UnrestrictedUpdateEvent`` reset X̂⁺ = X_q⁻¹X̂; the
+discrete variable (jump count, last candidate q) in abstract state.
+
+Held camera frames. A stereo frame taken at t_c is held until the next one;
+using it unchanged while the IMU moves on biases the innovation. The
+observer therefore integrates the IMU increments (ΔR, Δv, Δp) since t_c
+beside X̂ and moves each held measurement to the present
+(``law.predict_measurements``). When a new frame arrives the increments are
+reset — at the start of the next integration step, with the few
+milliseconds between the capture and the reset extrapolated at constant ω,
+a (``law.extrapolated_increments``).
+
+Every unrestricted update (initialization, each step, periodic
+re-orthonormalization, the witness) runs the same idempotent housekeeping:
+track a new frame, re-orthonormalize R̂ and ΔR, and jump while X̂ is in the
+jump set (each jump lowers Φ by ≥ δ, so this ends). Drake dispatches
+simultaneous events on the same pre-event context, so identical handlers
+cannot overwrite each other's work.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.systems.framework import (
+    BasicVector,
+    EventStatus,
+    LeafSystem,
+    UnrestrictedUpdateEvent,
+    WitnessFunctionDirection,
+)
+
+from drake_vio.landmarks import validate_landmarks
+from drake_vio.lie import hat, project_to_so3
+from drake_vio.observer import law
+from drake_vio.validation import require_positive, require_shape
+
+_R, _V, _P = slice(0, 9), slice(9, 12), slice(12, 15)
+_DR, _DV, _DP = slice(15, 24), slice(24, 27), slice(27, 30)
+_IDENTITY = np.eye(3).ravel()
+
+
+@dataclass(frozen=True)
+class ObserverMode:
+    """The observer's discrete variable and frame bookkeeping.
+
+    Attributes:
+        jumps: number of jumps so far.
+        last_q: candidate applied at the last jump (1, 2, 3; 0 = none).
+        frame_time: capture time of the frame the IMU increments start at.
+    """
+
+    jumps: int = 0
+    last_q: int = 0
+    frame_time: float = float("nan")
+
+
+@dataclass
+class ObserverConfig:
+    """Everything the observer needs besides the landmarks.
+
+    Attributes:
+        gains: ObserverGains (math.md §2.2).
+        initial_position, initial_velocity: p̂(0), v̂(0) in world.
+        initial_rpy_deg: R̂(0) as roll-pitch-yaw in degrees.
+        predict_held_measurements: move held frames to the present with
+            the IMU (module docstring); False = use them as they are.
+        reorthonormalize_hz: rate of the SVD projection of R̂ onto SO(3).
+    """
+
+    gains: law.ObserverGains = field(default_factory=law.ObserverGains)
+    initial_position: list[float] = field(
+        default_factory=lambda: [3.6, 0.0, 1.0])
+    initial_velocity: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 0.0])
+    initial_rpy_deg: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 0.0])
+    predict_held_measurements: bool = True
+    reorthonormalize_hz: float = 10.0
+
+    def validate(self, prefix="observer"):
+        self.gains.validate(prefix)
+        for name in ("initial_position", "initial_velocity",
+                     "initial_rpy_deg"):
+            require_shape(f"{prefix}.{name}", getattr(self, name), (3,))
+        require_positive(f"{prefix}.reorthonormalize_hz",
+                         self.reorthonormalize_hz)
+
+    def initial_rotation(self):
+        return RollPitchYaw(np.radians(self.initial_rpy_deg)).ToRotationMatrix()
+
+
+class HybridObserver(LeafSystem):
+    """Hybrid visual-inertial observer of the IMU frame S (math.md §2).
+
+    Input ports: ``gyro`` (3), ``accel`` (3), ``landmarks`` (3n, y_i in S),
+    ``landmark_valid`` (n), ``capture_time`` (1, optional: unconnected =
+    frames are current).
+
+    Output ports (state-only unless noted): ``pose`` (RigidTransform
+    X̂_WS), ``estimate`` (15: [R̂ row-major, v̂, p̂]), ``mode`` (2: jump
+    count, last q), ``degraded`` (1: 1 while fewer than 3 non-collinear
+    landmarks are valid; depends on ``landmark_valid``).
+
+    Args:
+        landmarks_W: n×3 known landmark positions p_i.
+        gravity: g in world (the plant's gravity vector).
+        config: ObserverConfig.
+    """
+
+    def __init__(self, landmarks_W, gravity, config: ObserverConfig):
+        super().__init__()
+        config.validate()
+        self._p_W = validate_landmarks(landmarks_W)
+        n = self._p_W.shape[0]
+        self._n = n
+        self._g = require_shape("gravity", gravity, (3,))
+        self._gains = config.gains
+        self._k_R = config.gains.attitude_gain(self._g)
+        self._predict = config.predict_held_measurements
+        self._geometries = {}
+
+        x0 = np.concatenate([
+            config.initial_rotation().matrix().ravel(),
+            config.initial_velocity, config.initial_position,
+            _IDENTITY, np.zeros(6)])
+        self.DeclareContinuousState(BasicVector(x0))
+        self._mode = self.DeclareAbstractState(
+            AbstractValue.Make(ObserverMode()))
+
+        self._gyro = self.DeclareVectorInputPort("gyro", 3)
+        self._accel = self.DeclareVectorInputPort("accel", 3)
+        self._landmarks = self.DeclareVectorInputPort("landmarks", 3 * n)
+        self._valid = self.DeclareVectorInputPort("landmark_valid", n)
+        self._capture_time = self.DeclareVectorInputPort("capture_time", 1)
+
+        state_only = {self.xc_ticket()}
+        self.DeclareAbstractOutputPort(
+            "pose", lambda: AbstractValue.Make(RigidTransform()),
+            self._calc_pose, prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort(
+            "estimate", 15, self._calc_estimate,
+            prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort(
+            "mode", 2, self._calc_mode,
+            prerequisites_of_calc={self.abstract_state_ticket(self._mode)})
+        self.DeclareVectorOutputPort(
+            "degraded", 1, self._calc_degraded,
+            prerequisites_of_calc={self._valid.ticket(),
+                                   self._landmarks.ticket()})
+
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._housekeeping)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            1.0 / config.reorthonormalize_hz, 0.0, self._housekeeping)
+        if self._predict:
+            self.DeclarePerStepUnrestrictedUpdateEvent(self._housekeeping)
+        self._witness = self.MakeWitnessFunction(
+            "observer_jump_set",
+            WitnessFunctionDirection.kPositiveThenNonPositive,
+            self._jump_witness,
+            UnrestrictedUpdateEvent(
+                lambda context, event, state: self._housekeeping(
+                    context, state)))
+
+    # ----------------------------------------------------------------- API
+
+    @property
+    def num_landmarks(self):
+        return self._n
+
+    def geometry(self, valid):
+        """LandmarkGeometry of a validity mask (cached), or None."""
+        key = np.asarray(valid, dtype=bool).tobytes()
+        if key not in self._geometries:
+            self._geometries[key] = law.landmark_geometry(
+                self._p_W, np.frombuffer(key, dtype=bool), self._gains)
+        return self._geometries[key]
+
+    def set_estimate(self, context, R_WS, v_WS, p_WS):
+        """Sets X̂ in ``context`` (its own context)."""
+        x = context.get_mutable_continuous_state_vector()
+        R = RotationMatrix(R_WS).matrix() if not isinstance(
+            R_WS, np.ndarray) else project_to_so3(R_WS)
+        x.SetFromVector(np.concatenate([
+            R.ravel(), v_WS, p_WS, _IDENTITY, np.zeros(6)]))
+
+    def get_estimate(self, context):
+        """(R̂, v̂, p̂) from ``context``."""
+        x = context.get_continuous_state_vector().CopyToVector()
+        return x[_R].reshape(3, 3), x[_V], x[_P]
+
+    # ------------------------------------------------------------- helpers
+
+    def _imu(self, context):
+        gyro = self._gyro.Eval(context)
+        accel = self._accel.Eval(context)
+        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+            raise RuntimeError(
+                f"HybridObserver: the IMU input is not finite at t = "
+                f"{context.get_time():.6g} s (gyro {gyro}, accel {accel})")
+        return gyro, accel
+
+    def _frame(self, context):
+        """(y n×3, valid mask) with non-finite rows rejected as invalid."""
+        y = np.reshape(self._landmarks.Eval(context), (self._n, 3))
+        valid = self._valid.Eval(context) > 0.5
+        valid &= np.all(np.isfinite(y), axis=1)
+        return np.where(valid[:, None], y, 0.0), valid
+
+    def _capture(self, context):
+        if not self._capture_time.HasValue(context):
+            return None
+        return float(self._capture_time.Eval(context)[0])
+
+    def _measurements_now(self, context, x, mode):
+        """Held measurements moved to the present (module docstring)."""
+        y, valid = self._frame(context)
+        t_c = self._capture(context)
+        if not self._predict or t_c is None:
+            return y, valid
+        tau = context.get_time() - t_c
+        if t_c == mode.frame_time:
+            dR, dv, dp = x[_DR].reshape(3, 3), x[_DV], x[_DP]
+        else:  # a new frame the increments do not know of yet
+            gyro, accel = self._imu(context)
+            dR, dv, dp = law.extrapolated_increments(gyro, accel, tau)
+        y = law.predict_measurements(y, tau, dR, dv, dp,
+                                     x[_R].reshape(3, 3), x[_V], self._g)
+        return y, valid
+
+    # ---------------------------------------------------------- callbacks
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x = context.get_continuous_state_vector().CopyToVector()
+        mode = context.get_abstract_state(self._mode).get_value()
+        gyro, accel = self._imu(context)
+        y, valid = self._measurements_now(context, x, mode)
+        R_hat = x[_R].reshape(3, 3)
+        dR, dv, dp = law.flow(R_hat, x[_V], x[_P], gyro, accel, y,
+                              self.geometry(valid), self._gains, self._g)
+        delta_R = x[_DR].reshape(3, 3)
+        derivatives.get_mutable_vector().SetFromVector(np.concatenate([
+            dR.ravel(), dv, dp, (delta_R @ hat(gyro)).ravel(),
+            delta_R @ accel, x[_DV]]))
+
+    def DoGetWitnessFunctions(self, context):
+        return [self._witness]
+
+    def _jump_witness(self, context):
+        if not self._gains.hybrid:
+            return 1.0
+        x = context.get_continuous_state_vector().CopyToVector()
+        mode = context.get_abstract_state(self._mode).get_value()
+        y, valid = self._measurements_now(context, x, mode)
+        geometry = self.geometry(valid)
+        if geometry is None:
+            return 1.0
+        margin, _ = law.jump_margin(x[_R].reshape(3, 3), y, geometry)
+        return geometry.delta - margin
+
+    def _housekeeping(self, context, state):
+        x = context.get_continuous_state_vector().CopyToVector()
+        mode = context.get_abstract_state(self._mode).get_value()
+        jumps, last_q, frame_time = mode.jumps, mode.last_q, mode.frame_time
+        t_c = self._capture(context)
+        if self._predict and t_c is not None and t_c != frame_time:
+            gyro, accel = self._imu(context)
+            dR, dv, dp = law.extrapolated_increments(
+                gyro, accel, context.get_time() - t_c)
+            x[_DR], x[_DV], x[_DP] = dR.ravel(), dv, dp
+            frame_time = t_c
+        x[_R] = project_to_so3(x[_R].reshape(3, 3)).ravel()
+        x[_DR] = project_to_so3(x[_DR].reshape(3, 3)).ravel()
+        if self._gains.hybrid:
+            new_mode = ObserverMode(jumps, last_q, frame_time)
+            y, valid = self._measurements_now(context, x, new_mode)
+            geometry = self.geometry(valid)
+            # Each jump lowers Φ by ≥ δ; the bound is a guard, not a limit.
+            for _ in range(100):
+                if geometry is None:
+                    break
+                R_hat = x[_R].reshape(3, 3)
+                margin, q = law.jump_margin(R_hat, y, geometry)
+                if margin < geometry.delta:
+                    break
+                R_new, v_new, p_new = law.jump(R_hat, x[_V], x[_P], q,
+                                               geometry)
+                x[_R], x[_V], x[_P] = R_new.ravel(), v_new, p_new
+                jumps, last_q = jumps + 1, q + 1
+                # The held measurements' prediction uses R̂ and v̂.
+                y, valid = self._measurements_now(context, x, new_mode)
+        state.get_mutable_continuous_state().SetFromVector(x)
+        state.get_mutable_abstract_state(self._mode).set_value(
+            ObserverMode(jumps, last_q, frame_time))
+        return EventStatus.Succeeded()
+
+    # ------------------------------------------------------------ outputs
+
+    def _calc_pose(self, context, output):
+        R_hat, _, p_hat = self.get_estimate(context)
+        output.set_value(RigidTransform(
+            RotationMatrix(project_to_so3(R_hat)), p_hat))
+
+    def _calc_estimate(self, context, output):
+        x = context.get_continuous_state_vector().CopyToVector()
+        output.SetFromVector(x[:15])
+
+    def _calc_mode(self, context, output):
+        mode = context.get_abstract_state(self._mode).get_value()
+        output.SetFromVector([mode.jumps, mode.last_q])
+
+    def _calc_degraded(self, context, output):
+        _, valid = self._frame(context)
+        output.SetFromVector([float(self.geometry(valid) is None)])
