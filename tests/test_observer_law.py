@@ -1,0 +1,263 @@
+"""The observer's math (math.md §2) checked against closed forms."""
+
+import numpy as np
+import pytest
+import rigid_body_truth as rb
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from drake_vio.lie import hat, rodrigues, rotation_angle, skew, so3_exp
+from drake_vio.observer import law
+
+GAINS = law.ObserverGains(landmark_weight=0.25)  # Σ k_i = 1
+K_R = GAINS.attitude_gain(rb.GRAVITY)
+
+
+def _geometry(gains=GAINS):
+    return law.landmark_geometry(rb.LANDMARKS_6_1, [1, 1, 1, 1], gains)
+
+
+def _m3(points, weight):
+    """Σ k_i (p_i − p_c)(p_i − p_c)ᵀ, written out independently."""
+    centroid = points.mean(axis=0)
+    return weight * (points - centroid).T @ (points - centroid)
+
+
+def _random_rotation(rng):
+    return so3_exp(rng.normal(size=3) * rng.uniform(0, np.pi) / 1.8)
+
+
+rotations = st.integers(0, 2**31 - 1).map(
+    lambda seed: _random_rotation(np.random.default_rng(seed)))
+
+
+def test_landmark_geometry_matches_math_md_6_1():
+    g = _geometry()
+    np.testing.assert_allclose(g.centroid, [0.25, -0.125, 0.55])
+    np.testing.assert_allclose(g.eigenvalues, [0.2667, 1.4856, 1.9396],
+                               atol=1e-4)
+    assert g.delta == pytest.approx(0.951, abs=1e-3)
+
+
+@settings(max_examples=40, deadline=None)
+@given(R=rotations, R_hat=rotations)
+def test_attitude_error_is_decoupled_and_phi_decreases(R, R_hat):
+    """dR̃/dt = −k_R R̃ skew(M3 R̃), dΦ/dt = −k_R‖skew(M3R̃)‖² (§2.3)."""
+    g = _geometry()
+    rng = np.random.default_rng(0)
+    p, v, p_hat, v_hat, omega, a = rng.normal(size=(6, 3))
+    y = (rb.LANDMARKS_6_1 - p) @ R
+    dR_hat, _, _ = law.flow(R_hat, v_hat, p_hat, omega, a, y, g, GAINS,
+                            rb.GRAVITY)
+    R_tilde = R @ R_hat.T
+    dR_tilde = R @ hat(omega) @ R_hat.T + R @ dR_hat.T
+    M3 = _m3(rb.LANDMARKS_6_1, 0.25)
+    np.testing.assert_allclose(
+        dR_tilde, -K_R * R_tilde @ skew(M3 @ R_tilde), atol=1e-9)
+    # Φ = tr((I − R̃)M3) from measurements, and its rate.
+    phi = law.attitude_cost(R_hat, y, g)
+    assert phi == pytest.approx(np.trace((np.eye(3) - R_tilde) @ M3),
+                                abs=1e-9)
+    dphi = -np.trace(dR_tilde @ M3)
+    S = skew(M3 @ R_tilde)
+    assert dphi == pytest.approx(-K_R * np.sum(S * S), abs=1e-8)
+    assert dphi <= 1e-12
+
+
+@settings(max_examples=20, deadline=None)
+@given(R=rotations, R_hat=rotations)
+def test_translational_error_is_lti_with_poles_minus_3_pm_4j(R, R_hat):
+    """dp̃_c = ṽ − k_p k_c p̃_c, dṽ = −k_v2 k_c p̃_c + (I − R̃)g (§2.3)."""
+    g = _geometry()
+    rng = np.random.default_rng(1)
+    p, v, p_hat, v_hat, omega, accel_true = rng.normal(size=(6, 3))
+    y = (rb.LANDMARKS_6_1 - p) @ R
+    a = R.T @ (accel_true - rb.GRAVITY)  # specific force
+    dR_hat, dv_hat, dp_hat = law.flow(R_hat, v_hat, p_hat, omega, a, y, g,
+                                      GAINS, rb.GRAVITY)
+    p_c = g.centroid
+    R_tilde = R @ R_hat.T
+    dR_tilde = R @ hat(omega) @ R_hat.T + R @ dR_hat.T
+    p_err = (p - p_c) - R_tilde @ (p_hat - p_c)
+    v_err = v - R_tilde @ v_hat
+    dp_err = v - dR_tilde @ (p_hat - p_c) - R_tilde @ dp_hat
+    dv_err = accel_true - dR_tilde @ v_hat - R_tilde @ dv_hat
+    np.testing.assert_allclose(dp_err, v_err - 6.0 * p_err, atol=1e-9)
+    np.testing.assert_allclose(
+        dv_err, -25.0 * p_err + (np.eye(3) - R_tilde) @ rb.GRAVITY,
+        atol=1e-9)
+    A = np.array([[-6.0, 1.0], [-25.0, 0.0]])
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(A)),
+                               [-3 - 4j, -3 + 4j])
+
+
+@pytest.mark.parametrize("k, gap", [(0, 6.196), (1, 3.991), (2, 3.170)])
+def test_undesired_critical_points_lie_in_the_jump_set(k, gap):
+    g = _geometry()
+    R = np.eye(3)
+    y = rb.LANDMARKS_6_1 @ R  # p = 0
+    R_hat = rodrigues(np.pi, g.eigenvectors[:, k]).T  # R̃ = ℜ(π, u_k)
+    margin, q = law.jump_margin(R_hat, y, g)
+    assert margin == pytest.approx(gap, abs=1e-3)
+    assert margin == pytest.approx(
+        (1 - np.cos(0.8 * np.pi)) * (g.eigenvalues.sum() - g.eigenvalues[k]),
+        rel=1e-9)
+    assert margin > g.delta
+    assert q == k  # the best candidate turns about the same axis
+
+
+@settings(max_examples=40, deadline=None)
+@given(axis=st.tuples(*[st.floats(-1, 1)] * 3).filter(
+    lambda a: np.linalg.norm(a) > 0.1), angle=st.floats(0, np.radians(30)))
+def test_no_jump_near_convergence(axis, angle):
+    g = _geometry()
+    y = rb.LANDMARKS_6_1.copy()
+    R_hat = rodrigues(angle, axis)
+    margin, _ = law.jump_margin(R_hat, y, g)
+    assert margin < g.delta
+
+
+def test_jump_rotates_about_the_centroid_and_keeps_translational_error():
+    g = _geometry()
+    rng = np.random.default_rng(3)
+    R, R_hat = _random_rotation(rng), _random_rotation(rng)
+    p, v, p_hat, v_hat = rng.normal(size=(4, 3))
+    for q in range(3):
+        R_new, v_new, p_new = law.jump(R_hat, v_hat, p_hat, q, g)
+        R_q = g.candidates[q]
+        R_tilde, R_tilde_new = R @ R_hat.T, R @ R_new.T
+        np.testing.assert_allclose(R_tilde_new, R_tilde @ R_q, atol=1e-12)
+        p_c = g.centroid
+        np.testing.assert_allclose(
+            (p - p_c) - R_tilde_new @ (p_new - p_c),
+            (p - p_c) - R_tilde @ (p_hat - p_c), atol=1e-12)
+        np.testing.assert_allclose(v - R_tilde_new @ v_new,
+                                   v - R_tilde @ v_hat, atol=1e-12)
+
+
+def test_delta_bound_rules():
+    theta = 0.8 * np.pi
+    c = 1 - np.cos(theta)
+    assert law.delta_bound([1, 2, 4], theta) == pytest.approx(3 * c)
+    assert law.delta_bound([2, 2, 2], theta) == pytest.approx(4 / 3 * c)
+    assert law.delta_bound([1, 3, 3], theta) == pytest.approx(
+        min(6, 1) * c)
+    assert law.delta_bound([1, 1, 3], theta) == pytest.approx(
+        min(2, 3) * c)
+
+
+def test_collinear_or_too_few_valid_landmarks_give_no_geometry():
+    assert law.landmark_geometry(rb.LANDMARKS_6_1, [1, 1, 0, 0],
+                                 GAINS) is None
+    line = np.array([[0, 0, 0], [1, 1, 1], [2, 2, 2.0], [5, 0, 0]])
+    assert law.landmark_geometry(line, [1, 1, 1, 0], GAINS) is None
+    assert law.landmark_geometry(line, [1, 1, 1, 1], GAINS) is not None
+
+
+def _increments(t0, t1, steps=2000):
+    """RK4 of dΔR = ΔR hat(ω), dΔv = ΔR a, dΔp = Δv along the motion."""
+    def f(t, x):
+        dR = x[:9].reshape(3, 3)
+        omega, a = rb.imu(t)
+        return np.concatenate([(dR @ hat(omega)).ravel(), dR @ a, x[9:12]])
+    x = np.concatenate([np.eye(3).ravel(), np.zeros(6)])
+    h = (t1 - t0) / steps
+    t = t0
+    for _ in range(steps):
+        k1 = f(t, x)
+        k2 = f(t + h / 2, x + h / 2 * k1)
+        k3 = f(t + h / 2, x + h / 2 * k2)
+        k4 = f(t + h, x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        t += h
+    return x[:9].reshape(3, 3), x[9:12], x[12:15]
+
+
+@pytest.mark.parametrize("t_c, tau", [(0.3, 0.033), (2.0, 0.05)])
+def test_held_measurements_predicted_exactly_with_true_state(t_c, tau):
+    t = t_c + tau
+    dR, dv, dp = _increments(t_c, t)
+    R, _, v, _ = rb.pose(t)
+    y_held = rb.measurements(t_c, rb.LANDMARKS_6_1)
+    predicted = law.predict_measurements(y_held, tau, dR, dv, dp, R, v,
+                                         rb.GRAVITY)
+    truth = rb.measurements(t, rb.LANDMARKS_6_1)
+    np.testing.assert_allclose(predicted, truth, atol=1e-10)
+    assert np.abs(y_held - truth).max() > 1e-2  # holding alone is biased
+
+
+def _truth_table(duration, dt):
+    """Exact IMU and landmark signals at t_k, t_k + dt/2 (shared by all
+    runs of the Monte Carlo)."""
+    times = np.arange(0.0, duration + dt, dt / 2)
+    return {t: (*rb.imu(t), rb.measurements(t, rb.LANDMARKS_6_1),
+                rb.pose(t)) for t in np.round(times, 12)}
+
+
+def _simulate_law(R_hat, v_hat, p_hat, duration, dt, table, gains=GAINS):
+    """RK4 of the hybrid observer on the exact measurements, the jump test
+    before each step; returns the log (t, attitude error °, position
+    error m) and the jumps (t, attitude error ° before the jump)."""
+    g = law.landmark_geometry(rb.LANDMARKS_6_1, [1] * 4, gains)
+
+    def f(t, x):
+        omega, a, y, _ = table[round(t, 12)]
+        dR, dv, dp = law.flow(x[:9].reshape(3, 3), x[9:12], x[12:], omega,
+                              a, y, g, gains, rb.GRAVITY)
+        return np.concatenate([dR.ravel(), dv, dp])
+
+    x = np.concatenate([R_hat.ravel(), v_hat, p_hat])
+    log, jumps = [], []
+    for k in range(int(round(duration / dt)) + 1):
+        t = k * dt
+        _, _, y, (R, p, _, _) = table[round(t, 12)]
+        while gains.hybrid:
+            margin, q = law.jump_margin(x[:9].reshape(3, 3), y, g)
+            if margin < g.delta:
+                break
+            jumps.append((t, np.degrees(rotation_angle(
+                R @ x[:9].reshape(3, 3).T))))
+            R_new, v_new, p_new = law.jump(x[:9].reshape(3, 3), x[9:12],
+                                           x[12:], q, g)
+            x = np.concatenate([R_new.ravel(), v_new, p_new])
+        log.append((t, np.degrees(rotation_angle(R @ x[:9].reshape(3, 3).T)),
+                    np.linalg.norm(p - x[12:])))
+        if k * dt >= duration:
+            break
+        k1 = f(t, x)
+        k2 = f(t + dt / 2, x + dt / 2 * k1)
+        k3 = f(t + dt / 2, x + dt / 2 * k2)
+        k4 = f(t + dt, x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return np.array(log), jumps
+
+
+def test_monte_carlo_200_random_initial_errors_all_converge():
+    """Uniform attitude, position within ±3 m, velocity within ±2 m/s."""
+    rng = np.random.default_rng(2026)
+    dt, duration = 0.005, 3.0  # RK4: max rate·dt = 0.82, well inside
+    table = _truth_table(duration, dt)
+    worst_att, worst_pos, jumped = 0.0, 0.0, 0
+    for _ in range(200):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        w, xyz = q[0], q[1:]
+        R_err = (w * w - xyz @ xyz) * np.eye(3) + 2 * np.outer(xyz, xyz) \
+            + 2 * w * hat(xyz)  # uniform on SO(3)
+        R0, p0, v0, _ = rb.pose(0.0)
+        log, jumps = _simulate_law(R_err.T @ R0, v0 + rng.uniform(-2, 2, 3),
+                                   p0 + rng.uniform(-3, 3, 3), duration,
+                                   dt, table)
+        t, att, pos = log.T
+        assert att[-1] < 1.0 and pos[-1] < 0.01
+        above_att = np.flatnonzero(att >= 1.0)
+        above_pos = np.flatnonzero(pos >= 0.01)
+        worst_att = max(worst_att, t[above_att[-1] + 1] if above_att.size
+                        else 0.0)
+        worst_pos = max(worst_pos, t[above_pos[-1] + 1] if above_pos.size
+                        else 0.0)
+        # No jump once the attitude error is below 5°.
+        assert all(angle >= 5.0 for _, angle in jumps)
+        jumped += bool(jumps)
+    assert worst_att < 0.5 and worst_pos < 3.0
+    assert jumped > 20  # the hybrid part was exercised

@@ -1,0 +1,219 @@
+"""The HybridObserver LeafSystem on a prescribed rigid-body motion."""
+
+import numpy as np
+import pytest
+import rigid_body_truth as rb
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus
+
+from drake_vio.lie import rodrigues, rotation_angle
+from drake_vio.observer.law import ObserverGains, landmark_geometry
+from drake_vio.observer.system import HybridObserver, ObserverConfig
+
+GEOMETRY = landmark_geometry(rb.LANDMARKS_6_1, [1] * 4,
+                             ObserverGains(landmark_weight=0.25))
+
+
+def _observer(**kwargs):
+    gains = ObserverGains(landmark_weight=0.25,
+                          hybrid=kwargs.pop("hybrid", True))
+    return HybridObserver(rb.LANDMARKS_6_1, rb.GRAVITY,
+                          ObserverConfig(gains=gains, **kwargs))
+
+
+def _run(R_err, p_hat=None, v_hat=None, duration=3.0, frame_rate_hz=None,
+         accuracy=1e-6, **kwargs):
+    """Simulates from R̃(0) = R_err; returns the error log and the mode."""
+    observer = _observer(**kwargs)
+    diagram, _, observer = rb.build(observer, rb.LANDMARKS_6_1,
+                                    frame_rate_hz)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    context.SetAccuracy(accuracy)
+    simulator.get_mutable_integrator().set_target_accuracy(accuracy)
+    observer_context = observer.GetMyMutableContextFromRoot(context)
+    R0, p0, v0, _ = rb.pose(0.0)
+    observer.set_estimate(
+        observer_context, R_err.T @ R0,
+        np.zeros(3) if v_hat is None else v_hat,
+        np.zeros(3) if p_hat is None else p_hat)
+    log = []
+
+    def monitor(root_context):
+        t = root_context.get_time()
+        R_hat, _, p_hat_now = observer.get_estimate(
+            observer.GetMyContextFromRoot(root_context))
+        R, p, _, _ = rb.pose(t)
+        log.append((t, np.degrees(rotation_angle(R @ R_hat.T)),
+                    np.linalg.norm(p - p_hat_now),
+                    np.abs(R_hat.T @ R_hat - np.eye(3)).max()))
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    simulator.AdvanceTo(duration)
+    mode = observer.GetOutputPort("mode").Eval(
+        observer.GetMyContextFromRoot(context))
+    return np.array(log), mode
+
+
+def _settle_time(t, error, threshold):
+    above = np.flatnonzero(error >= threshold)
+    return 0.0 if above.size == 0 else t[min(above[-1] + 1, len(t) - 1)]
+
+
+AXES = [("u1", GEOMETRY.eigenvectors[:, 0]),
+        ("u2", GEOMETRY.eigenvectors[:, 1]),
+        ("u3", GEOMETRY.eigenvectors[:, 2]),
+        ("random a", np.array([0.3, -0.8, 0.52])),
+        ("random b", np.array([-0.9, 0.1, 0.4]))]
+
+
+@pytest.mark.parametrize("name, axis", AXES)
+def test_from_180_degrees_one_jump_then_fast_convergence(name, axis):
+    log, mode = _run(rodrigues(np.pi, axis))
+    t, att, pos = log[:, 0], log[:, 1], log[:, 2]
+    # math.md §6.1: exactly one jump, at t = 0 (to the candidate about the
+    # same eigenvector for the critical points).
+    assert mode[0] == 1
+    if name.startswith("u"):
+        assert mode[1] == int(name[1])
+    assert att[0] < 170.0  # the monitor first runs after the t = 0 jump
+    assert _settle_time(t, att, 1.0) < 0.5
+    assert _settle_time(t, pos, 0.01) < 3.0
+
+
+def test_from_the_papers_initial_estimate():
+    """p̂(0) = [3.6, 0, 1.0] m, R̂(0) = I, v̂(0) = 0 (R(0) = I here)."""
+    log, mode = _run(np.eye(3), p_hat=np.array([3.6, 0.0, 1.0]))
+    assert mode[0] == 0  # no attitude error, so no jump
+    t, pos = log[:, 0], log[:, 2]
+    assert pos[0] > 2.0
+    assert _settle_time(t, pos, 0.01) < 3.0
+    assert log[-1, 1] < 0.01
+
+
+def test_flow_only_is_held_on_the_180_degree_set():
+    """The π-sphere is invariant under the flow: flow-only leaves only
+    through round-off, while the hybrid observer jumps off at once."""
+    R_err = rodrigues(np.pi, GEOMETRY.eigenvectors[:, 2])  # the saddle
+    hybrid, _ = _run(R_err, duration=1.0)
+    flow, mode = _run(R_err, duration=1.0, hybrid=False)
+    assert mode[0] == 0
+    t_hybrid = _settle_time(hybrid[:, 0], hybrid[:, 1], 179.0)
+    t_flow = _settle_time(flow[:, 0], flow[:, 1], 179.0)
+    assert t_hybrid == 0.0 or t_hybrid < 0.01
+    assert t_flow > 0.05
+    assert _settle_time(flow[:, 0], flow[:, 1], 1.0) > 4 * _settle_time(
+        hybrid[:, 0], hybrid[:, 1], 1.0)
+
+
+def test_held_30_hz_frames_are_predicted_forward():
+    R_err = rodrigues(np.pi, [0.3, -0.8, 0.52])
+    with_prediction, mode = _run(R_err, frame_rate_hz=30.0)
+    held, _ = _run(R_err, frame_rate_hz=30.0,
+                   predict_held_measurements=False)
+    assert mode[0] == 1
+    late = with_prediction[:, 0] > 2.5
+    assert with_prediction[late, 1].max() < 0.01  # degrees
+    assert with_prediction[late, 2].max() < 1e-3  # metres
+    # Holding frames unchanged leaves a bias > 10× larger.
+    late_held = held[:, 0] > 2.5
+    assert held[late_held, 2].max() > 10 * with_prediction[late, 2].max()
+
+
+def test_rotation_estimate_stays_orthonormal():
+    log, _ = _run(rodrigues(2.0, [1, 2, 3]), duration=3.0, accuracy=1e-6)
+    assert log[:, 3].max() < 1e-7  # measured 6.9e-9 at accuracy 1e-6
+
+
+def _fixed_context(observer, y=None, valid=None, gyro=(0, 0, 0.1),
+                   accel=(0, 0, 9.81)):
+    context = observer.CreateDefaultContext()
+    n = observer.num_landmarks
+    observer.GetInputPort("gyro").FixValue(context, np.array(gyro, float))
+    observer.GetInputPort("accel").FixValue(context, np.array(accel, float))
+    y = rb.measurements(0.0, rb.LANDMARKS_6_1) if y is None else y
+    observer.GetInputPort("landmarks").FixValue(context, np.ravel(y))
+    observer.GetInputPort("landmark_valid").FixValue(
+        context, np.ones(n) if valid is None else np.asarray(valid, float))
+    observer.GetInputPort("capture_time").FixValue(context, [0.0])
+    return context
+
+
+def test_too_few_valid_landmarks_is_degraded_imu_only():
+    observer = _observer()
+    context = _fixed_context(observer, valid=[1, 1, 0, 0])
+    assert observer.GetOutputPort("degraded").Eval(context)[0] == 1.0
+    R, v, p = observer.get_estimate(context)
+    derivatives = observer.EvalTimeDerivatives(context).CopyToVector()
+    accel = np.array([0, 0, 9.81])
+    np.testing.assert_allclose(derivatives[9:12], R @ accel + rb.GRAVITY)
+    np.testing.assert_allclose(derivatives[12:15], v)
+    # Full set: the landmark correction acts.
+    full = _fixed_context(observer)
+    assert observer.GetOutputPort("degraded").Eval(full)[0] == 0.0
+    assert not np.allclose(
+        observer.EvalTimeDerivatives(full).CopyToVector()[12:15], v)
+
+
+def test_nan_measurement_is_rejected_as_invalid():
+    observer = _observer()
+    y = rb.measurements(0.0, rb.LANDMARKS_6_1)
+    y[1, 2] = np.nan
+    context = _fixed_context(observer, y=y)
+    derivatives = observer.EvalTimeDerivatives(context).CopyToVector()
+    assert np.all(np.isfinite(derivatives))
+    # Three valid landmarks remain: still corrected, not degraded.
+    assert observer.GetOutputPort("degraded").Eval(context)[0] == 0.0
+    y[2, 0] = np.nan
+    context = _fixed_context(observer, y=y)
+    assert observer.GetOutputPort("degraded").Eval(context)[0] == 1.0
+
+
+def test_nan_imu_is_a_clear_error():
+    observer = _observer()
+    context = _fixed_context(observer, gyro=(np.nan, 0, 0))
+    with pytest.raises(RuntimeError, match="IMU input is not finite"):
+        observer.EvalTimeDerivatives(context)
+
+
+def test_wrong_landmark_array_size_is_rejected():
+    observer = _observer()
+    context = observer.CreateDefaultContext()
+    with pytest.raises(Exception, match="size|dimension|Size"):
+        observer.GetInputPort("landmarks").FixValue(context, np.zeros(5))
+        observer.GetInputPort("landmarks").Eval(context)
+
+
+def test_state_outputs_have_no_direct_feedthrough():
+    observer = _observer()
+    for output in ("pose", "estimate", "mode"):
+        for i in range(observer.num_input_ports()):
+            assert not observer.HasDirectFeedthrough(
+                i, observer.GetOutputPort(output).get_index())
+
+
+def test_pose_output_is_the_estimate():
+    observer = _observer()
+    context = _fixed_context(observer)
+    R = rodrigues(0.4, [0, 1, 1])
+    observer.set_estimate(context, R, [0.1, 0.2, 0.3], [1.0, 2.0, 3.0])
+    X = observer.GetOutputPort("pose").Eval(context)
+    assert isinstance(X, RigidTransform)
+    np.testing.assert_allclose(X.rotation().matrix(), R, atol=1e-12)
+    np.testing.assert_allclose(X.translation(), [1, 2, 3])
+    estimate = observer.GetOutputPort("estimate").Eval(context)
+    np.testing.assert_allclose(estimate[:9], R.ravel(), atol=1e-12)
+    np.testing.assert_allclose(estimate[9:], [0.1, 0.2, 0.3, 1, 2, 3])
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("k_p", 0.0, "observer.k_p"), ("jump_angle", 4.0, "observer.jump_angle"),
+    ("delta_fraction", 1.0, "observer.delta_fraction"),
+    ("k_R", float("nan"), "observer.k_R")])
+def test_bad_gains_are_rejected(field, value, match):
+    gains = ObserverGains(**{field: value})
+    with pytest.raises(ValueError, match=match):
+        HybridObserver(rb.LANDMARKS_6_1, rb.GRAVITY,
+                       ObserverConfig(gains=gains))
