@@ -1,0 +1,207 @@
+"""The test rig the demos share: the arm following the square in joint
+space on true states, with its sensors.
+
+The arm is driven by Drake's ``InverseDynamicsController`` (computed torque
+with gravity compensation) plus feed-forward friction compensation F(q̇_d),
+along a joint path that inverse kinematics finds for points of the square
+(tool pointing down). This is the reference motion that the observer is
+tested on before the task-space controller closes the loop.
+"""
+
+import sys
+import time
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import EventStatus
+from pydrake.systems.primitives import Adder, Gain, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_vio.arm import Friction, add_hydraulic_arm, solve_tool_pose_ik
+from drake_vio.sensors.imu import ImuConfig, add_imu
+from drake_vio.sensors.stereo import StereoConfig, add_stereo_landmark_sensor
+from drake_vio.trajectory import R_W_TOOL_DOWN, square_position
+
+
+def joint_path(plant, arm, seconds_per_side, hold_s, samples_per_side=10):
+    """Joint path that keeps the tool on the square, pointing down.
+
+    Inverse kinematics at ``samples_per_side`` points per side (the
+    rest-to-rest time scaling of ``square_position``), joined by a cubic
+    spline with zero end velocities; the arm rests at the first corner for
+    ``hold_s`` before and after the lap.
+    """
+    T, h = seconds_per_side, hold_s
+    lap_times = np.linspace(0.0, 4 * T, 4 * samples_per_side + 1)
+    q = np.zeros(plant.num_positions())
+    knots = []
+    for t in lap_times:
+        p_WT = square_position(t, seconds_per_side=T)[0]
+        q = solve_tool_pose_ik(plant, arm, RigidTransform(R_W_TOOL_DOWN, p_WT),
+                               q)
+        knots.append(q)
+    times = np.concatenate([[0.0], h + lap_times, [2 * h + 4 * T]])
+    knots = np.array([knots[0], *knots, knots[-1]]).T
+    zero = np.zeros(plant.num_positions())
+    return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+        times, knots, zero, zero)
+
+
+def add_arm_on_joint_path(builder, seconds_per_side, hold_s):
+    """Adds plant, scene graph, friction and the joint-space tracking
+    controller; returns the handles (``plant``, ``scene_graph``, ``arm``,
+    ``path``, ``actuation`` — the output port of the commanded torque)."""
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    arm = add_hydraulic_arm(plant)
+    plant.Finalize()
+    path = joint_path(plant, arm, seconds_per_side, hold_s)
+    state = plant.get_state_output_port(arm.model_instance)
+
+    friction = builder.AddNamedSystem(
+        "friction", Friction(plant, arm.model_instance))
+    builder.Connect(state, friction.GetInputPort("state"))
+    builder.Connect(friction.GetOutputPort("generalized_force"),
+                    plant.get_applied_generalized_force_input_port())
+
+    nq = plant.num_positions()
+    controller = builder.AddNamedSystem(
+        "joint_controller", InverseDynamicsController(
+            plant, kp=np.full(nq, 400.0), ki=np.zeros(nq),
+            kd=np.full(nq, 40.0), has_reference_acceleration=True))
+    desired = builder.AddNamedSystem(
+        "joint_path", TrajectorySource(path, output_derivative_order=1))
+    desired_accel = builder.AddNamedSystem(
+        "joint_path_acceleration", TrajectorySource(path.derivative(2)))
+    builder.Connect(state, controller.get_input_port_estimated_state())
+    builder.Connect(desired.get_output_port(),
+                    controller.get_input_port_desired_state())
+    builder.Connect(desired_accel.get_output_port(),
+                    controller.get_input_port_desired_acceleration())
+    # Feed-forward friction compensation F(q̇_d) from the desired state.
+    friction_ff = builder.AddNamedSystem(
+        "friction_feedforward", Friction(plant, arm.model_instance))
+    negate = builder.AddNamedSystem("negate", Gain(-1.0, nq))
+    actuation = builder.AddNamedSystem("actuation", Adder(2, nq))
+    builder.Connect(desired.get_output_port(),
+                    friction_ff.GetInputPort("state"))
+    builder.Connect(friction_ff.GetOutputPort("generalized_force"),
+                    negate.get_input_port())
+    builder.Connect(negate.get_output_port(), actuation.get_input_port(0))
+    builder.Connect(controller.get_output_port_control(),
+                    actuation.get_input_port(1))
+    builder.Connect(actuation.get_output_port(),
+                    plant.get_actuation_input_port())
+    return dict(plant=plant, scene_graph=scene_graph, arm=arm, path=path,
+                actuation=actuation.get_output_port())
+
+
+def add_sensors(builder, plant, arm, imu_config, stereo_config, landmarks,
+                with_truth=True):
+    """Adds the IMU and stereo sensor (names ``imu``, ``stereo``) and, with
+    ``with_truth``, exact copies (``imu_truth``, ``stereo_truth``) sampled at
+    the same instants."""
+    variants = [("", imu_config, stereo_config)]
+    if with_truth:
+        variants.append((
+            "_truth", ImuConfig(**{**vars(imu_config), "ideal": True}),
+            StereoConfig(**{**vars(stereo_config), "ideal": True})))
+    sensors = {}
+    for suffix, imu, stereo in variants:
+        sensors["imu" + suffix] = add_imu(
+            builder, plant, arm.imu_frame, imu, name="imu" + suffix)
+        sensors["stereo" + suffix] = add_stereo_landmark_sensor(
+            builder, plant, arm.camera_frame, arm.imu_frame, landmarks,
+            stereo, name="stereo" + suffix)
+    return sensors
+
+
+def add_visualizer(builder, scene_graph, meshcat):
+    if meshcat is None:
+        return None
+    return MeshcatVisualizer.AddToBuilder(
+        builder, scene_graph, meshcat,
+        MeshcatVisualizerParams(publish_period=1.0 / 30.0))
+
+
+def progress_monitor(duration, stream=sys.stderr, every_s=5.0):
+    """A simulator monitor that reports progress every ``every_s``."""
+    next_report = [every_s]
+
+    def monitor(context):
+        t = context.get_time()
+        if t >= next_report[0]:
+            print(f"  simulated {t:5.1f} / {duration:.1f} s", file=stream)
+            next_report[0] += every_s
+        return EventStatus.Succeeded()
+    return monitor
+
+
+def simulate(diagram, handles, logs, duration, seed, visualizer=None,
+             progress=True, configure=None):
+    """Runs ``diagram`` from the path's start; returns the logs as
+    name → (times, values) and the wall time."""
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diagram.SetRandomContext(context, RandomGenerator(seed))
+    plant = handles["plant"]
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
+                       handles["path"].value(0.0).ravel())
+    if configure is not None:
+        configure(simulator, context)
+    if progress:
+        simulator.set_monitor(progress_monitor(duration))
+    if visualizer is not None:
+        visualizer.StartRecording()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - start
+    data = {}
+    for name, log in logs.items():
+        entry = log.FindLog(context)
+        data[name] = (entry.sample_times().copy(), entry.data().T.copy())
+    return data, wall
+
+
+def frame_poses(plant, frame, states):
+    """X_WF for each logged arm state [q; v]."""
+    context = plant.CreateDefaultContext()
+    poses = []
+    for x in states:
+        plant.SetPositions(context, x[:plant.num_positions()])
+        poses.append(plant.CalcRelativeTransform(
+            context, plant.world_frame(), frame))
+    return poses
+
+
+def limit_metrics(plant, arm, states, torques):
+    """Peak torque demand and joint speed against the limits, with
+    warnings when a limit is exceeded or the state is not finite."""
+    effort = np.array([plant.get_joint_actuator(i).effort_limit()
+                       for i in plant.GetJointActuatorIndices(
+                           arm.model_instance)])
+    v = states[:, plant.num_positions():]
+    speed_limit = np.array([j.velocity_upper_limits()[0]
+                            for j in arm.joints])
+    peak = np.abs(torques).max(axis=0)
+    demand = float((peak / effort).max())
+    speed = float((np.abs(v).max(axis=0) / speed_limit).max())
+    warnings = []
+    if demand > 1.0:
+        warnings.append(f"torque demand reached {demand:.2f}× the effort "
+                        f"limit (the plant clamps it)")
+    if speed > 1.0:
+        warnings.append(f"joint speed reached {speed:.2f}× the velocity "
+                        f"limit (the plant does not enforce it)")
+    if not np.all(np.isfinite(states)):
+        warnings.append("the joint state became NaN or infinite")
+    return warnings, {
+        "torque": {"peak_abs_nm": peak.tolist(),
+                   "effort_limit_nm": effort.tolist(),
+                   "peak_demand_fraction": demand},
+        "joints": {"peak_speed_fraction": speed},
+    }
