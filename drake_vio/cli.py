@@ -32,6 +32,32 @@ def _sensors_demo(args):
     print(f"results written to {args.out}/", file=sys.stderr)
 
 
+def _observer_demo(args):
+    from drake_vio.demos.observer_demo import ObserverDemoConfig, run
+    from drake_vio.report.output import check_output_dir
+    from drake_vio.report.replay import make_meshcat
+
+    check_output_dir(args.out)
+    config = ObserverDemoConfig(seed=args.seed)
+    if args.seconds_per_side is not None:
+        config.seconds_per_side = args.seconds_per_side
+    if args.ideal:
+        config.imu.ideal = True
+        config.stereo.ideal = True
+        config.stereo.rate_hz = 1000.0
+    if args.flow_only:
+        config.observer.gains.hybrid = False
+    config.imu.validate()
+    config.stereo.validate()
+    config.observer.validate()
+    meshcat = None if args.no_replay else make_meshcat()
+    metrics = run(config, args.out, meshcat=meshcat)
+    print(json.dumps(metrics, indent=2))
+    for warning in metrics["warnings"]:
+        print(f"drake-vio: warning: {warning}", file=sys.stderr)
+    print(f"results written to {args.out}/", file=sys.stderr)
+
+
 def _positive_float(text):
     try:
         value = float(text)
@@ -64,6 +90,25 @@ def make_parser():
     demo.add_argument("--no-replay", action="store_true",
                       help="skip the Meshcat replay (replay.html)")
     demo.set_defaults(func=_sensors_demo)
+
+    demo = commands.add_parser(
+        "observer-demo",
+        help="run the hybrid observer while the arm moves around the "
+             "square (joint-space control on true states)")
+    demo.add_argument("--out", default="results/observer",
+                      help="output folder (default: %(default)s)")
+    demo.add_argument("--seed", type=int, default=0,
+                      help="seed of the sensor noise (default: %(default)s)")
+    demo.add_argument("--seconds-per-side", type=_positive_float,
+                      default=None, help="time per side of the square [s]")
+    demo.add_argument("--ideal", action="store_true",
+                      help="exact sensors, stereo at 1 kHz (the paper's "
+                           "assumptions)")
+    demo.add_argument("--flow-only", action="store_true",
+                      help="disable the observer's jumps")
+    demo.add_argument("--no-replay", action="store_true",
+                      help="skip the Meshcat replay (replay.html)")
+    demo.set_defaults(func=_observer_demo)
     return parser
 
 

@@ -47,7 +47,8 @@ def test_attitude_error_is_decoupled_and_phi_decreases(R, R_hat):
     rng = np.random.default_rng(0)
     p, v, p_hat, v_hat, omega, a = rng.normal(size=(6, 3))
     y = (rb.LANDMARKS_6_1 - p) @ R
-    dR_hat, _, _ = law.flow(R_hat, v_hat, p_hat, omega, a, y, g, GAINS,
+    stats = law.frame_statistics(y, g)
+    dR_hat, _, _ = law.flow(R_hat, v_hat, p_hat, omega, a, stats, g, GAINS,
                             rb.GRAVITY)
     R_tilde = R @ R_hat.T
     dR_tilde = R @ hat(omega) @ R_hat.T + R @ dR_hat.T
@@ -55,7 +56,7 @@ def test_attitude_error_is_decoupled_and_phi_decreases(R, R_hat):
     np.testing.assert_allclose(
         dR_tilde, -K_R * R_tilde @ skew(M3 @ R_tilde), atol=1e-9)
     # Φ = tr((I − R̃)M3) from measurements, and its rate.
-    phi = law.attitude_cost(R_hat, y, g)
+    phi = law.attitude_cost(R_hat, stats, g)
     assert phi == pytest.approx(np.trace((np.eye(3) - R_tilde) @ M3),
                                 abs=1e-9)
     dphi = -np.trace(dR_tilde @ M3)
@@ -73,8 +74,9 @@ def test_translational_error_is_lti_with_poles_minus_3_pm_4j(R, R_hat):
     p, v, p_hat, v_hat, omega, accel_true = rng.normal(size=(6, 3))
     y = (rb.LANDMARKS_6_1 - p) @ R
     a = R.T @ (accel_true - rb.GRAVITY)  # specific force
-    dR_hat, dv_hat, dp_hat = law.flow(R_hat, v_hat, p_hat, omega, a, y, g,
-                                      GAINS, rb.GRAVITY)
+    dR_hat, dv_hat, dp_hat = law.flow(R_hat, v_hat, p_hat, omega, a,
+                                      law.frame_statistics(y, g), g, GAINS,
+                                      rb.GRAVITY)
     p_c = g.centroid
     R_tilde = R @ R_hat.T
     dR_tilde = R @ hat(omega) @ R_hat.T + R @ dR_hat.T
@@ -91,13 +93,48 @@ def test_translational_error_is_lti_with_poles_minus_3_pm_4j(R, R_hat):
                                [-3 - 4j, -3 + 4j])
 
 
+@settings(max_examples=40, deadline=None)
+@given(R_hat=rotations, seed=st.integers(0, 2**31 - 1))
+def test_statistics_form_equals_the_per_landmark_formulas(R_hat, seed):
+    """math.md §2.3 component form, written out landmark by landmark."""
+    g = _geometry()
+    rng = np.random.default_rng(seed)
+    v_hat, p_hat, omega, a = rng.normal(size=(4, 3))
+    y = rng.normal(size=(4, 3))
+    k = 0.25
+    p_c = rb.LANDMARKS_6_1.mean(axis=0)
+    e = rb.LANDMARKS_6_1 - p_hat - y @ R_hat.T
+    A1 = sum(k * np.outer(e_i, p_i - p_c)
+             for e_i, p_i in zip(e, rb.LANDMARKS_6_1, strict=True))
+    e_bar = k * e.sum(axis=0)
+    delta_R = K_R * skew(A1)
+    expected = (R_hat @ hat(omega) + delta_R @ R_hat,
+                R_hat @ a + rb.GRAVITY + delta_R @ v_hat + 25 * e_bar,
+                v_hat + delta_R @ (p_hat - p_c) + 6 * e_bar)
+    stats = law.frame_statistics(y, g)
+    got = law.flow(R_hat, v_hat, p_hat, omega, a, stats, g, GAINS,
+                   rb.GRAVITY)
+    for x, x_ref in zip(got, expected, strict=True):
+        np.testing.assert_allclose(x, x_ref, atol=1e-9)
+    y_bar = y.mean(axis=0)
+    phi = 0.5 * k * sum(np.sum((p_i - p_c - R_hat @ (y_i - y_bar)) ** 2)
+                        for p_i, y_i in zip(rb.LANDMARKS_6_1, y,
+                                            strict=True))
+    assert law.attitude_cost(R_hat, stats, g) == pytest.approx(phi)
+    margin, q = law.jump_margin(R_hat, stats, g)
+    costs = [law.attitude_cost(R_q.T @ R_hat, stats, g)
+             for R_q in g.candidates]
+    assert margin == pytest.approx(phi - min(costs))
+    assert q == int(np.argmin(costs))
+
+
 @pytest.mark.parametrize("k, gap", [(0, 6.196), (1, 3.991), (2, 3.170)])
 def test_undesired_critical_points_lie_in_the_jump_set(k, gap):
     g = _geometry()
     R = np.eye(3)
     y = rb.LANDMARKS_6_1 @ R  # p = 0
     R_hat = rodrigues(np.pi, g.eigenvectors[:, k]).T  # R̃ = ℜ(π, u_k)
-    margin, q = law.jump_margin(R_hat, y, g)
+    margin, q = law.jump_margin(R_hat, law.frame_statistics(y, g), g)
     assert margin == pytest.approx(gap, abs=1e-3)
     assert margin == pytest.approx(
         (1 - np.cos(0.8 * np.pi)) * (g.eigenvalues.sum() - g.eigenvalues[k]),
@@ -113,7 +150,7 @@ def test_no_jump_near_convergence(axis, angle):
     g = _geometry()
     y = rb.LANDMARKS_6_1.copy()
     R_hat = rodrigues(angle, axis)
-    margin, _ = law.jump_margin(R_hat, y, g)
+    margin, _ = law.jump_margin(R_hat, law.frame_statistics(y, g), g)
     assert margin < g.delta
 
 
@@ -184,14 +221,24 @@ def test_held_measurements_predicted_exactly_with_true_state(t_c, tau):
     truth = rb.measurements(t, rb.LANDMARKS_6_1)
     np.testing.assert_allclose(predicted, truth, atol=1e-10)
     assert np.abs(y_held - truth).max() > 1e-2  # holding alone is biased
+    # The same prediction on the statistics the observer works with.
+    g = _geometry()
+    moved = law.predict_statistics(law.frame_statistics(y_held, g), tau,
+                                   dR, dv, dp, R, v, rb.GRAVITY, 1.0)
+    direct = law.frame_statistics(truth, g)
+    np.testing.assert_allclose(moved.C, direct.C, atol=1e-10)
+    np.testing.assert_allclose(moved.s, direct.s, atol=1e-10)
+    assert moved.q == pytest.approx(direct.q)
 
 
 def _truth_table(duration, dt):
     """Exact IMU and landmark signals at t_k, t_k + dt/2 (shared by all
     runs of the Monte Carlo)."""
     times = np.arange(0.0, duration + dt, dt / 2)
-    return {t: (*rb.imu(t), rb.measurements(t, rb.LANDMARKS_6_1),
-                rb.pose(t)) for t in np.round(times, 12)}
+    g = _geometry()
+    return {t: (*rb.imu(t), law.frame_statistics(
+        rb.measurements(t, rb.LANDMARKS_6_1), g), rb.pose(t))
+        for t in np.round(times, 12)}
 
 
 def _simulate_law(R_hat, v_hat, p_hat, duration, dt, table, gains=GAINS):
@@ -201,18 +248,18 @@ def _simulate_law(R_hat, v_hat, p_hat, duration, dt, table, gains=GAINS):
     g = law.landmark_geometry(rb.LANDMARKS_6_1, [1] * 4, gains)
 
     def f(t, x):
-        omega, a, y, _ = table[round(t, 12)]
+        omega, a, stats, _ = table[round(t, 12)]
         dR, dv, dp = law.flow(x[:9].reshape(3, 3), x[9:12], x[12:], omega,
-                              a, y, g, gains, rb.GRAVITY)
+                              a, stats, g, gains, rb.GRAVITY)
         return np.concatenate([dR.ravel(), dv, dp])
 
     x = np.concatenate([R_hat.ravel(), v_hat, p_hat])
     log, jumps = [], []
     for k in range(int(round(duration / dt)) + 1):
         t = k * dt
-        _, _, y, (R, p, _, _) = table[round(t, 12)]
+        _, _, stats, (R, p, _, _) = table[round(t, 12)]
         while gains.hybrid:
-            margin, q = law.jump_margin(x[:9].reshape(3, 3), y, g)
+            margin, q = law.jump_margin(x[:9].reshape(3, 3), stats, g)
             if margin < g.delta:
                 break
             jumps.append((t, np.degrees(rotation_angle(

@@ -120,6 +120,12 @@ def test_noise_free_stereo_equals_true_landmarks_in_imu_frame():
     plant_context = plant.GetMyMutableContextFromRoot(context)
     plant.SetPositions(plant_context, _pointing_down_q(plant, arm))
     stereo_context = stereo.GetMyContextFromRoot(context)
+    # Before initialization no frame has been taken: all invalid.
+    assert stereo.GetOutputPort("landmark_valid").Eval(
+        stereo_context).sum() == 0
+    assert stereo.GetOutputPort("capture_time").Eval(
+        stereo_context)[0] == -np.inf
+    diagram.ExecuteInitializationEvents(context)
     y = stereo.GetOutputPort("landmarks").Eval(stereo_context)
     valid = stereo.GetOutputPort("landmark_valid").Eval(stereo_context)
     X_WS = plant.CalcRelativeTransform(

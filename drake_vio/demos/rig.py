@@ -16,6 +16,7 @@ from pydrake.common import RandomGenerator
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import EventStatus
@@ -142,11 +143,14 @@ def progress_monitor(duration, stream=sys.stderr, every_s=5.0):
 
 
 def simulate(diagram, handles, logs, duration, seed, visualizer=None,
-             progress=True, configure=None):
-    """Runs ``diagram`` from the path's start; returns the logs as
+             progress=True, configure=None, accuracy=1e-5):
+    """Runs ``diagram`` from the path's start with error-controlled
+    integration (needed by witness functions); returns the logs as
     name → (times, values) and the wall time."""
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
+    context.SetAccuracy(accuracy)
+    simulator.get_mutable_integrator().set_target_accuracy(accuracy)
     diagram.SetRandomContext(context, RandomGenerator(seed))
     plant = handles["plant"]
     plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
@@ -176,6 +180,19 @@ def frame_poses(plant, frame, states):
         poses.append(plant.CalcRelativeTransform(
             context, plant.world_frame(), frame))
     return poses
+
+
+def frame_velocities(plant, frame, states):
+    """v_WF (velocity of F's origin in world) for each logged state."""
+    context = plant.CreateDefaultContext()
+    velocities = []
+    for x in states:
+        plant.SetPositionsAndVelocities(context, x)
+        J = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, frame, np.zeros(3),
+            plant.world_frame(), plant.world_frame())
+        velocities.append(J @ x[plant.num_positions():])
+    return np.array(velocities)
 
 
 def limit_metrics(plant, arm, states, torques):

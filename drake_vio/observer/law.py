@@ -90,6 +90,7 @@ class LandmarkGeometry:
         weights: k_i of those landmarks.
         centroid: p_c = Σ k_i p_i / k_c.
         offsets: p_i − p_c (m×3).
+        M3: Σ k_i (p_i − p_c)(p_i − p_c)ᵀ.
         eigenvalues: λ1 ≤ λ2 ≤ λ3 of M3 = Σ k_i (p_i − p_c)(p_i − p_c)ᵀ.
         eigenvectors: u_1, u_2, u_3 as columns.
         candidates: the three R_q = ℜ(θ, u_q).
@@ -100,6 +101,7 @@ class LandmarkGeometry:
     weights: np.ndarray
     centroid: np.ndarray
     offsets: np.ndarray
+    M3: np.ndarray
     eigenvalues: np.ndarray
     eigenvectors: np.ndarray
     candidates: tuple
@@ -147,29 +149,50 @@ def landmark_geometry(landmarks_W, valid, gains):
     candidates = tuple(rodrigues(gains.jump_angle, eigenvectors[:, q])
                        for q in range(3))
     delta = gains.delta_fraction * delta_bound(eigenvalues, gains.jump_angle)
-    return LandmarkGeometry(index, weights, centroid, offsets, eigenvalues,
-                            eigenvectors, candidates, delta)
+    return LandmarkGeometry(index, weights, centroid, offsets, M3,
+                            eigenvalues, eigenvectors, candidates, delta)
 
 
-def innovation(R_hat, p_hat, y_S, geometry, k_R):
-    """The correction terms of math.md §2.3 from the valid measurements.
+@dataclass(frozen=True)
+class FrameStatistics:
+    """What the flow and the jump test need of one set of measurements.
 
-    Args:
-        y_S: all n measurements (n×3); only ``geometry.index`` rows are used.
+    With o_i = p_i − p_c (Σ k_i o_i = 0), all of math.md §2.3–§2.4 is a
+    function of three sums over the valid landmarks:
 
-    Returns:
-        (Δ_R, ē): the attitude correction (3×3 skew) and the weighted
-        position residual Σ k_i e_i.
+    Attributes:
+        C: Σ k_i y_i o_iᵀ (3×3).
+        s: Σ k_i y_i.
+        q: Σ k_i ‖y_i − ȳ‖², ȳ = s / k_c (invariant under rigid motion).
     """
+
+    C: np.ndarray
+    s: np.ndarray
+    q: float
+
+
+def frame_statistics(y_S, geometry):
+    """FrameStatistics of the measurements y_S (n×3; only the rows in
+    ``geometry.index`` are used)."""
     y = y_S[geometry.index]
-    residual = geometry.offsets + geometry.centroid - p_hat - y @ R_hat.T
-    weighted = residual * geometry.weights[:, None]
-    A1 = weighted.T @ geometry.offsets
-    return k_R * skew(A1), weighted.sum(axis=0)
+    weighted = y * geometry.weights[:, None]
+    s = weighted.sum(axis=0)
+    y_bar = s / geometry.total_weight
+    centered = y - y_bar
+    return FrameStatistics(
+        weighted.T @ geometry.offsets, s,
+        float(geometry.weights @ np.einsum("ij,ij->i", centered, centered)))
 
 
-def flow(R_hat, v_hat, p_hat, gyro, accel, y_S, geometry, gains, gravity):
+def flow(R_hat, v_hat, p_hat, gyro, accel, stats, geometry, gains, gravity):
     """dX̂/dt of math.md §2.3; IMU-only propagation if ``geometry`` is None.
+
+    In terms of the frame statistics, A1 = Σ k_i e_i o_iᵀ = M3 − R̂ C and
+    ē = Σ k_i e_i = k_c (p_c − p̂) − R̂ s, so that
+
+        Δ_R = k_R skew(A1),  dR̂/dt = R̂ hat(ω) + Δ_R R̂,
+        dv̂/dt = R̂ a + g + Δ_R v̂ + k_v2 ē,
+        dp̂/dt = v̂ + Δ_R (p̂ − p_c) + k_p ē.
 
     Returns:
         (dR̂/dt, dv̂/dt, dp̂/dt).
@@ -179,29 +202,32 @@ def flow(R_hat, v_hat, p_hat, gyro, accel, y_S, geometry, gains, gravity):
     dp = np.array(v_hat, dtype=float)
     if geometry is not None:
         k_R = gains.attitude_gain(gravity)
-        delta_R, e_bar = innovation(R_hat, p_hat, y_S, geometry, k_R)
+        delta_R = k_R * skew(geometry.M3 - R_hat @ stats.C)
+        e_bar = geometry.total_weight * (geometry.centroid - p_hat) \
+            - R_hat @ stats.s
         dR = dR + delta_R @ R_hat
         dv = dv + delta_R @ v_hat + gains.k_v2 * e_bar
         dp = dp + delta_R @ (p_hat - geometry.centroid) + gains.k_p * e_bar
     return dR, dv, dp
 
 
-def attitude_cost(R_hat, y_S, geometry):
-    """Φ(R̂) = ½ Σ k_i ‖(p_i − p_c) − R̂ (y_i − ȳ)‖² (math.md §2.4)."""
-    y = y_S[geometry.index]
-    w = geometry.weights
-    y_centered = y - w @ y / w.sum()
-    error = geometry.offsets - y_centered @ R_hat.T
-    return 0.5 * float(w @ np.einsum("ij,ij->i", error, error))
+def attitude_cost(R_hat, stats, geometry):
+    """Φ(R̂) = ½ Σ k_i ‖(p_i − p_c) − R̂ (y_i − ȳ)‖² (math.md §2.4)
+    = ½ (tr M3 + q) − tr(R̂ C)."""
+    return 0.5 * (np.trace(geometry.M3) + stats.q) - float(
+        np.sum(R_hat * stats.C.T))
 
 
-def jump_margin(R_hat, y_S, geometry):
-    """(Φ(R̂) − min_q Φ(R_qᵀR̂), q*) — the jump set is margin ≥ δ."""
-    cost = attitude_cost(R_hat, y_S, geometry)
-    costs = [attitude_cost(R_q.T @ R_hat, y_S, geometry)
-             for R_q in geometry.candidates]
-    q = int(np.argmin(costs))
-    return cost - costs[q], q
+def jump_margin(R_hat, stats, geometry):
+    """(Φ(R̂) − min_q Φ(R_qᵀR̂), q*) — the jump set is margin ≥ δ.
+
+    Φ(R_qᵀR̂) − Φ(R̂) = tr(R̂C) − tr(R_qᵀR̂C), so only traces are needed.
+    """
+    RC = R_hat @ stats.C
+    base = np.trace(RC)
+    gains = [float(np.sum(R_q * RC)) - base for R_q in geometry.candidates]
+    q = int(np.argmax(gains))
+    return gains[q], q
 
 
 def jump(R_hat, v_hat, p_hat, q, geometry):
@@ -232,6 +258,17 @@ def predict_measurements(y_captured, tau, delta_R, delta_v, delta_p, R_hat,
     """
     body = R_hat.T @ (tau * v_hat - 0.5 * tau**2 * gravity)
     return (y_captured - delta_p + tau * delta_v) @ delta_R - body
+
+
+def predict_statistics(stats, tau, delta_R, delta_v, delta_p, R_hat, v_hat,
+                       gravity, total_weight):
+    """``predict_measurements`` applied to the statistics: with
+    y_i(t) = ΔRᵀ y_i(t_c) + w, C(t) = ΔRᵀ C(t_c) (Σ k_i o_i = 0),
+    s(t) = ΔRᵀ s(t_c) + k_c w, q unchanged."""
+    w = delta_R.T @ (tau * delta_v - delta_p) - R_hat.T @ (
+        tau * v_hat - 0.5 * tau**2 * gravity)
+    return FrameStatistics(delta_R.T @ stats.C,
+                           delta_R.T @ stats.s + total_weight * w, stats.q)
 
 
 def extrapolated_increments(gyro, accel, tau):

@@ -13,12 +13,16 @@ reset — at the start of the next integration step, with the few
 milliseconds between the capture and the reset extrapolated at constant ω,
 a (``law.extrapolated_increments``).
 
+The jump test at t = 0 runs in the initialization event and again in the
+periodic event at t = 0 of the first step: a sensor that captures its first
+frame in its own initialization event is only visible to the latter.
+
 Every unrestricted update (initialization, each step, periodic
 re-orthonormalization, the witness) runs the same idempotent housekeeping:
-track a new frame, re-orthonormalize R̂ and ΔR, and jump while X̂ is in the
-jump set (each jump lowers Φ by ≥ δ, so this ends). Drake dispatches
-simultaneous events on the same pre-event context, so identical handlers
-cannot overwrite each other's work.
+track a new frame, re-orthonormalize R̂ and ΔR when they have drifted, and
+jump while X̂ is in the jump set (each jump lowers Φ by ≥ δ, so this ends).
+Drake dispatches simultaneous events on the same pre-event context, so
+identical handlers cannot overwrite each other's work.
 """
 
 from dataclasses import dataclass, field
@@ -31,6 +35,7 @@ from pydrake.systems.framework import (
     EventStatus,
     LeafSystem,
     UnrestrictedUpdateEvent,
+    ValueProducer,
     WitnessFunctionDirection,
 )
 
@@ -42,6 +47,8 @@ from drake_vio.validation import require_positive, require_shape
 _R, _V, _P = slice(0, 9), slice(9, 12), slice(12, 15)
 _DR, _DV, _DP = slice(15, 24), slice(24, 27), slice(27, 30)
 _IDENTITY = np.eye(3).ravel()
+# R̂ (and ΔR) are projected back onto SO(3) when ‖RᵀR − I‖_max exceeds this.
+_ORTHONORMALITY_TOLERANCE = 1e-12
 
 
 @dataclass(frozen=True)
@@ -138,6 +145,15 @@ class HybridObserver(LeafSystem):
         self._valid = self.DeclareVectorInputPort("landmark_valid", n)
         self._capture_time = self.DeclareVectorInputPort("capture_time", 1)
 
+        # The frame's geometry and statistics change only with the inputs
+        # (30 Hz), not with every derivative evaluation.
+        self._frame_cache = self.DeclareCacheEntry(
+            "landmark frame", ValueProducer(
+                allocate=lambda: AbstractValue.Make((None, None, None)),
+                calc=self._calc_frame),
+            prerequisites_of_calc={self._landmarks.ticket(),
+                                   self._valid.ticket()})
+
         state_only = {self.xc_ticket()}
         self.DeclareAbstractOutputPort(
             "pose", lambda: AbstractValue.Make(RigidTransform()),
@@ -204,33 +220,43 @@ class HybridObserver(LeafSystem):
                 f"{context.get_time():.6g} s (gyro {gyro}, accel {accel})")
         return gyro, accel
 
-    def _frame(self, context):
-        """(y n×3, valid mask) with non-finite rows rejected as invalid."""
+    def _calc_frame(self, context, value):
+        """(geometry, statistics at capture, valid mask) of the held frame;
+        non-finite rows are rejected as invalid."""
         y = np.reshape(self._landmarks.Eval(context), (self._n, 3))
         valid = self._valid.Eval(context) > 0.5
         valid &= np.all(np.isfinite(y), axis=1)
-        return np.where(valid[:, None], y, 0.0), valid
+        geometry = self.geometry(valid)
+        stats = None if geometry is None else law.frame_statistics(
+            np.where(valid[:, None], y, 0.0), geometry)
+        value.set_value((geometry, stats, valid))
+
+    def _frame(self, context):
+        return self._frame_cache.Eval(context)
 
     def _capture(self, context):
         if not self._capture_time.HasValue(context):
             return None
         return float(self._capture_time.Eval(context)[0])
 
-    def _measurements_now(self, context, x, mode):
-        """Held measurements moved to the present (module docstring)."""
-        y, valid = self._frame(context)
+    def _statistics_now(self, context, x, mode):
+        """(geometry, statistics) of the held frame moved to the present
+        (module docstring); geometry None = too few valid landmarks."""
+        geometry, stats, _ = self._frame(context)
+        if geometry is None:
+            return None, None
         t_c = self._capture(context)
         if not self._predict or t_c is None:
-            return y, valid
+            return geometry, stats
         tau = context.get_time() - t_c
         if t_c == mode.frame_time:
             dR, dv, dp = x[_DR].reshape(3, 3), x[_DV], x[_DP]
         else:  # a new frame the increments do not know of yet
             gyro, accel = self._imu(context)
             dR, dv, dp = law.extrapolated_increments(gyro, accel, tau)
-        y = law.predict_measurements(y, tau, dR, dv, dp,
-                                     x[_R].reshape(3, 3), x[_V], self._g)
-        return y, valid
+        return geometry, law.predict_statistics(
+            stats, tau, dR, dv, dp, x[_R].reshape(3, 3), x[_V], self._g,
+            geometry.total_weight)
 
     # ---------------------------------------------------------- callbacks
 
@@ -238,10 +264,10 @@ class HybridObserver(LeafSystem):
         x = context.get_continuous_state_vector().CopyToVector()
         mode = context.get_abstract_state(self._mode).get_value()
         gyro, accel = self._imu(context)
-        y, valid = self._measurements_now(context, x, mode)
+        geometry, stats = self._statistics_now(context, x, mode)
         R_hat = x[_R].reshape(3, 3)
-        dR, dv, dp = law.flow(R_hat, x[_V], x[_P], gyro, accel, y,
-                              self.geometry(valid), self._gains, self._g)
+        dR, dv, dp = law.flow(R_hat, x[_V], x[_P], gyro, accel, stats,
+                              geometry, self._gains, self._g)
         delta_R = x[_DR].reshape(3, 3)
         derivatives.get_mutable_vector().SetFromVector(np.concatenate([
             dR.ravel(), dv, dp, (delta_R @ hat(gyro)).ravel(),
@@ -255,11 +281,10 @@ class HybridObserver(LeafSystem):
             return 1.0
         x = context.get_continuous_state_vector().CopyToVector()
         mode = context.get_abstract_state(self._mode).get_value()
-        y, valid = self._measurements_now(context, x, mode)
-        geometry = self.geometry(valid)
+        geometry, stats = self._statistics_now(context, x, mode)
         if geometry is None:
             return 1.0
-        margin, _ = law.jump_margin(x[_R].reshape(3, 3), y, geometry)
+        margin, _ = law.jump_margin(x[_R].reshape(3, 3), stats, geometry)
         return geometry.delta - margin
 
     def _housekeeping(self, context, state):
@@ -273,26 +298,27 @@ class HybridObserver(LeafSystem):
                 gyro, accel, context.get_time() - t_c)
             x[_DR], x[_DV], x[_DP] = dR.ravel(), dv, dp
             frame_time = t_c
-        x[_R] = project_to_so3(x[_R].reshape(3, 3)).ravel()
-        x[_DR] = project_to_so3(x[_DR].reshape(3, 3)).ravel()
+        for part in (_R, _DR):
+            R = x[part].reshape(3, 3)
+            if np.abs(R.T @ R - np.eye(3)).max() > _ORTHONORMALITY_TOLERANCE:
+                x[part] = project_to_so3(R).ravel()
         if self._gains.hybrid:
             new_mode = ObserverMode(jumps, last_q, frame_time)
-            y, valid = self._measurements_now(context, x, new_mode)
-            geometry = self.geometry(valid)
+            geometry, stats = self._statistics_now(context, x, new_mode)
             # Each jump lowers Φ by ≥ δ; the bound is a guard, not a limit.
             for _ in range(100):
                 if geometry is None:
                     break
                 R_hat = x[_R].reshape(3, 3)
-                margin, q = law.jump_margin(R_hat, y, geometry)
+                margin, q = law.jump_margin(R_hat, stats, geometry)
                 if margin < geometry.delta:
                     break
                 R_new, v_new, p_new = law.jump(R_hat, x[_V], x[_P], q,
                                                geometry)
                 x[_R], x[_V], x[_P] = R_new.ravel(), v_new, p_new
                 jumps, last_q = jumps + 1, q + 1
-                # The held measurements' prediction uses R̂ and v̂.
-                y, valid = self._measurements_now(context, x, new_mode)
+                # The held frame's prediction uses R̂ and v̂.
+                geometry, stats = self._statistics_now(context, x, new_mode)
         state.get_mutable_continuous_state().SetFromVector(x)
         state.get_mutable_abstract_state(self._mode).set_value(
             ObserverMode(jumps, last_q, frame_time))
@@ -314,5 +340,4 @@ class HybridObserver(LeafSystem):
         output.SetFromVector([mode.jumps, mode.last_q])
 
     def _calc_degraded(self, context, output):
-        _, valid = self._frame(context)
-        output.SetFromVector([float(self.geometry(valid) is None)])
+        output.SetFromVector([float(self._frame(context)[0] is None)])

@@ -62,3 +62,47 @@ def sensors_figure(data, config, filename):
     fig.tight_layout()
     fig.savefig(filename, dpi=110)
     plt.close(fig)
+
+
+def estimation_figure(t, attitude_deg, position_m, velocity_m_s, jump_times,
+                      filename):
+    """The observer's estimation errors (paper Fig. 4), log scale, with the
+    jumps marked."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    rows = ((attitude_deg, "attitude error [°]", 1.0, "1°"),
+            (position_m, "position error [m]", 0.01, "1 cm"),
+            (velocity_m_s, "velocity error [m/s]", None, None))
+    for ax, (error, label, threshold, name) in zip(axes, rows, strict=True):
+        ax.semilogy(t, np.maximum(error, 1e-12), lw=1.0, label="error")
+        if threshold is not None:
+            ax.axhline(threshold, color="k", ls=":", lw=0.8,
+                       label=f"{name} threshold")
+        for k, tj in enumerate(jump_times):
+            ax.axvline(tj, color="r", ls="--", lw=0.8,
+                       label="observer jump" if k == 0 else None)
+        ax.set_ylabel(label)
+        ax.legend(fontsize="small", loc="upper right")
+    axes[0].set_title("Hybrid observer: estimation error of the IMU pose")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(filename, dpi=110)
+    plt.close(fig)
+
+
+def contrast_figure(t, hybrid_deg, flow_deg, filename):
+    """Attitude error from the 180° saddle: hybrid against flow-only."""
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    for ax, log in zip(axes, (False, True), strict=True):
+        ax.plot(t, hybrid_deg, label="hybrid (jumps)")
+        ax.plot(t, flow_deg, label="flow only")
+        if log:
+            ax.set_yscale("log")
+        ax.set_xlim(0, min(t[-1], 2.0))
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("attitude error [°]")
+        ax.legend()
+    axes[0].set_title("from R̃(0) = ℜ(π, u₃), exact sensors")
+    axes[1].set_title("same, log scale")
+    fig.tight_layout()
+    fig.savefig(filename, dpi=110)
+    plt.close(fig)

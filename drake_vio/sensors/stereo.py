@@ -116,9 +116,13 @@ class StereoLandmarkCamera(LeafSystem):
     where invalid), ``landmark_valid`` (n of 0/1), ``capture_time`` (1: the
     time the held frame was taken).
 
-    Before the first periodic capture (at t = 0) the outputs are computed
-    from the current pose, so that initialization events of downstream
-    systems already see the t = 0 frame (drake-style.md §3).
+    The first frame is captured by an initialization event, so the outputs
+    hold a real frame from the start of the simulation and depend on the
+    discrete state only (downstream caches stay valid between frames).
+    Drake runs all initialization events on the same pre-event context, so
+    a downstream initialization event still sees the empty frame (all
+    invalid); its first look at frame 0 is an event at t = 0 of the first
+    step (the HybridObserver performs its t = 0 jump test there too).
     """
 
     def __init__(self, camera_body_index, X_BC, imu_body_index, X_BS,
@@ -141,15 +145,14 @@ class StereoLandmarkCamera(LeafSystem):
         self._noise = None
         if not config.ideal:
             self._noise = self.DeclareVectorInputPort("noise", 3 * n)
-        # [y (3n), valid (n), capture time, has-captured flag]
-        self._state = self.DeclareDiscreteState(4 * n + 2)
+        # [y (3n), valid (n), capture time]; default: no frame yet.
+        self._state = self.DeclareDiscreteState(
+            np.concatenate([np.zeros(4 * n), [-np.inf]]))
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=1.0 / config.rate_hz, offset_sec=0.0,
             update=self._capture)
-        prerequisites = {self.discrete_state_ticket(self._state),
-                         self._poses.ticket(), self.time_ticket()}
-        if self._noise is not None:
-            prerequisites.add(self._noise.ticket())
+        self.DeclareInitializationDiscreteUpdateEvent(update=self._capture)
+        prerequisites = {self.discrete_state_ticket(self._state)}
         self.DeclareVectorOutputPort(
             "landmarks", 3 * n,
             lambda c, out: out.SetFromVector(self._frame(c)[:3 * n]),
@@ -161,8 +164,7 @@ class StereoLandmarkCamera(LeafSystem):
             prerequisites_of_calc=prerequisites)
         self.DeclareVectorOutputPort(
             "capture_time", 1,
-            lambda c, out: out.SetFromVector(
-                self._frame(c)[4 * n:4 * n + 1]),
+            lambda c, out: out.SetFromVector(self._frame(c)[4 * n:]),
             prerequisites_of_calc=prerequisites)
 
     @property
@@ -197,16 +199,13 @@ class StereoLandmarkCamera(LeafSystem):
         noise = None if self._noise is None else self._noise.Eval(context)
         y_S, valid = self.measure(X_WC, X_WS, noise)
         return np.concatenate([y_S.ravel(), valid.astype(float),
-                               [context.get_time(), 1.0]])
+                               [context.get_time()]])
 
     def _capture(self, context, discrete_state):
         discrete_state.set_value(self._state, self._measure_now(context))
 
     def _frame(self, context):
-        x = context.get_discrete_state(self._state).value()
-        if x[-1] == 0.0:
-            return self._measure_now(context)
-        return x
+        return context.get_discrete_state(self._state).value()
 
 
 class StereoLandmarkSensor(Diagram):

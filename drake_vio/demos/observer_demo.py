@@ -1,0 +1,269 @@
+"""Observer demo: the hybrid observer estimates the IMU pose while the arm
+moves around the square (the joint-space rig of ``rig.py``, on true
+states — the task-space loop is not closed here).
+
+Three observers share the diagram:
+
+* ``observer`` — the one under test, on the noisy sensors, from the
+  paper's initial estimate p̂(0) = [3.6, 0, 1.0], R̂(0) = I, v̂(0) = 0;
+* ``observer_hybrid_180`` and ``observer_flow_180`` — hybrid and flow-only,
+  on exact sensors, started with the attitude error ℜ(π, u3) (the saddle of
+  the potential) to show why the jumps are there.
+"""
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from drake_vio.demos import rig
+from drake_vio.landmarks import DEFAULT_LANDMARKS_W
+from drake_vio.lie import project_to_so3, rodrigues, rotation_angle
+from drake_vio.observer.law import ObserverGains
+from drake_vio.observer.system import HybridObserver, ObserverConfig
+from drake_vio.report import figures, replay
+from drake_vio.report.output import staged_output_dir
+from drake_vio.sensors.imu import ImuConfig
+from drake_vio.sensors.stereo import StereoConfig
+
+_INPUTS = ("gyro", "accel", "landmarks", "landmark_valid", "capture_time")
+
+
+@dataclass
+class ObserverDemoConfig:
+    """What the demo runs (realistic sensors by default).
+
+    Attributes:
+        seconds_per_side: time for each side of the square.
+        hold_s: rest at the first corner before and after the lap.
+        seed: seed of the diagram's random context (sensor noise).
+        log_period_s: sampling period of the logs.
+        contrast: also run the hybrid / flow-only pair from 180°.
+    """
+
+    seconds_per_side: float = 5.0
+    hold_s: float = 2.0
+    seed: int = 0
+    log_period_s: float = 0.01
+    contrast: bool = True
+    imu: ImuConfig = field(default_factory=ImuConfig)
+    stereo: StereoConfig = field(default_factory=StereoConfig)
+    observer: ObserverConfig = field(default_factory=ObserverConfig)
+    landmarks: list = field(
+        default_factory=lambda: DEFAULT_LANDMARKS_W.tolist())
+
+    @property
+    def duration(self):
+        return 4 * self.seconds_per_side + 2 * self.hold_s
+
+
+def _add_observer(builder, name, sensors, suffix, landmarks, gravity,
+                  config):
+    observer = builder.AddNamedSystem(
+        name, HybridObserver(landmarks, gravity, config))
+    for port in _INPUTS:
+        source = sensors[("imu" if port in ("gyro", "accel") else "stereo")
+                         + suffix]
+        builder.Connect(source.GetOutputPort(port),
+                        observer.GetInputPort(port))
+    return observer
+
+
+def _contrast_configs(config):
+    gains = config.observer.gains
+    return {f"observer_{kind}_180": ObserverConfig(
+        gains=ObserverGains(**{**vars(gains), "hybrid": kind == "hybrid"}),
+        predict_held_measurements=config.observer.predict_held_measurements)
+        for kind in ("hybrid", "flow")}
+
+
+def build(config, meshcat=None):
+    builder = DiagramBuilder()
+    handles = rig.add_arm_on_joint_path(builder, config.seconds_per_side,
+                                        config.hold_s)
+    plant, arm = handles["plant"], handles["arm"]
+    gravity = plant.gravity_field().gravity_vector()
+    sensors = rig.add_sensors(builder, plant, arm, config.imu, config.stereo,
+                              config.landmarks)
+    observers = {"observer": _add_observer(
+        builder, "observer", sensors, "", config.landmarks, gravity,
+        config.observer)}
+    if config.contrast:
+        for name, observer_config in _contrast_configs(config).items():
+            observers[name] = _add_observer(
+                builder, name, sensors, "_truth", config.landmarks, gravity,
+                observer_config)
+    period = config.log_period_s
+    logs = {"state": LogVectorOutput(
+        plant.get_state_output_port(arm.model_instance), builder, period),
+        "torque": LogVectorOutput(handles["actuation"], builder, period)}
+    for name, observer in observers.items():
+        logs[name] = LogVectorOutput(observer.GetOutputPort("estimate"),
+                                     builder, period)
+        logs[name + "_mode"] = LogVectorOutput(
+            observer.GetOutputPort("mode"), builder, period)
+    logs["degraded"] = LogVectorOutput(
+        observers["observer"].GetOutputPort("degraded"), builder, period)
+    visualizer = rig.add_visualizer(builder, handles["scene_graph"], meshcat)
+    diagram = builder.Build()
+    diagram.set_name("observer_demo")
+    return dict(diagram=diagram, logs=logs, observers=observers,
+                visualizer=visualizer, **handles)
+
+
+def _set_contrast_start(config, handles):
+    """R̂(0) = ℜ(π, u3)ᵀ R(0) for the contrast pair, exact p̂, v̂."""
+    plant, arm = handles["plant"], handles["arm"]
+    observer = handles["observers"]["observer"]
+    u3 = observer.geometry(np.ones(len(config.landmarks))).eigenvectors[:, 2]
+    x0 = np.concatenate([handles["path"].value(0.0).ravel(), np.zeros(6)])
+    X_WS = rig.frame_poses(plant, arm.imu_frame, [x0])[0]
+    R_start = rodrigues(np.pi, u3).T @ X_WS.rotation().matrix()
+
+    def configure(simulator, root_context):
+        for name in ("observer_hybrid_180", "observer_flow_180"):
+            system = handles["observers"][name]
+            system.set_estimate(system.GetMyMutableContextFromRoot(
+                root_context), R_start, np.zeros(3), X_WS.translation())
+    return configure
+
+
+def settle_time(t, error, threshold):
+    """First time after which ``error`` stays below ``threshold``; None if
+    it ends above."""
+    above = np.flatnonzero(error >= threshold)
+    if above.size == 0:
+        return float(t[0])
+    if above[-1] == len(t) - 1:
+        return None
+    return float(t[above[-1] + 1])
+
+
+def estimation_errors(handles, data, name):
+    """Attitude [°], position [m] and velocity [m/s] errors of X̂_WS."""
+    plant, arm = handles["plant"], handles["arm"]
+    t, estimate = data[name]
+    states = data["state"][1]
+    poses = rig.frame_poses(plant, arm.imu_frame, states)
+    v_true = rig.frame_velocities(plant, arm.imu_frame, states)
+    attitude = np.array([np.degrees(rotation_angle(
+        X.rotation().matrix() @ e[:9].reshape(3, 3).T))
+        for X, e in zip(poses, estimate, strict=True)])
+    position = np.linalg.norm(
+        np.array([X.translation() for X in poses]) - estimate[:, 12:15],
+        axis=1)
+    velocity = np.linalg.norm(v_true - estimate[:, 9:12], axis=1)
+    return t, attitude, position, velocity, poses
+
+
+def observer_metrics(config, handles, data, wall):
+    t, att, pos, vel, _ = estimation_errors(handles, data, "observer")
+    mode_t, mode = data["observer_mode"]
+    t_att = settle_time(t, att, 1.0)
+    t_pos = settle_time(t, pos, 0.01)
+    converged = (t >= max(t_att, t_pos)) if None not in (t_att, t_pos) \
+        else np.zeros_like(t, dtype=bool)
+    jump_times = mode_t[np.flatnonzero(np.diff(mode[:, 0]) > 0) + 1]
+    if mode[0, 0] > 0:
+        jump_times = np.concatenate([[mode_t[0]], jump_times])
+    warnings, limits = rig.limit_metrics(
+        handles["plant"], handles["arm"], data["state"][1],
+        data["torque"][1])
+    if not np.all(np.isfinite(data["observer"][1])):
+        warnings.append("the observer estimate became NaN or infinite")
+    if not converged.any():
+        warnings.append("the observer did not converge (1°, 1 cm)")
+
+    def rms(x):
+        return float(np.sqrt(np.mean(x[converged] ** 2))) \
+            if converged.any() else None
+
+    metrics = {
+        "warnings": warnings,
+        "duration_s": config.duration,
+        "realtime_factor": config.duration / wall,
+        "observer": {
+            "jumps": int(mode[-1, 0]),
+            "jump_times_s": jump_times.tolist(),
+            "jumps_after_convergence": int(
+                np.sum(jump_times >= max(t_att, t_pos)))
+            if converged.any() else None,
+            "attitude_converged_s": t_att,
+            "position_converged_s": t_pos,
+            "rms_attitude_error_deg": rms(att),
+            "rms_position_error_m": rms(pos),
+            "rms_velocity_error_m_s": rms(vel),
+            "max_position_error_after_convergence_m": float(
+                pos[converged].max()) if converged.any() else None,
+            "degraded_fraction": float(data["degraded"][1].mean()),
+        },
+        **limits,
+    }
+    if config.contrast:
+        contrast = {}
+        for kind in ("hybrid", "flow"):
+            name = f"observer_{kind}_180"
+            t_k, att_k, _, _, _ = estimation_errors(handles, data, name)
+            contrast[kind] = {
+                "jumps": int(data[name + "_mode"][1][-1, 0]),
+                "seconds_above_179_deg": float(
+                    config.log_period_s * np.sum(att_k > 179.0)),
+                "attitude_converged_s": settle_time(t_k, att_k, 1.0),
+            }
+        metrics["from_180_deg"] = contrast
+    return metrics
+
+
+def _record_scene(meshcat, config, handles, data):
+    plant, arm = handles["plant"], handles["arm"]
+    replay.add_landmarks(meshcat, config.landmarks)
+    replay.add_frustum(meshcat, config.stereo, depth=1.2, path="camera")
+    replay.add_triad(meshcat, "imu_true", length=0.3)
+    replay.add_triad(meshcat, "imu_estimate", length=0.3, opacity=0.4)
+    t, _, _, _, poses = estimation_errors(handles, data, "observer")
+    estimate = data["observer"][1]
+    estimated = [RigidTransform(RotationMatrix(project_to_so3(
+        e[:9].reshape(3, 3))), e[12:15]) for e in estimate]
+    cameras = rig.frame_poses(plant, arm.camera_frame, data["state"][1])
+    step = 3
+    replay.animate(meshcat, "camera", t[::step], cameras[::step])
+    replay.animate(meshcat, "imu_true", t[::step], poses[::step])
+    replay.animate(meshcat, "imu_estimate", t[::step], estimated[::step])
+
+
+def run(config, out_dir, meshcat=None, progress=True):
+    """Runs the demo and writes metrics.json, observer.npz,
+    estimation_error.png, flow_only_vs_hybrid.png and (with a Meshcat)
+    replay.html to ``out_dir``; nothing if the run fails."""
+    config.observer.validate()
+    with staged_output_dir(out_dir) as stage:
+        handles = build(config, meshcat)
+        configure = _set_contrast_start(config, handles) \
+            if config.contrast else None
+        data, wall = rig.simulate(
+            handles["diagram"], handles, handles["logs"], config.duration,
+            config.seed, handles["visualizer"], progress, configure)
+        metrics = observer_metrics(config, handles, data, wall)
+        np.savez_compressed(
+            stage / "observer.npz",
+            **{f"{k}_t": v[0] for k, v in data.items()},
+            **{k: v[1] for k, v in data.items()})
+        t, att, pos, vel, _ = estimation_errors(handles, data, "observer")
+        figures.estimation_figure(t, att, pos, vel,
+                                  metrics["observer"]["jump_times_s"],
+                                  stage / "estimation_error.png")
+        if config.contrast:
+            curves = {kind: estimation_errors(
+                handles, data, f"observer_{kind}_180")[1]
+                for kind in ("hybrid", "flow")}
+            figures.contrast_figure(t, curves["hybrid"], curves["flow"],
+                                    stage / "flow_only_vs_hybrid.png")
+        if meshcat is not None:
+            _record_scene(meshcat, config, handles, data)
+            replay.write_replay(meshcat, stage / "replay.html")
+        with open(stage / "metrics.json", "w") as f:
+            json.dump(metrics, f, indent=2)
+    return metrics
