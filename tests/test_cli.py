@@ -82,3 +82,23 @@ def test_bad_number_is_rejected_by_the_parser(capsys):
         cli.main(["sensors-demo", "--seconds-per-side", "-1"])
     assert exit_info.value.code == 2
     assert "must be positive" in capsys.readouterr().err
+
+
+def test_observer_demo_writes_figures_and_replay(tmp_path):
+    out = tmp_path / "observer"
+    status = cli.main(["observer-demo", "--out", str(out),
+                       "--seconds-per-side", "2.5"])
+    assert status == 0
+    assert {p.name for p in out.iterdir()} == {
+        "metrics.json", "observer.npz", "estimation_error.png",
+        "flow_only_vs_hybrid.png", "replay.html"}
+    metrics = json.loads((out / "metrics.json").read_text())
+    contrast = metrics["from_180_deg"]
+    assert contrast["hybrid"]["jumps"] >= 1
+    assert contrast["flow"]["jumps"] == 0
+    assert (contrast["flow"]["seconds_above_179_deg"]
+            > 10 * max(contrast["hybrid"]["seconds_above_179_deg"], 0.01))
+    commands = _replay_commands((out / "replay.html").read_text())
+    animation = [c for c in commands if b"set_animation" in c]
+    assert b"/drake/imu_estimate" in animation[0]
+    assert b"/drake/imu_true" in animation[0]

@@ -217,3 +217,27 @@ def test_bad_gains_are_rejected(field, value, match):
     with pytest.raises(ValueError, match=match):
         HybridObserver(rb.LANDMARKS_6_1, rb.GRAVITY,
                        ObserverConfig(gains=gains))
+
+
+def test_only_valid_landmarks_count():
+    """With landmark 3 invalid the flow equals that of an observer that
+    knows only landmarks 0–2 (centroid, covariance and gains of the
+    valid subset)."""
+    full = _observer()
+    y = rb.measurements(0.3, rb.LANDMARKS_6_1) + 0.05  # some residual
+    y[3] = [7.0, -3.0, 2.0]  # garbage in an invalid slot
+    context = _fixed_context(full, y=y, valid=[1, 1, 1, 0])
+    R = rodrigues(0.5, [1, 0, 1])
+    full.set_estimate(context, R, [0.1, 0, 0], [0.2, 0.1, 0.9])
+    three = HybridObserver(rb.LANDMARKS_6_1[:3], rb.GRAVITY, ObserverConfig(
+        gains=ObserverGains(landmark_weight=0.25)))
+    context3 = three.CreateDefaultContext()
+    for name in ("gyro", "accel", "capture_time"):
+        three.GetInputPort(name).FixValue(
+            context3, full.GetInputPort(name).Eval(context))
+    three.GetInputPort("landmarks").FixValue(context3, y[:3].ravel())
+    three.GetInputPort("landmark_valid").FixValue(context3, np.ones(3))
+    three.set_estimate(context3, R, [0.1, 0, 0], [0.2, 0.1, 0.9])
+    np.testing.assert_allclose(
+        full.EvalTimeDerivatives(context).CopyToVector(),
+        three.EvalTimeDerivatives(context3).CopyToVector(), atol=1e-12)

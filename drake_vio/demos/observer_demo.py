@@ -51,7 +51,12 @@ class ObserverDemoConfig:
     contrast: bool = True
     imu: ImuConfig = field(default_factory=ImuConfig)
     stereo: StereoConfig = field(default_factory=StereoConfig)
-    observer: ObserverConfig = field(default_factory=ObserverConfig)
+    # k_i = 0.5 rather than 1: with 30 Hz stereo the estimate follows each
+    # frame's depth noise less (lap RMS 4.3 mm / 0.17° against 5.5 mm /
+    # 0.22° for k_i = 1, seed 0), at the price of a slower attitude
+    # convergence (0.9 s against 0.47 s); see docs/observer.md.
+    observer: ObserverConfig = field(default_factory=lambda: ObserverConfig(
+        gains=ObserverGains(landmark_weight=0.5)))
     landmarks: list = field(
         default_factory=lambda: DEFAULT_LANDMARKS_W.tolist())
 
@@ -159,23 +164,35 @@ def estimation_errors(handles, data, name):
     return t, attitude, position, velocity, poses
 
 
+def jump_times(data, name):
+    """Times at which the logged jump count of ``name`` rose."""
+    mode_t, mode = data[name + "_mode"]
+    times = mode_t[np.flatnonzero(np.diff(mode[:, 0]) > 0) + 1]
+    if mode[0, 0] > 0:
+        times = np.concatenate([[mode_t[0]], times])
+    return times
+
+
 def observer_metrics(config, handles, data, wall):
+    """Convergence times (the error stays below 1° / 1 cm from then on) and
+    RMS errors over the lap (after the start-up hold)."""
     t, att, pos, vel, _ = estimation_errors(handles, data, "observer")
-    mode_t, mode = data["observer_mode"]
+    mode = data["observer_mode"][1]
     t_att = settle_time(t, att, 1.0)
     t_pos = settle_time(t, pos, 0.01)
-    converged = (t >= max(t_att, t_pos)) if None not in (t_att, t_pos) \
-        else np.zeros_like(t, dtype=bool)
-    jump_times = mode_t[np.flatnonzero(np.diff(mode[:, 0]) > 0) + 1]
-    if mode[0, 0] > 0:
-        jump_times = np.concatenate([[mode_t[0]], jump_times])
+    lap = t >= config.hold_s
+    first_below = np.flatnonzero((att < 1.0) & (pos < 0.01))
+    converged = lap & (first_below.size > 0) & (
+        t >= (t[first_below[0]] if first_below.size else np.inf))
+    jumps = jump_times(data, "observer")
     warnings, limits = rig.limit_metrics(
         handles["plant"], handles["arm"], data["state"][1],
         data["torque"][1])
     if not np.all(np.isfinite(data["observer"][1])):
         warnings.append("the observer estimate became NaN or infinite")
-    if not converged.any():
-        warnings.append("the observer did not converge (1°, 1 cm)")
+    if first_below.size == 0 or t[first_below[0]] > config.hold_s:
+        warnings.append("the observer had not converged (1°, 1 cm) by the "
+                        "end of the start-up hold")
 
     def rms(x):
         return float(np.sqrt(np.mean(x[converged] ** 2))) \
@@ -187,12 +204,15 @@ def observer_metrics(config, handles, data, wall):
         "realtime_factor": config.duration / wall,
         "observer": {
             "jumps": int(mode[-1, 0]),
-            "jump_times_s": jump_times.tolist(),
-            "jumps_after_convergence": int(
-                np.sum(jump_times >= max(t_att, t_pos)))
-            if converged.any() else None,
+            "jump_times_s": jumps.tolist(),
+            "jumps_after_attitude_below_5_deg": int(np.sum(
+                jumps > t[np.flatnonzero(att < 5.0)[0]]))
+            if (att < 5.0).any() else None,
             "attitude_converged_s": t_att,
             "position_converged_s": t_pos,
+            "first_within_1deg_1cm_s": float(t[first_below[0]])
+            if first_below.size else None,
+            "rms_window_s": [config.hold_s, config.duration],
             "rms_attitude_error_deg": rms(att),
             "rms_position_error_m": rms(pos),
             "rms_velocity_error_m_s": rms(vel),

@@ -95,6 +95,7 @@ class LandmarkGeometry:
         eigenvectors: u_1, u_2, u_3 as columns.
         candidates: the three R_q = ℜ(θ, u_q).
         delta: the jump threshold δ.
+        total_weight: k_c = Σ k_i.
     """
 
     index: np.ndarray
@@ -106,10 +107,7 @@ class LandmarkGeometry:
     eigenvectors: np.ndarray
     candidates: tuple
     delta: float
-
-    @property
-    def total_weight(self):
-        return float(self.weights.sum())
+    total_weight: float
 
 
 def delta_bound(eigenvalues, jump_angle):
@@ -150,7 +148,8 @@ def landmark_geometry(landmarks_W, valid, gains):
                        for q in range(3))
     delta = gains.delta_fraction * delta_bound(eigenvalues, gains.jump_angle)
     return LandmarkGeometry(index, weights, centroid, offsets, M3,
-                            eigenvalues, eigenvectors, candidates, delta)
+                            eigenvalues, eigenvectors, candidates, delta,
+                            float(weights.sum()))
 
 
 @dataclass(frozen=True)

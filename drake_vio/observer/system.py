@@ -65,6 +65,9 @@ class ObserverMode:
     last_q: int = 0
     frame_time: float = float("nan")
 
+    def __deepcopy__(self, memo):
+        return self  # immutable; Drake clones abstract state often
+
 
 @dataclass
 class ObserverConfig:
@@ -214,7 +217,7 @@ class HybridObserver(LeafSystem):
     def _imu(self, context):
         gyro = self._gyro.Eval(context)
         accel = self._accel.Eval(context)
-        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+        if not np.isfinite(gyro @ gyro + accel @ accel):
             raise RuntimeError(
                 f"HybridObserver: the IMU input is not finite at t = "
                 f"{context.get_time():.6g} s (gyro {gyro}, accel {accel})")
@@ -235,9 +238,12 @@ class HybridObserver(LeafSystem):
         return self._frame_cache.Eval(context)
 
     def _capture(self, context):
+        """Capture time of the held frame; None if unconnected or if no
+        frame has been taken yet (the sensor reports −∞)."""
         if not self._capture_time.HasValue(context):
             return None
-        return float(self._capture_time.Eval(context)[0])
+        t_c = float(self._capture_time.Eval(context)[0])
+        return t_c if np.isfinite(t_c) else None
 
     def _statistics_now(self, context, x, mode):
         """(geometry, statistics) of the held frame moved to the present
