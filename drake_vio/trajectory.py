@@ -1,24 +1,39 @@
 """Desired paths for the tool (arm-and-scenario.md §3)."""
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from drake_vio.validation import require_positive, require_shape
+
+_PLANES = {"xz": (0, 2), "xy": (0, 1), "yz": (1, 2)}
 
 # The tool x-axis points to world −z (R_d = R_y(π/2), arm-and-scenario.md §3).
 R_W_TOOL_DOWN = RotationMatrix.MakeYRotation(np.pi / 2)
 
 
-def square_corners(center=(3.25, 0.0, 1.0), side=0.5):
-    """The paper's square in the vertical x–z plane through ``center``.
+def square_corners(center=(3.25, 0.0, 1.0), side=0.5, plane="xz"):
+    """The paper's square in a plane through ``center`` (default the
+    vertical x–z plane).
 
     Returns:
-        4×3 array, counter-clockwise seen from −y, starting bottom-left:
-        (3.0, 0.75), (3.5, 0.75), (3.5, 1.25), (3.0, 1.25) m for the
-        defaults.
+        4×3 array starting at (−h, −h) in the plane's two axes, then
+        (+h, −h), (+h, +h), (−h, +h): (3.0, 0.75), (3.5, 0.75), (3.5, 1.25),
+        (3.0, 1.25) m in x–z for the defaults.
     """
+    if plane not in _PLANES:
+        raise ValueError(
+            f"trajectory.plane must be one of {sorted(_PLANES)} (got "
+            f"{plane!r})")
+    a, b = _PLANES[plane]
     c = np.asarray(center, dtype=float)
     h = 0.5 * side
-    offsets = np.array([[-h, 0, -h], [h, 0, -h], [h, 0, h], [-h, 0, h]])
-    return c + offsets
+    corners = np.tile(c, (4, 1))
+    for k, (sa, sb) in enumerate(((-1, -1), (1, -1), (1, 1), (-1, 1))):
+        corners[k, a] += sa * h
+        corners[k, b] += sb * h
+    return corners
 
 
 def corner_poses(center=(3.25, 0.0, 1.0), side=0.5,
@@ -39,14 +54,14 @@ def rest_to_rest(tau):
 
 
 def square_position(t, center=(3.25, 0.0, 1.0), side=0.5,
-                    seconds_per_side=5.0):
+                    seconds_per_side=5.0, plane="xz"):
     """Tool position on the square lap at time t ≥ 0 (rest-to-rest on each
     side, starting and ending at the first corner; held after one lap).
 
     Returns:
         (p, v, a): position, velocity and acceleration in world.
     """
-    corners = square_corners(center, side)
+    corners = square_corners(center, side, plane)
     lap = 4 * seconds_per_side
     t = float(np.clip(t, 0.0, lap))
     k = min(int(t // seconds_per_side), 3)
@@ -56,3 +71,70 @@ def square_position(t, center=(3.25, 0.0, 1.0), side=0.5,
     delta = end - start
     return (start + s * delta, ds / seconds_per_side * delta,
             dds / seconds_per_side**2 * delta)
+
+
+class SquareTrajectory(LeafSystem):
+    """The desired tool motion (paper §V; arm-and-scenario.md §3): rest at
+    the first corner for ``start_s``, one lap of the square with
+    rest-to-rest time scaling on each side, then rest.
+
+    Output ports (functions of time only): ``desired_pose`` (RigidTransform
+    X_WTd), ``desired_twist`` (6: body twist z_d = [ω; v] of T_d expressed
+    in T_d, math.md §3.1), ``desired_twist_rate`` (6: ż_d). The orientation
+    is constant, so ω_d = 0, v_d = R_dᵀ ṗ_d and ż_d = [0; R_dᵀ p̈_d].
+
+    Args:
+        center, side, plane: the square (``square_corners``).
+        seconds_per_side: duration of each side.
+        start_s: rest before the lap.
+        rpy_deg: R_WTd as roll-pitch-yaw in degrees; the default [0, 90, 0]
+            points the tool x-axis to world −z.
+    """
+
+    def __init__(self, center=(3.25, 0.0, 1.0), side=0.5, plane="xz",
+                 seconds_per_side=5.0, start_s=0.0, rpy_deg=(0.0, 90.0, 0.0)):
+        super().__init__()
+        self._center = require_shape("trajectory.center", center, (3,))
+        self._side = require_positive("trajectory.side", side)
+        self._T = require_positive("trajectory.seconds_per_side",
+                                   seconds_per_side)
+        self._start = float(require_shape("trajectory.start_s", start_s, ()))
+        if self._start < 0:
+            raise ValueError(
+                f"trajectory.start_s must not be negative (got {start_s})")
+        square_corners(self._center, self._side, plane)  # checks the plane
+        self._plane = plane
+        self._R = RollPitchYaw(np.radians(require_shape(
+            "trajectory.rpy_deg", rpy_deg, (3,)))).ToRotationMatrix()
+        time_only = {self.time_ticket()}
+        self.DeclareAbstractOutputPort(
+            "desired_pose", lambda: AbstractValue.Make(RigidTransform()),
+            self._calc_pose, prerequisites_of_calc=time_only)
+        self.DeclareVectorOutputPort(
+            "desired_twist", 6, self._calc_twist,
+            prerequisites_of_calc=time_only)
+        self.DeclareVectorOutputPort(
+            "desired_twist_rate", 6, self._calc_twist_rate,
+            prerequisites_of_calc=time_only)
+
+    @property
+    def lap_s(self):
+        return 4 * self._T
+
+    def motion(self, t):
+        """(X_WTd, z_d, ż_d) at time t."""
+        p, v, a = square_position(t - self._start, self._center, self._side,
+                                  self._T, self._plane)
+        R_T = self._R.matrix().T
+        return (RigidTransform(self._R, p),
+                np.concatenate([np.zeros(3), R_T @ v]),
+                np.concatenate([np.zeros(3), R_T @ a]))
+
+    def _calc_pose(self, context, output):
+        output.set_value(self.motion(context.get_time())[0])
+
+    def _calc_twist(self, context, output):
+        output.SetFromVector(self.motion(context.get_time())[1])
+
+    def _calc_twist_rate(self, context, output):
+        output.SetFromVector(self.motion(context.get_time())[2])

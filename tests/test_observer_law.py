@@ -308,3 +308,22 @@ def test_monte_carlo_200_random_initial_errors_all_converge():
         jumped += bool(jumps)
     assert worst_att < 0.5 and worst_pos < 3.0
     assert jumped > 20  # the hybrid part was exercised
+
+
+def test_landmark_residual_is_the_rms_of_the_residuals():
+    g = _geometry()
+    rng = np.random.default_rng(5)
+    R_hat, p_hat = _random_rotation(rng), rng.normal(size=3)
+    y = rng.normal(size=(4, 3))
+    e = rb.LANDMARKS_6_1 - p_hat - y @ R_hat.T
+    expected = np.sqrt(np.mean(np.sum(e * e, axis=1)))
+    stats = law.frame_statistics(y, g)
+    assert law.landmark_residual(R_hat, p_hat, stats, g) == pytest.approx(
+        expected)
+    R, p = _random_rotation(rng), rng.normal(size=3)
+    exact = (rb.LANDMARKS_6_1 - p) @ R
+    # Φ comes from a difference of sums, so the square root carries
+    # √(machine ε) of the scale: 1e-7 m resolution is ample for a 1 cm
+    # engagement threshold.
+    assert law.landmark_residual(
+        R, p, law.frame_statistics(exact, g), g) < 1e-6

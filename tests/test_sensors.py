@@ -307,3 +307,46 @@ def test_bad_stereo_config_is_rejected(field, value):
 def test_bad_imu_config_is_rejected(field, value):
     with pytest.raises(ValueError, match=f"imu.{field}"):
         ImuNoise(ImuConfig(**{field: value}))
+
+
+def test_encoders_ideal_and_noisy():
+    from drake_vio.sensors.encoders import EncoderConfig, EncoderNoise
+    from drake_vio.sensors.encoders import Encoders
+    ideal = Encoders(6, 6, EncoderConfig(ideal=True))
+    context = ideal.CreateDefaultContext()
+    x = np.arange(12.0)
+    ideal.GetInputPort("state").FixValue(context, x)
+    np.testing.assert_array_equal(
+        ideal.GetOutputPort("joint_state").Eval(context), x)
+    noisy = EncoderNoise(6, 6, EncoderConfig(position_noise_rad=1e-4,
+                                             velocity_noise_rad_s=1e-3))
+    context = noisy.CreateDefaultContext()
+    noisy.GetInputPort("state").FixValue(context, x)
+    rng = np.random.default_rng(4)
+    errors = []
+    for _ in range(3000):
+        noisy.GetInputPort("noise").FixValue(context, rng.normal(size=12))
+        errors.append(noisy.EvalUniquePeriodicDiscreteUpdate(
+            context).get_vector().CopyToVector() - x)
+    std = np.std(errors, axis=0)
+    np.testing.assert_allclose(std[:6], 1e-4, rtol=0.1)
+    np.testing.assert_allclose(std[6:], 1e-3, rtol=0.1)
+
+
+def test_continuous_ideal_stereo_measures_at_evaluation_time():
+    diagram, plant, arm, _, stereo = _build(
+        ImuConfig(ideal=True), StereoConfig(ideal=True, rate_hz=0.0))
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, _pointing_down_q(plant, arm))
+    context.SetTime(0.37)
+    stereo_context = stereo.GetMyContextFromRoot(context)
+    assert stereo.GetOutputPort("capture_time").Eval(stereo_context)[0] \
+        == 0.37
+    X_WS = plant.CalcRelativeTransform(
+        plant_context, plant.world_frame(), arm.imu_frame)
+    np.testing.assert_allclose(
+        stereo.GetOutputPort("landmarks").Eval(stereo_context).reshape(
+            -1, 3), X_WS.inverse().multiply(LANDMARKS_W.T).T, atol=1e-9)
+    with pytest.raises(ValueError, match="stereo.rate_hz = 0"):
+        StereoConfig(rate_hz=0.0).validate()

@@ -229,6 +229,20 @@ def jump_margin(R_hat, stats, geometry):
     return gains[q], q
 
 
+def landmark_residual(R_hat, p_hat, stats, geometry):
+    """RMS landmark residual √(Σ k_i ‖e_i‖² / k_c), e_i = p_i − p̂ − R̂ y_i.
+
+    Σ k_i ‖e_i‖² = 2Φ(R̂) + k_c ‖p_c − p̂ − R̂ ȳ‖² (the cross terms vanish
+    because Σ k_i (p_i − p_c) = 0 = Σ k_i (y_i − ȳ)); it is zero exactly
+    when the estimate explains the measurements.
+    """
+    k_c = geometry.total_weight
+    offset = geometry.centroid - p_hat - R_hat @ (stats.s / k_c)
+    total = 2.0 * attitude_cost(R_hat, stats, geometry) + k_c * (
+        offset @ offset)
+    return float(np.sqrt(max(total, 0.0) / k_c))
+
+
 def jump(R_hat, v_hat, p_hat, q, geometry):
     """X̂⁺ = X_q⁻¹ X̂ with X_q = Ψ̄(R_q, 0, (I − R_q) p_c) (math.md §2.4):
     rotation about the landmark centroid; the translational error is

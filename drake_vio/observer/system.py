@@ -113,8 +113,10 @@ class HybridObserver(LeafSystem):
 
     Output ports (state-only unless noted): ``pose`` (RigidTransform
     X̂_WS), ``estimate`` (15: [R̂ row-major, v̂, p̂]), ``mode`` (2: jump
-    count, last q), ``degraded`` (1: 1 while fewer than 3 non-collinear
-    landmarks are valid; depends on ``landmark_valid``).
+    count, last q); depending on the inputs too: ``residual`` (1: RMS
+    landmark residual √(Σ k_i‖p_i − p̂ − R̂ y_i‖²/k_c) in metres, ∞ when
+    degraded) and ``degraded`` (1: 1 while fewer than 3 non-collinear
+    landmarks are valid).
 
     Args:
         landmarks_W: n×3 known landmark positions p_i.
@@ -167,6 +169,13 @@ class HybridObserver(LeafSystem):
         self.DeclareVectorOutputPort(
             "mode", 2, self._calc_mode,
             prerequisites_of_calc={self.abstract_state_ticket(self._mode)})
+        self.DeclareVectorOutputPort(
+            "residual", 1, self._calc_residual,
+            prerequisites_of_calc={
+                self.xc_ticket(), self.abstract_state_ticket(self._mode),
+                self._landmarks.ticket(), self._valid.ticket(),
+                self._capture_time.ticket(), self._gyro.ticket(),
+                self._accel.ticket(), self.time_ticket()})
         self.DeclareVectorOutputPort(
             "degraded", 1, self._calc_degraded,
             prerequisites_of_calc={self._valid.ticket(),
@@ -255,6 +264,8 @@ class HybridObserver(LeafSystem):
         if not self._predict or t_c is None:
             return geometry, stats
         tau = context.get_time() - t_c
+        if tau == 0.0:  # a continuous sensor, or a frame taken just now
+            return geometry, stats
         if t_c == mode.frame_time:
             dR, dv, dp = x[_DR].reshape(3, 3), x[_DV], x[_DP]
         else:  # a new frame the increments do not know of yet
@@ -344,6 +355,15 @@ class HybridObserver(LeafSystem):
     def _calc_mode(self, context, output):
         mode = context.get_abstract_state(self._mode).get_value()
         output.SetFromVector([mode.jumps, mode.last_q])
+
+    def _calc_residual(self, context, output):
+        x = context.get_continuous_state_vector().CopyToVector()
+        mode = context.get_abstract_state(self._mode).get_value()
+        geometry, stats = self._statistics_now(context, x, mode)
+        output.SetFromVector([np.inf if geometry is None else
+                              law.landmark_residual(
+                                  x[_R].reshape(3, 3), x[_P], stats,
+                                  geometry)])
 
     def _calc_degraded(self, context, output):
         output.SetFromVector([float(self._frame(context)[0] is None)])

@@ -37,9 +37,10 @@ class StereoConfig:
     ZED-class 1280×720 rig).
 
     Attributes:
-        ideal: no pixel noise (the paper's assumption); set ``rate_hz`` to the
-            control rate to mimic continuous measurements.
-        rate_hz: frame rate.
+        ideal: no pixel noise (the paper's assumption).
+        rate_hz: frame rate; 0 = continuous measurements (ideal only: the
+            paper's continuous-time setting, or "at the control rate" of a
+            continuous controller).
         focal_px: focal length f in pixels (both cameras).
         principal_point_px: [c_x, c_y] in pixels.
         width_px, height_px: image size.
@@ -63,7 +64,15 @@ class StereoConfig:
 
     def validate(self, prefix="stereo"):
         """Raises ValueError naming the first bad field."""
-        for name in ("rate_hz", "focal_px", "width_px", "height_px",
+        if self.rate_hz == 0 and self.ideal:
+            pass  # continuous measurements, the paper's assumption
+        elif self.rate_hz == 0:
+            raise ValueError(
+                f"{prefix}.rate_hz = 0 (continuous) needs {prefix}.ideal: "
+                f"true; noisy frames need a positive frame rate")
+        else:
+            require_positive(f"{prefix}.rate_hz", self.rate_hz)
+        for name in ("focal_px", "width_px", "height_px",
                      "baseline_m", "min_depth_m"):
             require_positive(f"{prefix}.{name}", getattr(self, name))
         require_shape(f"{prefix}.principal_point_px",
@@ -145,14 +154,19 @@ class StereoLandmarkCamera(LeafSystem):
         self._noise = None
         if not config.ideal:
             self._noise = self.DeclareVectorInputPort("noise", 3 * n)
-        # [y (3n), valid (n), capture time]; default: no frame yet.
-        self._state = self.DeclareDiscreteState(
-            np.concatenate([np.zeros(4 * n), [-np.inf]]))
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=1.0 / config.rate_hz, offset_sec=0.0,
-            update=self._capture)
-        self.DeclareInitializationDiscreteUpdateEvent(update=self._capture)
-        prerequisites = {self.discrete_state_ticket(self._state)}
+        if config.rate_hz == 0:  # continuous: measured when evaluated
+            self._state = None
+            prerequisites = {self._poses.ticket(), self.time_ticket()}
+        else:
+            # [y (3n), valid (n), capture time]; default: no frame yet.
+            self._state = self.DeclareDiscreteState(
+                np.concatenate([np.zeros(4 * n), [-np.inf]]))
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=1.0 / config.rate_hz, offset_sec=0.0,
+                update=self._capture)
+            self.DeclareInitializationDiscreteUpdateEvent(
+                update=self._capture)
+            prerequisites = {self.discrete_state_ticket(self._state)}
         self.DeclareVectorOutputPort(
             "landmarks", 3 * n,
             lambda c, out: out.SetFromVector(self._frame(c)[:3 * n]),
@@ -205,6 +219,8 @@ class StereoLandmarkCamera(LeafSystem):
         discrete_state.set_value(self._state, self._measure_now(context))
 
     def _frame(self, context):
+        if self._state is None:
+            return self._measure_now(context)
         return context.get_discrete_state(self._state).value()
 
 
@@ -231,7 +247,7 @@ class StereoLandmarkSensor(Diagram):
             imu_frame.body().index(), imu_frame.GetFixedPoseInBodyFrame(),
             landmarks_W, config))
         builder.ExportInput(camera.GetInputPort("body_poses"), "body_poses")
-        if not config.ideal:
+        if not config.ideal:  # (then rate_hz > 0, see validate)
             source = builder.AddNamedSystem("stereo_noise_source", RandomSource(
                 RandomDistribution.kGaussian, 3 * camera.num_landmarks,
                 1.0 / config.rate_hz))

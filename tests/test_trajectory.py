@@ -1,0 +1,67 @@
+"""The desired square: corners, timing, and z_d / ż_d by differentiation."""
+
+import numpy as np
+import pytest
+
+from drake_vio.lie import se3_log
+from drake_vio.trajectory import SquareTrajectory, square_corners
+
+
+def test_corners_are_the_papers():
+    np.testing.assert_allclose(square_corners(), [
+        [3.0, 0, 0.75], [3.5, 0, 0.75], [3.5, 0, 1.25], [3.0, 0, 1.25]])
+    np.testing.assert_allclose(square_corners((0, 0, 0), 2.0, "xy")[2],
+                               [1, 1, 0])
+
+
+def test_timing_rest_lap_rest():
+    traj = SquareTrajectory(seconds_per_side=5.0, start_s=2.0)
+    corners = square_corners()
+    for t, k in ((0.0, 0), (2.0, 0), (7.0, 1), (12.0, 2), (17.0, 3),
+                 (22.0, 0), (30.0, 0)):
+        X, z, _ = traj.motion(t)
+        np.testing.assert_allclose(X.translation(), corners[k], atol=1e-12)
+        np.testing.assert_allclose(z, 0, atol=1e-12)  # rest at corners
+    X, _, _ = traj.motion(4.5)  # half-way along the first side
+    np.testing.assert_allclose(X.translation(), [3.25, 0, 0.75])
+    # Tool x-axis down.
+    np.testing.assert_allclose(X.rotation().matrix()[:, 0], [0, 0, -1],
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("t", [2.7, 6.1, 9.9, 13.3, 19.2])
+def test_twist_and_rate_match_finite_differences(t):
+    traj = SquareTrajectory(seconds_per_side=5.0, start_s=2.0)
+    h = 1e-5
+    X_minus, z_minus, _ = traj.motion(t - h)
+    X_plus, z_plus, _ = traj.motion(t + h)
+    _, z, zdot = traj.motion(t)
+    # Body twist: X_d(t+h) = X_d(t−h) exp(2h ẑ).
+    twist = se3_log(X_minus.inverse().multiply(X_plus).GetAsMatrix4()) / (
+        2 * h)
+    np.testing.assert_allclose(twist, z, atol=1e-7)
+    np.testing.assert_allclose((z_plus - z_minus) / (2 * h), zdot,
+                               atol=1e-6)
+
+
+def test_output_ports_follow_time():
+    traj = SquareTrajectory(start_s=1.0)
+    context = traj.CreateDefaultContext()
+    context.SetTime(3.5)
+    X = traj.GetOutputPort("desired_pose").Eval(context)
+    np.testing.assert_allclose(X.translation(),
+                               traj.motion(3.5)[0].translation())
+    np.testing.assert_allclose(
+        traj.GetOutputPort("desired_twist").Eval(context),
+        traj.motion(3.5)[1])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"side": 0.0}, "trajectory.side"),
+    ({"seconds_per_side": -1.0}, "trajectory.seconds_per_side"),
+    ({"plane": "xw"}, "trajectory.plane"),
+    ({"center": [1, 2]}, "trajectory.center"),
+    ({"start_s": -1.0}, "trajectory.start_s")])
+def test_bad_parameters(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SquareTrajectory(**kwargs)
