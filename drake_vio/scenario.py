@@ -1,0 +1,276 @@
+"""Scenarios: the dataclass schema, YAML loading and validation.
+
+A scenario is loaded with Drake's ``yaml_load_typed`` into ``Scenario``
+(which nests Drake's own ``SimulatorConfig``), layered like Drake's
+hardware_sim: the built-in defaults, then a file, then ``--scenario-text``
+YAML merged over it. Before Drake parses the YAML, ``check_fields`` walks it
+against the schema so that an unknown field or a wrong type is reported
+with its full name (``controller.k_d``) in one line.
+"""
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.analysis import SimulatorConfig
+
+from drake_vio.arm import MODELS_DIR
+from drake_vio.landmarks import DEFAULT_LANDMARKS_W, validate_landmarks
+from drake_vio.sensors.encoders import EncoderConfig
+from drake_vio.sensors.imu import ImuConfig
+from drake_vio.sensors.stereo import StereoConfig
+from drake_vio.validation import (
+    require_nonnegative,
+    require_positive,
+    require_shape,
+)
+
+SCENARIO_DIR = MODELS_DIR / "scenarios"
+
+
+@dataclass
+class TrajectoryScenario:
+    """The desired square (arm-and-scenario.md §3)."""
+
+    center: list[float] = field(default_factory=lambda: [3.25, 0.0, 1.0])
+    side: float = 0.5
+    plane: str = "xz"
+    seconds_per_side: float = 5.0
+    start_s: float = 3.0
+    rpy_deg: list[float] = field(default_factory=lambda: [0.0, 90.0, 0.0])
+
+
+@dataclass
+class ObserverScenario:
+    """The hybrid observer (math.md §2; docs/observer.md). ``k_R`` null =
+    ḡ²."""
+
+    initial_position: list[float] = field(
+        default_factory=lambda: [3.6, 0.0, 1.0])
+    initial_rpy_deg: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 0.0])
+    initial_velocity: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 0.0])
+    hybrid: bool = True
+    k_R: typing.Optional[float] = None
+    k_v1: float = 9.0
+    k_v2: float = 25.0
+    k_p: float = 6.0
+    landmark_weight: float = 1.0
+    jump_angle: float = 2.5132741228718345  # 0.8π
+    delta_fraction: float = 0.3
+    predict_held_measurements: bool = True
+
+
+@dataclass
+class ControllerScenario:
+    """The hybrid task-space controller (math.md §3–4).
+
+    ``rate_hz`` 0 = continuous; otherwise the torque is held by a
+    zero-order hold at that rate. ``mass_error`` and ``friction_error`` are
+    the relative errors of the controller's own model (0.05 = 5 % heavier /
+    more friction than the plant). ``delta`` null = gap*/2.
+    """
+
+    hybrid: bool = True
+    variant: str = "corrected"
+    k_c: list[float] = field(default_factory=lambda: [300.0] * 4)
+    k_d: float = 5.0
+    theta_bar: float = 0.3141592653589793  # π/10
+    gamma: float = 100.0
+    k_theta: float = 0.1
+    delta: typing.Optional[float] = None
+    rate_hz: float = 0.0
+    compensate_friction: bool = True
+    friction_compensation_epsilon: float = 0.05
+    mass_error: float = 0.0
+    friction_error: float = 0.0
+    startup: str = "hold_until_observer_converged"
+    engage_residual_m: float = 0.01
+
+
+@dataclass
+class Scenario:
+    """Everything one closed-loop run needs."""
+
+    duration: float = 24.0
+    seed: int = 0
+    log_period_s: float = 0.01
+    landmarks: list[list[float]] = field(
+        default_factory=lambda: DEFAULT_LANDMARKS_W.tolist())
+    trajectory: TrajectoryScenario = field(
+        default_factory=TrajectoryScenario)
+    imu: ImuConfig = field(default_factory=ImuConfig)
+    stereo: StereoConfig = field(default_factory=StereoConfig)
+    encoders: EncoderConfig = field(default_factory=EncoderConfig)
+    observer: ObserverScenario = field(default_factory=ObserverScenario)
+    controller: ControllerScenario = field(
+        default_factory=ControllerScenario)
+    simulator: SimulatorConfig = field(
+        default_factory=lambda: SimulatorConfig(accuracy=1e-6))
+
+    def validate(self):
+        """Raises ValueError naming the first bad field."""
+        require_positive("duration", self.duration)
+        require_positive("log_period_s", self.log_period_s)
+        validate_landmarks(self.landmarks)
+        t = self.trajectory
+        require_shape("trajectory.center", t.center, (3,))
+        require_shape("trajectory.rpy_deg", t.rpy_deg, (3,))
+        require_positive("trajectory.side", t.side)
+        require_positive("trajectory.seconds_per_side", t.seconds_per_side)
+        require_nonnegative("trajectory.start_s", t.start_s)
+        if t.plane not in ("xz", "xy", "yz"):
+            raise ValueError(f"trajectory.plane must be xz, xy or yz (got "
+                             f"{t.plane!r})")
+        self.imu.validate()
+        self.stereo.validate()
+        self.encoders.validate()
+        o = self.observer
+        for name in ("initial_position", "initial_rpy_deg",
+                     "initial_velocity"):
+            require_shape(f"observer.{name}", getattr(o, name), (3,))
+        c = self.controller
+        if c.variant not in ("corrected", "paper_literal"):
+            raise ValueError(
+                f"controller.variant must be corrected or paper_literal "
+                f"(got {c.variant!r})")
+        if c.startup not in ("hold_until_observer_converged", "none"):
+            raise ValueError(
+                f"controller.startup must be hold_until_observer_converged "
+                f"or none (got {c.startup!r})")
+        require_shape("controller.k_c", c.k_c, (4,))
+        require_nonnegative("controller.rate_hz", c.rate_hz)
+        require_positive("controller.engage_residual_m",
+                         c.engage_residual_m)
+        for name in ("mass_error", "friction_error"):
+            value = float(require_shape(f"controller.{name}",
+                                        getattr(c, name), ()))
+            if value <= -1.0:
+                raise ValueError(f"controller.{name} must be > -1 (got "
+                                 f"{value})")
+        require_positive("simulator.accuracy", self.simulator.accuracy)
+        require_positive("simulator.max_step_size",
+                         self.simulator.max_step_size)
+        return self
+
+
+def _is_dataclass_type(kind):
+    return isinstance(kind, type) and (
+        dataclasses.is_dataclass(kind) or hasattr(kind, "__fields__"))
+
+
+def _schema_fields(kind):
+    """name → type of a dataclass or a Drake serializable class."""
+    if dataclasses.is_dataclass(kind):
+        return {f.name: f.type for f in dataclasses.fields(kind)}
+    return {f.name: f.type for f in kind.__fields__}
+
+
+def check_fields(data, kind=Scenario, path=""):
+    """Raises ValueError for the first unknown field or wrongly typed value
+    of the YAML mapping ``data`` against the schema ``kind``."""
+    if data is None:
+        return
+    if not isinstance(data, dict):
+        raise ValueError(f"{path or 'scenario'} must be a mapping of "
+                         f"fields (got {type(data).__name__})")
+    fields = _schema_fields(kind)
+    for key, value in data.items():
+        name = f"{path}{key}"
+        if key not in fields:
+            raise ValueError(
+                f"unknown scenario field '{name}'; known fields here: "
+                f"{', '.join(sorted(fields))}")
+        _check_value(value, fields[key], name)
+
+
+def _check_value(value, kind, name):
+    origin = typing.get_origin(kind)
+    if kind is typing.Any:
+        return
+    if origin is typing.Union:  # Optional[...]
+        if value is None:
+            return
+        kind = next(k for k in typing.get_args(kind) if k is not type(None))
+        origin = typing.get_origin(kind)
+    if _is_dataclass_type(kind):
+        check_fields(value, kind, name + ".")
+    elif origin is list:
+        if not isinstance(value, list):
+            raise ValueError(f"scenario field '{name}' must be a list (got "
+                             f"{value!r})")
+        (item,) = typing.get_args(kind)
+        for i, entry in enumerate(value):
+            _check_value(entry, item, f"{name}[{i}]")
+    elif kind is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"scenario field '{name}' must be true or false "
+                             f"(got {value!r})")
+    elif kind in (float, int):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"scenario field '{name}' must be a number (got "
+                             f"{value!r})")
+        if kind is int and not isinstance(value, int):
+            raise ValueError(f"scenario field '{name}' must be a whole "
+                             f"number (got {value!r})")
+    elif kind is str and not isinstance(value, str):
+        raise ValueError(f"scenario field '{name}' must be text (got "
+                         f"{value!r})")
+
+
+def _parse(text, source):
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ValueError(f"{source} is not valid YAML{where}: "
+                         f"{getattr(e, 'problem', e)}") from None
+    check_fields(data)
+    return data
+
+
+def scenario_file(name):
+    """The built-in scenario file of ``name`` (paper, realistic, …)."""
+    path = SCENARIO_DIR / f"{name}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+        raise ValueError(f"--scenario-name: no built-in scenario {name!r}; "
+                         f"choose one of {', '.join(known)}")
+    return path
+
+
+def load_scenario(filename=None, name=None, text=None):
+    """Loads the defaults, then ``filename`` (or the built-in scenario
+    ``name``; ``paper`` if neither), then ``text`` merged over it.
+
+    Raises:
+        ValueError: one line naming the file, field or value at fault.
+    """
+    if filename is not None and name is not None:
+        raise ValueError("give either --scenario or --scenario-name, not "
+                         "both")
+    path = Path(filename) if filename is not None else scenario_file(
+        name or "paper")
+    try:
+        content = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ValueError(f"--scenario: cannot read {path}: "
+                         f"{e.strerror}") from None
+    scenario = Scenario()
+    for source, data in ((str(path), content),
+                         ("--scenario-text", text)):
+        if data is None:
+            continue
+        if _parse(data, source) is None:
+            continue
+        try:
+            scenario = yaml_load_typed(schema=Scenario, data=data,
+                                       defaults=scenario)
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise ValueError(f"{source}: {str(e).splitlines()[0]}") from None
+    return scenario.validate()

@@ -1,0 +1,55 @@
+# The paper's scenario (Hashemi & Mattila 2023, §V; arm-and-scenario.md §3):
+# ideal sensors (continuous, noise-free), the paper's gains, the paper's
+# initial estimate, an exact controller model. Fields not given here take
+# the defaults of drake_vio/scenario.py.
+duration: 24.0          # 3 s start-up hold + 20 s lap + 1 s rest
+seed: 0
+landmarks:              # six points below the square, in the camera's view
+  - [3.20, -0.50, 0.00]
+  - [3.54, -0.45, 0.00]
+  - [3.20, 0.55, 0.00]
+  - [3.54, 0.50, 0.00]
+  - [3.37, 0.25, 0.30]
+  - [3.37, -0.20, 0.25]
+trajectory:
+  center: [3.25, 0.0, 1.0]
+  side: 0.5
+  plane: xz
+  seconds_per_side: 5.0
+  start_s: 3.0
+  rpy_deg: [0.0, 90.0, 0.0]   # tool x-axis pointing to world -z
+imu:
+  ideal: true
+stereo:
+  ideal: true
+  rate_hz: 0.0                # continuous, like the paper's observer
+encoders:
+  ideal: true
+observer:
+  initial_position: [3.6, 0.0, 1.0]   # the paper's "[3.6 1 0]" (y-up)
+  initial_rpy_deg: [0.0, 0.0, 0.0]
+  initial_velocity: [0.0, 0.0, 0.0]
+  hybrid: true
+  k_R: null                   # = |g|^2, the paper's value
+  k_v1: 9.0                   # no effect (erratum E4)
+  k_v2: 25.0
+  k_p: 6.0
+  landmark_weight: 1.0
+controller:
+  hybrid: true
+  variant: corrected
+  k_c: [300.0, 300.0, 300.0, 300.0]
+  k_d: 5.0
+  theta_bar: 0.3141592653589793   # pi/10
+  gamma: 100.0
+  k_theta: 0.1
+  delta: null                 # gap*/2
+  rate_hz: 0.0                # continuous, like the paper's law
+  compensate_friction: true
+  mass_error: 0.0
+  friction_error: 0.0
+  startup: hold_until_observer_converged
+simulator:
+  integration_scheme: runge_kutta3
+  accuracy: 1.0e-6
+  max_step_size: 0.01

@@ -1,0 +1,54 @@
+# Realistic sensors and a controller with model errors (issue 4): 30 Hz
+# stereo with pixel noise, datasheet IMU noise and bias walk, encoder noise,
+# a controller model 5 % heavier with 5 % more friction, 1 kHz control.
+# Gains differ from the paper's where noise demands it:
+# - controller k_d = 35 (zeta ~ 0.7) with gamma = 150, k_theta = 0.5
+#   (math.md §3.6): the paper's k_d = 5 (zeta ~ 0.1) amplifies estimate
+#   noise;
+# - observer landmark_weight = 0.5: the estimate follows each frame's
+#   depth noise less (docs/observer.md).
+duration: 24.0
+seed: 0
+landmarks:
+  - [3.20, -0.50, 0.00]
+  - [3.54, -0.45, 0.00]
+  - [3.20, 0.55, 0.00]
+  - [3.54, 0.50, 0.00]
+  - [3.37, 0.25, 0.30]
+  - [3.37, -0.20, 0.25]
+trajectory:
+  seconds_per_side: 5.0
+  start_s: 3.0
+imu:
+  ideal: false
+  rate_hz: 200.0
+  gyro_noise_density: 1.75e-4
+  accel_noise_density: 6.0e-4
+  gyro_bias_random_walk: 2.0e-5
+  accel_bias_random_walk: 3.0e-3
+stereo:
+  ideal: false
+  rate_hz: 30.0
+  focal_px: 700.0
+  baseline_m: 0.12
+  pixel_noise_px: 0.3
+  disparity_noise_px: 0.3
+encoders:
+  ideal: false
+  rate_hz: 1000.0
+  position_noise_rad: 1.0e-4
+  velocity_noise_rad_s: 1.0e-3
+observer:
+  initial_position: [3.6, 0.0, 1.0]
+  landmark_weight: 0.5
+controller:
+  k_d: 35.0
+  gamma: 150.0
+  k_theta: 0.5
+  rate_hz: 1000.0
+  mass_error: 0.05
+  friction_error: 0.05
+simulator:
+  integration_scheme: runge_kutta3
+  accuracy: 1.0e-5
+  max_step_size: 0.001

@@ -1,0 +1,69 @@
+"""Scenario files, layering and one-line errors."""
+
+import pytest
+
+from drake_vio.scenario import SCENARIO_DIR, Scenario, load_scenario
+
+
+def test_builtin_scenarios_load_and_differ_where_documented():
+    paper = load_scenario(name="paper")
+    realistic = load_scenario(name="realistic")
+    assert paper.imu.ideal and paper.stereo.ideal and paper.encoders.ideal
+    assert paper.observer.initial_position == [3.6, 0.0, 1.0]
+    assert paper.controller.k_d == 5.0 and paper.controller.k_c == [300.0] * 4
+    assert not realistic.stereo.ideal and realistic.stereo.rate_hz == 30.0
+    assert realistic.controller.rate_hz == 1000.0
+    assert realistic.controller.mass_error == 0.05
+    assert realistic.controller.friction_error == 0.05
+    assert realistic.encoders.position_noise_rad == 1e-4
+    assert {p.stem for p in SCENARIO_DIR.glob("*.yaml")} >= {
+        "paper", "realistic"}
+
+
+def test_text_is_merged_over_the_file():
+    s = load_scenario(name="realistic",
+                      text="controller: {hybrid: false}\nseed: 3")
+    assert s.controller.hybrid is False and s.seed == 3
+    assert s.controller.k_d == 35.0  # from the file, untouched
+
+
+def test_hand_written_field_names_exist():
+    """The issue's field names, so scenarios can be written by hand."""
+    s = load_scenario(text="""
+duration: 5.0
+seed: 2
+landmarks: [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+trajectory: {center: [3.2, 0.1, 1.1], side: 0.4, seconds_per_side: 3.0}
+observer: {initial_position: [3, 0, 1], initial_rpy_deg: [0, 0, 10],
+           initial_velocity: [0, 0, 0], hybrid: false}
+controller: {hybrid: false, variant: paper_literal}
+""")
+    assert s.trajectory.side == 0.4 and s.observer.initial_rpy_deg[2] == 10
+    assert s.controller.variant == "paper_literal"
+    assert isinstance(s, Scenario)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("controller: {kd: 3}", "unknown scenario field 'controller.kd'"),
+    ("bogus: 1", "unknown scenario field 'bogus'"),
+    ("controller: {k_d: fast}", "'controller.k_d' must be a number"),
+    ("observer: {hybrid: 3}", "'observer.hybrid' must be true or false"),
+    ("landmarks: [[0, 0, 0], [1, 1, 1], [2, 2, 2]]", "collinear"),
+    ("controller: {variant: literal}", "controller.variant"),
+    ("duration: 0", "duration must be a positive"),
+    ("stereo: {focal_px: -700}", "stereo.focal_px"),
+    ("imu: [1", "not valid YAML"),
+])
+def test_bad_scenarios_give_one_line_errors(text, message):
+    with pytest.raises(ValueError, match=message) as info:
+        load_scenario(text=text)
+    assert "\n" not in str(info.value)
+
+
+def test_unreadable_file_and_unknown_name(tmp_path):
+    with pytest.raises(ValueError, match="cannot read"):
+        load_scenario(filename=tmp_path / "missing.yaml")
+    with pytest.raises(ValueError, match="no built-in scenario"):
+        load_scenario(name="nope")
+    with pytest.raises(ValueError, match="not both"):
+        load_scenario(filename="x.yaml", name="paper")
