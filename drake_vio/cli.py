@@ -58,6 +58,39 @@ def _observer_demo(args):
     print(f"results written to {args.out}/", file=sys.stderr)
 
 
+def _simulate(args):
+    from drake_vio.report.output import check_output_dir
+    from drake_vio.report.replay import make_meshcat
+    from drake_vio.scenario import load_scenario
+    from drake_vio.simulate import write_results
+
+    check_output_dir(args.out)
+    scenario = load_scenario(args.scenario, args.scenario_name,
+                             args.scenario_text)
+    # The replay records through a Meshcat; --meshcat also keeps the live
+    # view (localhost only) open for the run.
+    meshcat = None if args.no_replay and not args.meshcat else make_meshcat()
+    if args.meshcat:
+        print(f"Meshcat (live, localhost only): {meshcat.web_url()}",
+              file=sys.stderr)
+    metrics = write_results(scenario, args.out, meshcat=meshcat)
+    print(json.dumps(metrics, indent=2))
+    for warning in metrics["warnings"]:
+        print(f"drake-vio: warning: {warning}", file=sys.stderr)
+    print(f"results written to {args.out}/", file=sys.stderr)
+
+
+def _diagram(args):
+    from drake_vio.report.block_diagram import write_block_diagram
+    write_block_diagram(args.out)
+    print(f"block diagram written to {args.out}", file=sys.stderr)
+
+
+def _bench(args):
+    from drake_vio.bench import main as bench_main
+    bench_main(duration=args.duration)
+
+
 def _positive_float(text):
     try:
         value = float(text)
@@ -76,6 +109,40 @@ def make_parser():
                     "hydraulic manipulator (Hashemi & Mattila 2023) on "
                     "Drake.")
     commands = parser.add_subparsers(dest="command", required=True)
+
+    sim = commands.add_parser(
+        "simulate",
+        help="run the paper's closed-loop experiment (a scenario) and write "
+             "its results")
+    sim.add_argument("--scenario", default=None, metavar="FILE",
+                     help="scenario YAML file")
+    sim.add_argument("--scenario-name", default=None, metavar="NAME",
+                     help="built-in scenario in models/scenarios (default: "
+                          "paper)")
+    sim.add_argument("--scenario-text", default=None, metavar="YAML",
+                     help="YAML merged over the scenario, e.g. "
+                          "'controller: {hybrid: false}'")
+    sim.add_argument("--out", default="results/paper",
+                     help="output folder (default: %(default)s)")
+    sim.add_argument("--meshcat", action="store_true",
+                     help="serve the live Meshcat view (localhost only)")
+    sim.add_argument("--no-replay", action="store_true",
+                     help="skip the Meshcat replay (replay.html)")
+    sim.set_defaults(func=_simulate)
+
+    diagram = commands.add_parser(
+        "diagram", help="render the closed-loop block diagram (Graphviz)")
+    diagram.add_argument("--out", default="diagrams/closed_loop.svg",
+                         help="SVG file (default: %(default)s)")
+    diagram.set_defaults(func=_diagram)
+
+    bench = commands.add_parser(
+        "bench", help="real-time factors of the closed loop against an "
+                      "all-C++ inverse-dynamics loop, side by side")
+    bench.add_argument("--duration", type=_positive_float, default=None,
+                       help="simulated seconds per run (default: the "
+                            "scenarios' own)")
+    bench.set_defaults(func=_bench)
 
     demo = commands.add_parser(
         "sensors-demo",

@@ -106,3 +106,72 @@ def contrast_figure(t, hybrid_deg, flow_deg, filename):
     fig.tight_layout()
     fig.savefig(filename, dpi=110)
     plt.close(fig)
+
+
+def closed_loop_figures(scenario, data, s, metrics, folder):
+    """The paper's Figs. 3–6 for one closed-loop run, as PNG files."""
+    t = s["t"]
+    start = scenario.trajectory.start_s
+    desired = np.array([X.translation() for X in s["X_WT_desired"]])
+    actual = np.array([X.translation() for X in s["X_WT"]])
+    estimated = np.array([X.translation() for X in s["X_WT_hat"]])
+
+    fig = plt.figure(figsize=(8, 7))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*desired.T, "g-", lw=2, label="desired")
+    ax.plot(*estimated.T, "b--", lw=1, label="estimated (observer)")
+    ax.plot(*actual.T, "r-", lw=1, label="actual")
+    ax.scatter(*estimated[0], color="b", marker="o", label="estimate at t=0")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title("Tool path (paper Fig. 3)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(folder / "path_3d.png", dpi=110)
+    plt.close(fig)
+
+    estimation_figure(t, s["estimation_attitude_deg"],
+                      s["estimation_position_m"],
+                      s["estimation_velocity_m_s"],
+                      metrics["observer"]["jump_times_s"],
+                      folder / "estimation_error.png")
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for ax, key, label in ((axes[0], "tracking_position_m",
+                            "position error [m]"),
+                           (axes[1], "tracking_attitude_deg",
+                            "attitude error [°]")):
+        ax.semilogy(t, np.maximum(s[key], 1e-12), lw=1, label="‖X_d⁻¹X‖")
+        ax.axvline(start, color="k", ls=":", lw=0.8, label="lap starts")
+        engaged = metrics["tracking"]["engaged_at_s"]
+        if engaged is not None:
+            ax.axvline(engaged, color="m", ls="--", lw=0.8,
+                       label="controller engaged")
+        for k, tj in enumerate(metrics["tracking"]["controller_jump_times_s"]):
+            ax.axvline(tj, color="r", ls="--", lw=0.6,
+                       label="controller jump" if k == 0 else None)
+        ax.set_ylabel(label)
+        ax.legend(fontsize="small", loc="upper right")
+    axes[0].set_title("Tracking error of the true tool pose (paper Fig. 5)")
+    axes[1].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(folder / "tracking_error.png", dpi=110)
+    plt.close(fig)
+
+    torque_t, torque = data["torque"]
+    limits = metrics["torque"]["effort_limit_nm"]
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    for i, ax in enumerate(axes.T.ravel()):
+        ax.plot(torque_t, torque[:, i] / 1e3, lw=1, label="demanded τ")
+        ax.axhline(limits[i] / 1e3, color="r", ls=":", lw=0.8,
+                   label="effort limit")
+        ax.axhline(-limits[i] / 1e3, color="r", ls=":", lw=0.8)
+        ax.set_ylabel(f"joint {i + 1} [kN·m]")
+        ax.legend(fontsize="x-small", loc="upper right")
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle("Joint torques (paper Fig. 6)")
+    fig.tight_layout()
+    fig.savefig(folder / "torques.png", dpi=110)
+    plt.close(fig)

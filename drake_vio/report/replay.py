@@ -18,6 +18,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 LANDMARK_COLOR = Rgba(0.9, 0.6, 0.1, 1.0)
 FRUSTUM_COLOR = Rgba(0.1, 0.4, 0.9, 1.0)
+DESIRED_COLOR = Rgba(0.1, 0.7, 0.1, 1.0)
 
 
 def make_meshcat(port=None):

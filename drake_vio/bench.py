@@ -1,0 +1,144 @@
+"""``drake-vio bench``: real-time factors side by side, in one process.
+
+Runs, one after the other in the same process and on the same machine:
+
+1. the closed loop of the ``paper`` scenario (no replay, 100 Hz logging);
+2. the closed loop of the ``realistic`` scenario (likewise);
+3. the all-C++ loop a Drake user would write instead: the same plant under
+   Drake's ``InverseDynamicsController`` tracking the same square through
+   inverse kinematics (a joint-space spline through IK solutions), with no
+   Python system in the loop;
+
+and reports each real-time factor, the ratios, and the cost per call of the
+observer's derivative and of the controller's torque output, timed on a
+context taken from the end of the paper run.
+"""
+
+import json
+import sys
+import time
+
+import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+
+from drake_vio.arm import add_hydraulic_arm
+from drake_vio.demos.rig import joint_path
+from drake_vio.scenario import load_scenario
+from drake_vio.simulate import simulate
+
+
+def cpp_loop_realtime_factor(scenario, duration):
+    """Real-time factor of plant + InverseDynamicsController + IK spline."""
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    arm = add_hydraulic_arm(plant)
+    plant.Finalize()
+    t = scenario.trajectory
+    path = joint_path(plant, arm, t.seconds_per_side, t.start_s)
+    nq = plant.num_positions()
+    controller = builder.AddSystem(InverseDynamicsController(
+        plant, kp=np.full(nq, 400.0), ki=np.zeros(nq), kd=np.full(nq, 40.0),
+        has_reference_acceleration=True))
+    desired = builder.AddSystem(TrajectorySource(path, 1))
+    accel = builder.AddSystem(TrajectorySource(path.derivative(2)))
+    state = plant.get_state_output_port()
+    builder.Connect(state, controller.get_input_port_estimated_state())
+    builder.Connect(desired.get_output_port(),
+                    controller.get_input_port_desired_state())
+    builder.Connect(accel.get_output_port(),
+                    controller.get_input_port_desired_acceleration())
+    builder.Connect(controller.get_output_port_control(),
+                    plant.get_actuation_input_port())
+    LogVectorOutput(state, builder, scenario.log_period_s)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    context.SetAccuracy(scenario.simulator.accuracy)
+    simulator.get_mutable_integrator().set_target_accuracy(
+        scenario.simulator.accuracy)
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
+                       path.value(0.0).ravel())
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return duration / (time.perf_counter() - start)
+
+
+def _cost_per_call(fn, calls=2000):
+    fn()
+    start = time.perf_counter()
+    for _ in range(calls):
+        fn()
+    return 1e6 * (time.perf_counter() - start) / calls
+
+
+def per_call_costs(handles):
+    """µs per observer derivative and per controller torque output, each
+    evaluated with its cache invalidated (time nudged) every call."""
+    context = handles["simulator"].get_context().Clone()
+    observer, controller = handles["observer"], handles["controller"]
+    observer_context = observer.GetMyMutableContextFromRoot(context)
+    controller_context = controller.GetMyMutableContextFromRoot(context)
+    derivatives = observer.AllocateTimeDerivatives()
+    torque = controller.GetOutputPort("torque")
+    t0 = context.get_time()
+    tick = [0]
+
+    def observer_call():
+        tick[0] += 1
+        context.SetTime(t0 + 1e-9 * tick[0])
+        observer.CalcTimeDerivatives(observer_context, derivatives)
+
+    def controller_call():
+        tick[0] += 1
+        context.SetTime(t0 + 1e-9 * tick[0])
+        torque.Eval(controller_context)
+
+    return {"observer_derivative_us": _cost_per_call(observer_call),
+            "controller_torque_us": _cost_per_call(controller_call)}
+
+
+def run(duration=None):
+    results = {}
+    for name in ("paper", "realistic"):
+        scenario = load_scenario(name=name)
+        if duration is not None:
+            scenario.duration = duration
+        print(f"bench: {name} ({scenario.duration:.0f} s simulated) …",
+              file=sys.stderr)
+        handles, _, wall = simulate(scenario, progress=False)
+        results[name] = {"simulated_s": scenario.duration,
+                         "wall_s": wall,
+                         "realtime_factor": scenario.duration / wall}
+        if name == "paper":
+            results["per_call"] = per_call_costs(handles)
+    paper = load_scenario(name="paper")
+    length = duration if duration is not None else paper.duration
+    print("bench: all-C++ inverse-dynamics loop …", file=sys.stderr)
+    cpp = cpp_loop_realtime_factor(paper, length)
+    results["cpp_inverse_dynamics"] = {"simulated_s": length,
+                                       "realtime_factor": cpp}
+    results["ratios"] = {
+        "paper_over_cpp": results["paper"]["realtime_factor"] / cpp,
+        "realistic_over_cpp": results["realistic"]["realtime_factor"] / cpp,
+        "paper_over_realistic": results["paper"]["realtime_factor"]
+        / results["realistic"]["realtime_factor"],
+    }
+    return results
+
+
+def main(duration=None):
+    results = run(duration)
+    print(json.dumps(results, indent=2))
+    rows = [("paper closed loop", results["paper"]["realtime_factor"]),
+            ("realistic closed loop", results["realistic"]["realtime_factor"]),
+            ("all-C++ IDC + IK loop",
+             results["cpp_inverse_dynamics"]["realtime_factor"])]
+    print("\nreal-time factor (simulated s per wall s), same process:")
+    for label, rtf in rows:
+        print(f"  {label:24s} {rtf:8.2f}×")
+    for key, value in results["per_call"].items():
+        print(f"  {key:24s} {value:8.1f} µs")

@@ -1,0 +1,183 @@
+"""The closed loop of the paper's Fig. 1, built from a scenario.
+
+This is the only module that knows how the blocks connect::
+
+    plant ──poses──▶ stereo ──y_i──┐
+      │   ──accels─▶ imu ──ω, a────┼─▶ observer ──X̂_WS──▶ controller ──τ──┐
+      │   ──q, q̇──▶ encoders ──────────────────────q, q̇──▶     ▲          │
+      │                                      trajectory ──X_d, z_d, ż_d    │
+      ▲                                                                   │
+      └── friction ◀── q̇          (zero-order hold at the control rate) ◀─┘
+"""
+
+import numpy as np
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
+
+from drake_vio.arm import (
+    Friction,
+    FrictionParams,
+    add_hydraulic_arm,
+    default_friction,
+    solve_tool_pose_ik,
+)
+from drake_vio.controller.law import ControllerGains
+from drake_vio.controller.model import make_controller_plant
+from drake_vio.controller.system import (
+    ControllerConfig,
+    HybridTaskSpaceController,
+)
+from drake_vio.observer.law import ObserverGains
+from drake_vio.observer.system import HybridObserver, ObserverConfig
+from drake_vio.sensors.encoders import add_encoders
+from drake_vio.sensors.imu import add_imu
+from drake_vio.sensors.stereo import add_stereo_landmark_sensor
+from drake_vio.trajectory import SquareTrajectory
+
+# Blocks of the block diagram, by name.
+BLOCKS = ("plant", "scene_graph", "friction", "imu", "stereo", "encoders",
+          "observer", "trajectory", "controller")
+
+_OBSERVER_INPUTS = {"gyro": "imu", "accel": "imu", "landmarks": "stereo",
+                    "landmark_valid": "stereo", "capture_time": "stereo"}
+
+
+def observer_config(scenario):
+    o = scenario.observer
+    return ObserverConfig(
+        gains=ObserverGains(k_R=o.k_R, k_v1=o.k_v1, k_v2=o.k_v2, k_p=o.k_p,
+                            landmark_weight=o.landmark_weight,
+                            jump_angle=o.jump_angle,
+                            delta_fraction=o.delta_fraction,
+                            hybrid=o.hybrid),
+        initial_position=list(o.initial_position),
+        initial_velocity=list(o.initial_velocity),
+        initial_rpy_deg=list(o.initial_rpy_deg),
+        predict_held_measurements=o.predict_held_measurements)
+
+
+def controller_config(scenario):
+    c = scenario.controller
+    plant_friction = default_friction()
+    scale = 1.0 + c.friction_error
+    friction = FrictionParams(
+        coulomb=[scale * f for f in plant_friction.coulomb],
+        viscous=[scale * b for b in plant_friction.viscous],
+        epsilon=plant_friction.epsilon)
+    return ControllerConfig(
+        gains=ControllerGains(k_c=list(c.k_c), k_d=c.k_d,
+                              theta_bar=c.theta_bar, gamma=c.gamma,
+                              k_theta=c.k_theta, delta=c.delta),
+        hybrid=c.hybrid, variant=c.variant,
+        compensate_friction=c.compensate_friction, friction=friction,
+        friction_compensation_epsilon=c.friction_compensation_epsilon,
+        startup=c.startup, engage_residual_m=c.engage_residual_m)
+
+
+def trajectory_system(scenario):
+    t = scenario.trajectory
+    return SquareTrajectory(center=t.center, side=t.side, plane=t.plane,
+                            seconds_per_side=t.seconds_per_side,
+                            start_s=t.start_s, rpy_deg=t.rpy_deg)
+
+
+def build_closed_loop(scenario, meshcat=None, log=True):
+    """Builds the closed-loop diagram of ``scenario``.
+
+    Returns:
+        dict with ``diagram``, ``plant``, ``arm``, the blocks by name
+        (``BLOCKS``), ``q0`` (the arm's start: the trajectory's first pose
+        by inverse kinematics), ``logs`` (name → VectorLogSink) and
+        ``visualizer`` (or None).
+    """
+    scenario.validate()
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    plant.set_name("plant")
+    scene_graph.set_name("scene_graph")
+    arm = add_hydraulic_arm(plant)
+    plant.Finalize()
+    gravity = plant.gravity_field().gravity_vector()
+    state = plant.get_state_output_port(arm.model_instance)
+    blocks = {"plant": plant, "scene_graph": scene_graph}
+
+    friction = builder.AddNamedSystem(
+        "friction", Friction(plant, arm.model_instance))
+    builder.Connect(state, friction.GetInputPort("state"))
+    builder.Connect(friction.GetOutputPort("generalized_force"),
+                    plant.get_applied_generalized_force_input_port())
+    blocks["friction"] = friction
+    blocks["imu"] = add_imu(builder, plant, arm.imu_frame, scenario.imu)
+    blocks["stereo"] = add_stereo_landmark_sensor(
+        builder, plant, arm.camera_frame, arm.imu_frame, scenario.landmarks,
+        scenario.stereo)
+    blocks["encoders"] = add_encoders(builder, plant, arm.model_instance,
+                                      scenario.encoders)
+
+    observer = builder.AddNamedSystem("observer", HybridObserver(
+        scenario.landmarks, gravity, observer_config(scenario)))
+    for port, source in _OBSERVER_INPUTS.items():
+        builder.Connect(blocks[source].GetOutputPort(port),
+                        observer.GetInputPort(port))
+    blocks["observer"] = observer
+
+    trajectory = builder.AddNamedSystem("trajectory",
+                                        trajectory_system(scenario))
+    blocks["trajectory"] = trajectory
+
+    controller_plant, controller_arm = make_controller_plant(
+        mass_scale=1.0 + scenario.controller.mass_error)
+    X_GS = arm.pose_in_gripper(plant, arm.imu_frame)
+    X_GT = arm.pose_in_gripper(plant, arm.tool_frame)
+    controller = builder.AddNamedSystem("controller", HybridTaskSpaceController(
+        controller_plant, controller_arm, X_GS.InvertAndCompose(X_GT),
+        controller_config(scenario)))
+    blocks["controller"] = controller
+    builder.Connect(observer.GetOutputPort("pose"),
+                    controller.GetInputPort("estimated_pose"))
+    builder.Connect(observer.GetOutputPort("residual"),
+                    controller.GetInputPort("observer_residual"))
+    builder.Connect(blocks["encoders"].GetOutputPort("joint_state"),
+                    controller.GetInputPort("joint_state"))
+    for port in ("desired_pose", "desired_twist", "desired_twist_rate"):
+        builder.Connect(trajectory.GetOutputPort(port),
+                        controller.GetInputPort(port))
+    torque = controller.GetOutputPort("torque")
+    if scenario.controller.rate_hz > 0:
+        hold = builder.AddNamedSystem("control_hold", ZeroOrderHold(
+            1.0 / scenario.controller.rate_hz, plant.num_actuators()))
+        builder.Connect(torque, hold.get_input_port())
+        builder.Connect(hold.get_output_port(),
+                        plant.get_actuation_input_port())
+    else:
+        builder.Connect(torque, plant.get_actuation_input_port())
+
+    logs = {}
+    if log:
+        period = scenario.log_period_s
+        for name, port in (
+                ("state", state),
+                ("estimate", observer.GetOutputPort("estimate")),
+                ("observer_mode", observer.GetOutputPort("mode")),
+                ("torque", torque),
+                ("controller_mode", controller.GetOutputPort("mode")),
+                ("sigma_min", controller.GetOutputPort("sigma_min"))):
+            logs[name] = LogVectorOutput(port, builder, period)
+    visualizer = None
+    if meshcat is not None:
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat,
+            MeshcatVisualizerParams(publish_period=1.0 / 30.0))
+    diagram = builder.Build()
+    diagram.set_name("drake_vio_closed_loop")
+    X_WT0 = trajectory.motion(0.0)[0]
+    q0 = solve_tool_pose_ik(plant, arm, X_WT0, _IK_GUESS)
+    return dict(diagram=diagram, arm=arm, q0=q0, logs=logs,
+                visualizer=visualizer, **blocks)
+
+
+# Elbow-up guess for the IK of the start pose (lift up, tilt down, wrist
+# pitched down), found for the paper's square.
+_IK_GUESS = np.array([0.0, 0.95, -1.35, 0.0, 1.18, 0.0])

@@ -1,0 +1,68 @@
+"""The closed loop's block diagram (the paper's missing Fig. 1), from
+Drake's Graphviz export of the diagram that ``build_closed_loop`` builds.
+
+Drake names Graphviz nodes after system ids, which depend on how many
+systems a process has made before; ``closed_loop_dot`` renumbers them in
+order of appearance so the text depends on the code alone. The SVG carries
+the SHA-256 of that text in a comment, so a test can check that the
+committed ``diagrams/closed_loop.svg`` matches the code without Graphviz.
+"""
+
+import hashlib
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+from drake_vio.diagram import build_closed_loop
+from drake_vio.scenario import load_scenario
+
+DIAGRAM_DIR = Path(__file__).resolve().parents[2] / "diagrams"
+_MARK = "drake-vio-dot-sha256:"
+
+
+def closed_loop_dot(scenario=None):
+    """Normalized Graphviz text of the closed loop (blocks, ports and
+    connections; subsystems of the sensor blocks collapsed)."""
+    scenario = scenario or load_scenario(name="realistic")
+    diagram = build_closed_loop(scenario, log=False)["diagram"]
+    dot = diagram.GetGraphvizString(max_depth=1)
+    ids = {}
+
+    def renumber(match):
+        key = match.group(0)
+        if key not in ids:
+            ids[key] = f"{match.group(1)}{len(ids)}"
+        return ids[key]
+
+    return re.sub(r"\b(s|n)(\d{3,})\b", renumber, dot)
+
+
+def dot_digest(dot):
+    return hashlib.sha256(dot.encode()).hexdigest()
+
+
+def svg_digest(svg_text):
+    """The DOT digest recorded in an SVG written by write_block_diagram."""
+    match = re.search(_MARK + r"([0-9a-f]{64})", svg_text)
+    return match.group(1) if match else None
+
+
+def write_block_diagram(out):
+    """Renders the closed loop to ``out`` (SVG) with Graphviz's ``dot`` and
+    writes the normalized DOT text beside it."""
+    dot_binary = shutil.which("dot")
+    if dot_binary is None:
+        raise ValueError("drake-vio diagram needs Graphviz's dot program "
+                         "(apt-get install graphviz)")
+    out = Path(out)
+    if not out.resolve().parent.is_dir():
+        raise ValueError(f"--out: the folder {out.resolve().parent} does "
+                         f"not exist")
+    dot = closed_loop_dot()
+    svg = subprocess.run([dot_binary, "-Tsvg"], input=dot, text=True,
+                         capture_output=True, check=True).stdout
+    marker = f"<!-- {_MARK}{dot_digest(dot)} -->\n"
+    svg = svg.replace("<svg", marker + "<svg", 1)
+    out.write_text(svg, encoding="utf-8")
+    out.with_suffix(".dot").write_text(dot, encoding="utf-8")

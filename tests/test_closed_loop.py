@@ -1,0 +1,182 @@
+"""The closed-loop diagram and the paper's experiment, end to end."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_vio import cli
+from drake_vio.diagram import BLOCKS, build_closed_loop
+from drake_vio.report.block_diagram import (
+    DIAGRAM_DIR,
+    closed_loop_dot,
+    dot_digest,
+    svg_digest,
+)
+from drake_vio.scenario import load_scenario
+from drake_vio.simulate import metrics, series, simulate
+
+
+@pytest.fixture(scope="module")
+def realistic_handles():
+    return build_closed_loop(load_scenario(name="realistic"))
+
+
+def test_every_block_is_present_by_name(realistic_handles):
+    diagram = realistic_handles["diagram"]
+    names = {s.get_name() for s in diagram.GetSystems()}
+    assert set(BLOCKS) <= names
+    assert "control_hold" in names  # 1 kHz zero-order hold
+
+
+def test_every_input_port_is_connected(realistic_handles):
+    diagram = realistic_handles["diagram"]
+    plant = realistic_handles["plant"]
+    connected = {(system.get_name(), int(index))
+                 for system, index in diagram.connection_map().keys()}
+    optional = {plant.get_input_port(i).get_index()
+                for i in range(plant.num_input_ports())
+                if plant.get_input_port(i) not in (
+                    plant.get_actuation_input_port(),
+                    plant.get_applied_generalized_force_input_port())}
+    missing = []
+    for system in diagram.GetSystems():
+        for i in range(system.num_input_ports()):
+            if system is plant and i in optional:
+                continue
+            if system.get_name() == "scene_graph":
+                continue  # SceneGraph's per-source pose ports
+            if (system.get_name(), i) not in connected:
+                missing.append(f"{system.get_name()}."
+                               f"{system.get_input_port(i).get_name()}")
+    assert missing == []
+
+
+def test_the_diagram_has_no_algebraic_loop(realistic_handles):
+    """Build() succeeded; evaluating the torque at t = 0 must not recurse
+    into itself (Drake raises on a real algebraic loop)."""
+    diagram = realistic_handles["diagram"]
+    context = diagram.CreateDefaultContext()
+    controller = realistic_handles["controller"]
+    torque = controller.GetOutputPort("torque").Eval(
+        controller.GetMyContextFromRoot(context))
+    assert np.all(np.isfinite(torque))
+    for output in ("pose", "estimate", "mode"):
+        observer = realistic_handles["observer"]
+        port = observer.GetOutputPort(output).get_index()
+        assert not any(observer.HasDirectFeedthrough(i, port)
+                       for i in range(observer.num_input_ports()))
+
+
+def test_committed_block_diagram_matches_the_code():
+    svg = (DIAGRAM_DIR / "closed_loop.svg").read_text()
+    dot = closed_loop_dot()
+    assert svg_digest(svg) == dot_digest(dot), (
+        "diagrams/closed_loop.svg is stale: run `drake-vio diagram`")
+    assert (DIAGRAM_DIR / "closed_loop.dot").read_text() == dot
+    for block in BLOCKS:
+        assert block in dot
+
+
+def _run(name, text=None):
+    scenario = load_scenario(name=name, text=text)
+    handles, data, wall = simulate(scenario, progress=False)
+    s = series(scenario, handles, data)
+    return scenario, metrics(scenario, handles, data, wall, s)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return _run("paper")
+
+
+def test_paper_scenario_tracks_the_square(paper):
+    _, m = paper
+    assert m["warnings"] == []
+    assert m["tracking"]["rms_position_error_m"] <= 1e-4
+    assert m["tracking"]["rms_attitude_error_deg"] <= 0.01
+    assert m["torque"]["saturated_fraction"] == 0
+    assert m["torque"]["peak_demand_fraction"] <= 1
+    assert m["joints"]["peak_speed_fraction"] <= 1
+
+
+def test_paper_scenario_observer_converges_within_3_s(paper):
+    _, m = paper
+    assert m["observer"]["attitude_converged_s"] <= 3.0
+    assert m["observer"]["position_converged_s"] <= 3.0
+    assert m["tracking"]["engaged_at_s"] <= 3.0
+
+
+@pytest.fixture(scope="module")
+def realistic():
+    return _run("realistic")
+
+
+def test_realistic_scenario(realistic):
+    scenario, m = realistic
+    assert m["tracking"]["rms_position_error_m"] <= 5e-3
+    assert m["tracking"]["rms_attitude_error_deg"] <= 0.3
+    assert m["torque"]["saturated_fraction"] == 0
+    # No spurious jumps after convergence.
+    settled = m["observer"]["attitude_converged_s"]
+    assert settled is not None
+    assert all(t <= settled for t in m["observer"]["jump_times_s"])
+    engaged = m["tracking"]["engaged_at_s"]
+    assert all(t <= engaged + 0.5
+               for t in m["tracking"]["controller_jump_times_s"])
+
+
+@pytest.mark.parametrize("text, message", [
+    ("controller: {kd: 3}", "unknown scenario field 'controller.kd'"),
+    ("controller: {k_d: fast}", "'controller.k_d' must be a number"),
+])
+def test_simulate_bad_scenario_text(tmp_path, capsys, text, message):
+    out = tmp_path / "run"
+    status = cli.main(["simulate", "--scenario-text", text, "--out",
+                       str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1 and message in err[0]
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_simulate_unreadable_file_and_missing_parent(tmp_path, capsys):
+    status = cli.main(["simulate", "--scenario", str(tmp_path / "no.yaml"),
+                       "--out", str(tmp_path / "run")])
+    assert status == 2
+    assert "cannot read" in capsys.readouterr().err
+    status = cli.main(["simulate", "--out", str(tmp_path / "a" / "b")])
+    assert status == 2
+    assert "parent folder" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_writes_results(tmp_path):
+    out = tmp_path / "short"
+    status = cli.main(["simulate", "--scenario-text",
+                       "duration: 4.0\ntrajectory: {start_s: 2.0, "
+                       "seconds_per_side: 0.5}\n"
+                       "controller: {startup: none}",
+                       "--out", str(out)])
+    assert status == 0
+    names = {p.name for p in out.iterdir()}
+    assert names == {"metrics.json", "log.npz", "path_3d.png",
+                     "estimation_error.png", "tracking_error.png",
+                     "torques.png", "replay.html"}
+    result = json.loads((out / "metrics.json").read_text())
+    for key in ("realtime_factor",):
+        assert key in result
+    for key in ("jumps", "attitude_converged_s", "position_converged_s",
+                "rms_position_error_m", "rms_attitude_error_deg"):
+        assert key in result["observer"]
+    for key in ("rms_position_error_m", "max_position_error_m",
+                "rms_attitude_error_deg", "controller_jumps"):
+        assert key in result["tracking"]
+    for key in ("peak_abs_nm", "effort_limit_nm", "saturated_fraction",
+                "peak_demand_fraction"):
+        assert key in result["torque"]
+    assert "peak_speed_fraction" in result["joints"]
+    log = np.load(out / "log.npz")
+    for key in ("true_tool_position", "estimated_tool_position",
+                "desired_tool_position", "state", "torque",
+                "controller_mode", "observer_mode"):
+        assert key in log
