@@ -70,9 +70,12 @@ class ControllerScenario:
     """The hybrid task-space controller (math.md §3–4).
 
     ``rate_hz`` 0 = continuous; otherwise the torque is held by a
-    zero-order hold at that rate. ``mass_error`` and ``friction_error`` are
-    the relative errors of the controller's own model (0.05 = 5 % heavier /
-    more friction than the plant). ``delta`` null = gap*/2.
+    zero-order hold at that rate. ``friction_compensation_epsilon`` null =
+    the model's own ε (exact compensation); a wider ε keeps the compensation
+    from chattering when noisy encoder velocities cross zero.
+    ``mass_error`` and ``friction_error`` are the relative errors of the
+    controller's own model (0.05 = 5 % heavier / more friction than the
+    plant). ``delta`` null = gap*/2.
     """
 
     hybrid: bool = True
@@ -85,7 +88,7 @@ class ControllerScenario:
     delta: typing.Optional[float] = None
     rate_hz: float = 0.0
     compensate_friction: bool = True
-    friction_compensation_epsilon: float = 0.05
+    friction_compensation_epsilon: typing.Optional[float] = 0.05
     mass_error: float = 0.0
     friction_error: float = 0.0
     startup: str = "hold_until_observer_converged"
@@ -211,6 +214,11 @@ def _check_value(value, kind, name):
             raise ValueError(f"scenario field '{name}' must be true or false "
                              f"(got {value!r})")
     elif kind in (float, int):
+        if isinstance(value, str):  # YAML 1.1 reads 1e-6 as text
+            try:
+                value = float(value) if kind is float else int(value)
+            except ValueError:
+                pass
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"scenario field '{name}' must be a number (got "
                              f"{value!r})")

@@ -43,7 +43,7 @@ class EncoderNoise(LeafSystem):
     """Samples ``state`` (nq + nv) every 1/rate and adds σ·``noise``.
 
     Output ``joint_state`` is state-only; the first sample is taken at
-    initialization."""
+    initialization (before it, the output is NaN)."""
 
     def __init__(self, nq, nv, config: EncoderConfig):
         super().__init__()
@@ -53,7 +53,9 @@ class EncoderNoise(LeafSystem):
             np.full(nv, config.velocity_noise_rad_s)])
         self._state_in = self.DeclareVectorInputPort("state", nq + nv)
         self._noise = self.DeclareVectorInputPort("noise", nq + nv)
-        self._sample = self.DeclareDiscreteState(nq + nv)
+        # NaN until the first sample (taken at initialization), so that a
+        # reader's own initialization event can tell "no sample yet".
+        self._sample = self.DeclareDiscreteState(np.full(nq + nv, np.nan))
         self.DeclarePeriodicDiscreteUpdateEvent(
             1.0 / config.rate_hz, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
