@@ -30,12 +30,13 @@ def closed_loop_dot(scenario=None):
     ids = {}
 
     def renumber(match):
-        key = match.group(0)
-        if key not in ids:
-            ids[key] = f"{match.group(1)}{len(ids)}"
-        return ids[key]
+        number = match.group(2)
+        if number not in ids:
+            ids[number] = str(len(ids))
+        return match.group(1) + ids[number]
 
-    return re.sub(r"\b(s|n)(\d{3,})\b", renumber, dot)
+    # System ids appear as "digraph _<id>", "cluster<id>…" and node "s<id>".
+    return re.sub(r"(digraph _|cluster|\bs)(\d+)", renumber, dot)
 
 
 def dot_digest(dot):
