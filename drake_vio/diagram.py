@@ -55,7 +55,11 @@ def observer_config(scenario):
         initial_position=list(o.initial_position),
         initial_velocity=list(o.initial_velocity),
         initial_rpy_deg=list(o.initial_rpy_deg),
-        predict_held_measurements=o.predict_held_measurements)
+        # Continuous measurements need no prediction (nor its per-step
+        # update).
+        predict_held_measurements=(o.predict_held_measurements
+                                   and scenario.stereo.rate_hz > 0),
+        frame_rate_hz=scenario.stereo.rate_hz or None)
 
 
 def controller_config(scenario):

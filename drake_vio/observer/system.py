@@ -9,9 +9,10 @@ using it unchanged while the IMU moves on biases the innovation. The
 observer therefore integrates the IMU increments (ΔR, Δv, Δp) since t_c
 beside X̂ and moves each held measurement to the present
 (``law.predict_measurements``). When a new frame arrives the increments are
-reset — at the start of the next integration step, with the few
-milliseconds between the capture and the reset extrapolated at constant ω,
-a (``law.extrapolated_increments``).
+reset — 1 µs after the capture when the frame rate is known
+(``frame_rate_hz``), else at the start of the next integration step — with
+the time between the capture and the reset extrapolated at constant ω, a
+(``law.extrapolated_increments``).
 
 The jump test at t = 0 runs in the initialization event and again in the
 periodic event at t = 0 of the first step: a sensor that captures its first
@@ -49,6 +50,8 @@ _DR, _DV, _DP = slice(15, 24), slice(24, 27), slice(27, 30)
 _IDENTITY = np.eye(3).ravel()
 # R̂ (and ΔR) are projected back onto SO(3) when ‖RᵀR − I‖_max exceeds this.
 _ORTHONORMALITY_TOLERANCE = 1e-12
+# With a known frame rate, a new frame is picked up this long after capture.
+_FRAME_PICKUP_S = 1e-6
 
 
 @dataclass(frozen=True)
@@ -80,6 +83,10 @@ class ObserverConfig:
         predict_held_measurements: move held frames to the present with
             the IMU (module docstring); False = use them as they are.
         reorthonormalize_hz: rate of the SVD projection of R̂ onto SO(3).
+        frame_rate_hz: the camera's frame rate, if known: new frames are
+            then picked up by a periodic update 1 µs after each capture
+            instead of a per-step update (much cheaper on a 1 ms step grid).
+            None = detect new frames at every step.
     """
 
     gains: law.ObserverGains = field(default_factory=law.ObserverGains)
@@ -91,6 +98,7 @@ class ObserverConfig:
         default_factory=lambda: [0.0, 0.0, 0.0])
     predict_held_measurements: bool = True
     reorthonormalize_hz: float = 10.0
+    frame_rate_hz: float | None = None
 
     def validate(self, prefix="observer"):
         self.gains.validate(prefix)
@@ -99,6 +107,8 @@ class ObserverConfig:
             require_shape(f"{prefix}.{name}", getattr(self, name), (3,))
         require_positive(f"{prefix}.reorthonormalize_hz",
                          self.reorthonormalize_hz)
+        if self.frame_rate_hz is not None:
+            require_positive(f"{prefix}.frame_rate_hz", self.frame_rate_hz)
 
     def initial_rotation(self):
         return RollPitchYaw(np.radians(self.initial_rpy_deg)).ToRotationMatrix()
@@ -159,6 +169,20 @@ class HybridObserver(LeafSystem):
             prerequisites_of_calc={self._landmarks.ticket(),
                                    self._valid.ticket()})
 
+        # The held frame moved to the present, shared by the derivative, the
+        # witness and the residual output at one context.
+        self._now_cache = self.DeclareCacheEntry(
+            "statistics now", ValueProducer(
+                allocate=lambda: AbstractValue.Make((None, None)),
+                calc=lambda c, value: value.set_value(self._statistics_now(
+                    c, c.get_continuous_state_vector().CopyToVector(),
+                    c.get_abstract_state(self._mode).get_value()))),
+            prerequisites_of_calc={
+                self.xc_ticket(), self.abstract_state_ticket(self._mode),
+                self._frame_cache.ticket(), self._capture_time.ticket(),
+                self._gyro.ticket(), self._accel.ticket(),
+                self.time_ticket()})
+
         state_only = {self.xc_ticket()}
         self.DeclareAbstractOutputPort(
             "pose", lambda: AbstractValue.Make(RigidTransform()),
@@ -184,7 +208,11 @@ class HybridObserver(LeafSystem):
         self.DeclareInitializationUnrestrictedUpdateEvent(self._housekeeping)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             1.0 / config.reorthonormalize_hz, 0.0, self._housekeeping)
-        if self._predict:
+        if self._predict and config.frame_rate_hz:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                1.0 / config.frame_rate_hz, _FRAME_PICKUP_S,
+                self._housekeeping)
+        elif self._predict:
             self.DeclarePerStepUnrestrictedUpdateEvent(self._housekeeping)
         self._witness = self.MakeWitnessFunction(
             "observer_jump_set",
@@ -279,9 +307,8 @@ class HybridObserver(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         x = context.get_continuous_state_vector().CopyToVector()
-        mode = context.get_abstract_state(self._mode).get_value()
         gyro, accel = self._imu(context)
-        geometry, stats = self._statistics_now(context, x, mode)
+        geometry, stats = self._now_cache.Eval(context)
         R_hat = x[_R].reshape(3, 3)
         dR, dv, dp = law.flow(R_hat, x[_V], x[_P], gyro, accel, stats,
                               geometry, self._gains, self._g)
@@ -296,12 +323,12 @@ class HybridObserver(LeafSystem):
     def _jump_witness(self, context):
         if not self._gains.hybrid:
             return 1.0
-        x = context.get_continuous_state_vector().CopyToVector()
-        mode = context.get_abstract_state(self._mode).get_value()
-        geometry, stats = self._statistics_now(context, x, mode)
+        geometry, stats = self._now_cache.Eval(context)
         if geometry is None:
             return 1.0
-        margin, _ = law.jump_margin(x[_R].reshape(3, 3), stats, geometry)
+        R_hat = np.reshape(
+            context.get_continuous_state_vector().CopyToVector()[_R], (3, 3))
+        margin, _ = law.jump_margin(R_hat, stats, geometry)
         return geometry.delta - margin
 
     def _housekeeping(self, context, state):
@@ -310,10 +337,13 @@ class HybridObserver(LeafSystem):
         jumps, last_q, frame_time = mode.jumps, mode.last_q, mode.frame_time
         t_c = self._capture(context)
         if self._predict and t_c is not None and t_c != frame_time:
-            gyro, accel = self._imu(context)
-            dR, dv, dp = law.extrapolated_increments(
-                gyro, accel, context.get_time() - t_c)
-            x[_DR], x[_DV], x[_DP] = dR.ravel(), dv, dp
+            tau = context.get_time() - t_c
+            if tau == 0.0:
+                x[_DR], x[_DV], x[_DP] = _IDENTITY, 0.0, 0.0
+            else:
+                gyro, accel = self._imu(context)
+                dR, dv, dp = law.extrapolated_increments(gyro, accel, tau)
+                x[_DR], x[_DV], x[_DP] = dR.ravel(), dv, dp
             frame_time = t_c
         for part in (_R, _DR):
             R = x[part].reshape(3, 3)
@@ -345,8 +375,8 @@ class HybridObserver(LeafSystem):
 
     def _calc_pose(self, context, output):
         R_hat, _, p_hat = self.get_estimate(context)
-        output.set_value(RigidTransform(
-            RotationMatrix(project_to_so3(R_hat)), p_hat))
+        # The housekeeping keeps R̂ orthonormal to ~1e-12 already.
+        output.set_value(RigidTransform(RotationMatrix(R_hat), p_hat))
 
     def _calc_estimate(self, context, output):
         x = context.get_continuous_state_vector().CopyToVector()
@@ -358,8 +388,7 @@ class HybridObserver(LeafSystem):
 
     def _calc_residual(self, context, output):
         x = context.get_continuous_state_vector().CopyToVector()
-        mode = context.get_abstract_state(self._mode).get_value()
-        geometry, stats = self._statistics_now(context, x, mode)
+        geometry, stats = self._now_cache.Eval(context)
         output.SetFromVector([np.inf if geometry is None else
                               law.landmark_residual(
                                   x[_R].reshape(3, 3), x[_P], stats,

@@ -46,10 +46,11 @@ controller:
   delta: null                 # gap*/2
   rate_hz: 0.0                # continuous, like the paper's law
   compensate_friction: true
+  friction_compensation_epsilon: null   # exact model: the plant's own tanh
   mass_error: 0.0
   friction_error: 0.0
   startup: hold_until_observer_converged
 simulator:
   integration_scheme: runge_kutta3
-  accuracy: 1.0e-6
+  accuracy: 1.0e-4     # tracking RMS 3.8e-6 m at 1e-4, 1e-5 and 1e-6 alike
   max_step_size: 0.01

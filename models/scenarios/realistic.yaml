@@ -6,7 +6,12 @@
 #   (math.md §3.6): the paper's k_d = 5 (zeta ~ 0.1) amplifies estimate
 #   noise;
 # - observer landmark_weight = 0.5: the estimate follows each frame's
-#   depth noise less (docs/observer.md).
+#   depth noise less (docs/observer.md);
+# - friction compensation with the plant's own tanh width (0.02 rad/s):
+#   with encoder velocity noise of 1e-3 rad/s it does not chatter (torque
+#   noise F_C sigma_v / eps ~ 65 N m on lift/tilt, ~1 % of the holding
+#   torque), while a wider tanh (0.05) under-compensates Coulomb friction at
+#   low speed by up to ~500 N m and doubles the tracking error.
 duration: 24.0
 seed: 0
 landmarks:
@@ -48,7 +53,12 @@ controller:
   rate_hz: 1000.0
   mass_error: 0.05
   friction_error: 0.05
+  friction_compensation_epsilon: 0.02
+# The 1 kHz zero-order hold fixes a 1 ms step grid anyway: fixed-step RK2
+# on it (error control only shrank steps below 1 ms on the friction's
+# stiffness near zero velocity, 3.5x the steps for no accuracy gain).
 simulator:
-  integration_scheme: runge_kutta3
-  accuracy: 1.0e-5
+  integration_scheme: runge_kutta2
   max_step_size: 0.001
+  use_error_control: false
+  accuracy: 1.0e-5
