@@ -3,7 +3,7 @@
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_vio.validation import require_positive, require_shape
 
@@ -106,35 +106,44 @@ class SquareTrajectory(LeafSystem):
         self._plane = plane
         self._R = RollPitchYaw(np.radians(require_shape(
             "trajectory.rpy_deg", rpy_deg, (3,)))).ToRotationMatrix()
-        time_only = {self.time_ticket()}
+        self._corners = square_corners(self._center, self._side, plane)
+        self._R_T = self._R.matrix().T
+        # One evaluation of the motion per time, shared by the outputs.
+        self._now = self.DeclareCacheEntry(
+            "motion", ValueProducer(
+                allocate=lambda: AbstractValue.Make((None, None, None)),
+                calc=lambda c, value: value.set_value(
+                    self.motion(c.get_time()))),
+            prerequisites_of_calc={self.time_ticket()})
+        cached = {self._now.ticket()}
         self.DeclareAbstractOutputPort(
             "desired_pose", lambda: AbstractValue.Make(RigidTransform()),
-            self._calc_pose, prerequisites_of_calc=time_only)
+            lambda c, out: out.set_value(self._now.Eval(c)[0]),
+            prerequisites_of_calc=cached)
         self.DeclareVectorOutputPort(
-            "desired_twist", 6, self._calc_twist,
-            prerequisites_of_calc=time_only)
+            "desired_twist", 6,
+            lambda c, out: out.SetFromVector(self._now.Eval(c)[1]),
+            prerequisites_of_calc=cached)
         self.DeclareVectorOutputPort(
-            "desired_twist_rate", 6, self._calc_twist_rate,
-            prerequisites_of_calc=time_only)
+            "desired_twist_rate", 6,
+            lambda c, out: out.SetFromVector(self._now.Eval(c)[2]),
+            prerequisites_of_calc=cached)
 
     @property
     def lap_s(self):
         return 4 * self._T
 
     def motion(self, t):
-        """(X_WTd, z_d, ż_d) at time t."""
-        p, v, a = square_position(t - self._start, self._center, self._side,
-                                  self._T, self._plane)
-        R_T = self._R.matrix().T
-        return (RigidTransform(self._R, p),
-                np.concatenate([np.zeros(3), R_T @ v]),
-                np.concatenate([np.zeros(3), R_T @ a]))
-
-    def _calc_pose(self, context, output):
-        output.set_value(self.motion(context.get_time())[0])
-
-    def _calc_twist(self, context, output):
-        output.SetFromVector(self.motion(context.get_time())[1])
-
-    def _calc_twist_rate(self, context, output):
-        output.SetFromVector(self.motion(context.get_time())[2])
+        """(X_WTd, z_d, ż_d) at time t (``square_position`` on the stored
+        corners)."""
+        lap = 4 * self._T
+        tau_lap = min(max(t - self._start, 0.0), lap)
+        k = min(int(tau_lap // self._T), 3)
+        s, ds, dds = rest_to_rest((tau_lap - k * self._T) / self._T)
+        start = self._corners[k]
+        delta = self._corners[(k + 1) % 4] - start
+        zero = np.zeros(3)
+        return (RigidTransform(self._R, start + s * delta),
+                np.concatenate([zero, self._R_T @ (ds / self._T * delta)]),
+                np.concatenate([zero, self._R_T @ (dds / self._T**2
+                                                   * delta)]))

@@ -11,6 +11,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_vio.arm import add_hydraulic_arm, solve_tool_pose_ik
+from drake_vio.sensors.encoders import EncoderConfig, EncoderNoise, Encoders
 from drake_vio.sensors.imu import ImuConfig, ImuNoise, add_imu
 from drake_vio.sensors.stereo import (
     StereoConfig,
@@ -310,8 +311,6 @@ def test_bad_imu_config_is_rejected(field, value):
 
 
 def test_encoders_ideal_and_noisy():
-    from drake_vio.sensors.encoders import EncoderConfig, EncoderNoise
-    from drake_vio.sensors.encoders import Encoders
     ideal = Encoders(6, 6, EncoderConfig(ideal=True))
     context = ideal.CreateDefaultContext()
     x = np.arange(12.0)

@@ -20,7 +20,12 @@ import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import (
+    Diagram,
+    DiagramBuilder,
+    LeafSystem,
+    ValueProducer,
+)
 from pydrake.systems.primitives import RandomSource
 
 from drake_vio.landmarks import validate_landmarks
@@ -156,7 +161,15 @@ class StereoLandmarkCamera(LeafSystem):
             self._noise = self.DeclareVectorInputPort("noise", 3 * n)
         if config.rate_hz == 0:  # continuous: measured when evaluated
             self._state = None
-            prerequisites = {self._poses.ticket(), self.time_ticket()}
+            # One measurement per context change, shared by the outputs.
+            self._live = self.DeclareCacheEntry(
+                "live frame", ValueProducer(
+                    allocate=lambda: AbstractValue.Make(np.zeros(4 * n + 1)),
+                    calc=lambda c, value: value.set_value(
+                        self._measure_now(c))),
+                prerequisites_of_calc={self._poses.ticket(),
+                                       self.time_ticket()})
+            prerequisites = {self._live.ticket()}
         else:
             # [y (3n), valid (n), capture time]; default: no frame yet.
             self._state = self.DeclareDiscreteState(
@@ -196,7 +209,11 @@ class StereoLandmarkCamera(LeafSystem):
         """
         p_C = X_WC.inverse().multiply(self._p_W.T).T
         pixels, valid = project(p_C, self._config)
-        if noise is not None and not self._config.ideal:
+        if self._config.ideal:  # exact: skip the triangulation round trip
+            y_S = X_WS.inverse().multiply(self._p_W.T).T
+            y_S[~valid] = 0.0
+            return y_S, valid
+        if noise is not None:
             pixels = pixels + self._sigma * np.reshape(noise, (-1, 3))
             valid &= pixels[:, 2] > 0.0
         pixels[~valid, 2] = 1.0
@@ -220,7 +237,7 @@ class StereoLandmarkCamera(LeafSystem):
 
     def _frame(self, context):
         if self._state is None:
-            return self._measure_now(context)
+            return self._live.Eval(context)
         return context.get_discrete_state(self._state).value()
 
 

@@ -1,0 +1,654 @@
+"""The HybridTaskSpaceController block: math.md §3 and §4 as a LeafSystem.
+
+The tool frame T tracks a desired pose X_WTd(t). The controller sees the
+tool through the observer's estimate of the IMU frame S,
+X̂_WT = X̂_WS·X_ST, and the arm through its encoders (q, q̇) and its own
+model of the arm (``model.make_controller_plant``, possibly with model
+errors).
+
+Flows. θ is continuous state, θ̇ = −k_θ ∂Φ/∂θ (math.md §3.4) in
+``DoCalcTimeDerivatives``. The torque (math.md §4) is
+
+    X_e = X_WTd⁻¹ X̂_WT,  z = J_E q̇,
+    J_E = CalcJacobianSpatialVelocity(kV, T, 0, W, T)   (body twist [ω; v])
+    ż_cmd = Ad_{X_e⁻¹} ż_d + ad_a y − g(X_e, θ, j) − K_d y   (math.md §3.4)
+    J̇q̇ = A_bias_E − [0; ω × v]
+    v̇_des = J_E⁻¹ (ż_cmd − J̇q̇)    (damped least squares near singularities)
+    τ = M v̇_des + C(q, q̇) q̇ − τ_g(q) + F̂(q̇)
+
+computed as one ``CalcInverseDynamics`` with the gravity force element.
+The ``−[0; ω × v]`` converts Drake's bias of the spatial acceleration
+(the world-frame derivative, re-expressed in T) into the bias of the body
+twist's own derivative (math.md §4, erratum E15).
+
+Damped least squares. With σ_min the smallest singular value of J_E and
+ε = ``singular_value_threshold``, v̇_des = Σ_i v_i σ_i/(σ_i² + λ²) u_iᵀ b
+with λ² = (1 − (σ_min/ε)²) λ_max² below ε and λ = 0 above (exact inverse;
+the damping is continuous in σ_min and bounds the gain to 1/(2 λ_max)).
+
+Friction compensation F̂(q̇) = F_C tanh(q̇/ε_c) + b q̇ uses
+``config.friction`` and a *wider* tanh, ε_c = ``friction_compensation_
+epsilon`` (default 0.05 rad/s against the plant's 0.02): noisy encoder
+velocities that cross zero would otherwise make the compensation chatter
+by ±F_C (up to 1.3 kN·m on lift and tilt).
+
+Jumps (math.md §3.5). A witness function on the jump set, δ − margin with
+margin = Φ(X_e, θ, j) − min_c Φ(X_e, c), triggers an
+``UnrestrictedUpdateEvent`` reset (θ, j)⁺ = argmin_c Φ(X_e, c). Jumps are
+active only while engaged and with ``hybrid``.
+
+Start-up. Until engaged the torque is a joint-space hold at q_hold (the
+encoder q at t = 0): τ = −τ_g(q) + K_p (q_hold − q) − K_d q̇ (+ F̂(q̇)), θ
+does not flow and no jumps happen. The controller engages once
+``observer_residual`` < ``engage_residual_m`` and then stays engaged. While
+waiting, a second witness, residual − threshold, localizes the crossing
+within a step.
+
+Housekeeping. The same idempotent update runs at initialization, at the
+start of every integration step, on both witnesses and as a forced event:
+store q_hold, engage when the residual is below the threshold, and jump
+while in the jump set (each jump lowers Φ by ≥ δ, so this ends). The
+per-step run is not optional: Drake computes all initialization events on
+the same pre-event context, so a jump the observer makes at t = 0 is only
+visible to the controller at the start of the first step; and a witness
+only sees sign changes during a step, so a discontinuous input (an
+observer jump, a new camera frame moving the residual) that lands the
+state in the jump set or below the residual threshold is caught only by
+the per-step check (with a delay of at most one step). Only the witness
+of the current phase is active (``DoGetWitnessFunctions``).
+
+Cost. Kinematics (J_E, bias, z), the (damped) inverse of J_E, the error
+X_e and the commanded ż_cmd are Drake cache entries, so torque, θ̇ and the
+outputs at the same context share them; the controller plant's context is
+created once and its state set only when the encoder input changes. The
+SVD is skipped while the cheap bound 1/‖J_E⁻¹‖_F ≤ σ_min clears the
+threshold (then the ``sigma_min`` output computes σ_min on demand). The law is
+evaluated with ``law._Core``, the float-tuple implementation of the same
+formulas that ``law.simulate_rigid_body`` uses (about 3× faster than the
+numpy functions; the tests check it against ``law.commanded_twist_rate``).
+"""
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
+from pydrake.systems.framework import (
+    BasicVector,
+    EventStatus,
+    LeafSystem,
+    UnrestrictedUpdateEvent,
+    ValueProducer,
+    WitnessFunctionDirection,
+)
+
+from drake_vio.arm import Arm, FrictionParams, default_friction, friction_torque
+from drake_vio.controller import law
+from drake_vio.lie import rotation_angle
+
+VARIANTS = ("corrected", "paper_literal")
+STARTUPS = ("hold_until_observer_converged", "none")
+
+# Joint-space hold gains [N·m/rad, N·m·s/rad], slew … tool_roll: ω_n ≈ 5-9
+# rad/s, ζ ≈ 0.6-0.9 with the arm's mass matrix near the square.
+_HOUSEKEEPING_PERIOD_S = 0.5
+_HOLD_KP = (4.0e4, 4.0e4, 2.0e4, 500.0, 500.0, 50.0)
+_HOLD_KD = (1.0e4, 1.0e4, 5.0e3, 100.0, 100.0, 10.0)
+_ZERO6 = (0.0,) * 6
+_MAX_JUMPS_PER_UPDATE = 100  # a guard: each jump lowers Φ by ≥ δ
+
+
+@dataclass
+class ControllerConfig:
+    """Everything the controller needs besides its model and X_ST.
+
+    Attributes:
+        gains: law.ControllerGains (math.md §3.2-3.6).
+        hybrid: False = the smooth law: θ ≡ 0, no jumps.
+        variant: "corrected" (math.md §3) or "paper_literal" (paper eqs.
+            26-29, 37; kept to reproduce erratum E8: it does not converge).
+        compensate_friction: add F̂(q̇) to the torque.
+        friction: the friction model used for compensation (may differ
+            from the plant's).
+        friction_compensation_epsilon: ε_c of the compensation's tanh
+            [rad/s]; wider than the plant's ε so that noisy encoder
+            velocities crossing zero do not make it chatter. None = use
+            ``friction.epsilon``.
+        singular_value_threshold: σ_min of J_E below which damped least
+            squares starts.
+        max_damping: λ_max of the damped least squares (reached at
+            σ_min = 0), > 0.
+        startup: "hold_until_observer_converged" = joint-space hold at the
+            encoder q of t = 0 until ``observer_residual`` <
+            ``engage_residual_m``; "none" = task-space law from t = 0.
+        engage_residual_m: the residual threshold [m].
+        hold_kp, hold_kd: per-joint hold gains [N·m/rad], [N·m·s/rad].
+    """
+
+    gains: law.ControllerGains = field(default_factory=law.ControllerGains)
+    hybrid: bool = True
+    variant: str = "corrected"
+    compensate_friction: bool = True
+    friction: FrictionParams = field(default_factory=default_friction)
+    friction_compensation_epsilon: float | None = 0.05
+    singular_value_threshold: float = 0.05
+    max_damping: float = 0.05
+    startup: str = "hold_until_observer_converged"
+    engage_residual_m: float = 0.01
+    hold_kp: list[float] = field(default_factory=lambda: list(_HOLD_KP))
+    hold_kd: list[float] = field(default_factory=lambda: list(_HOLD_KD))
+
+    def validate(self, prefix="controller", num_joints=6):
+        """Checks every field; returns ``self``.
+
+        Raises:
+            ValueError: A one-line message naming the first bad field as
+                ``{prefix}.{field}``.
+        """
+        if not isinstance(self.gains, law.ControllerGains):
+            raise ValueError(f"{prefix}.gains must be a ControllerGains, got "
+                             f"{type(self.gains).__name__}")
+        self.gains.validate(f"{prefix}.gains")
+        for name in ("hybrid", "compensate_friction"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{prefix}.{name} must be true or false, "
+                                 f"got {getattr(self, name)!r}")
+        if self.variant not in VARIANTS:
+            raise ValueError(f"{prefix}.variant must be one of {VARIANTS}, "
+                             f"got {self.variant!r}")
+        if self.startup not in STARTUPS:
+            raise ValueError(f"{prefix}.startup must be one of {STARTUPS}, "
+                             f"got {self.startup!r}")
+        if not isinstance(self.friction, FrictionParams):
+            raise ValueError(f"{prefix}.friction must be a FrictionParams, "
+                             f"got {type(self.friction).__name__}")
+        try:
+            self.friction.validate(num_joints=num_joints)
+        except ValueError as error:
+            raise ValueError(f"{prefix}.friction: {error}") from None
+        if self.friction_compensation_epsilon is not None:
+            _positive(f"{prefix}.friction_compensation_epsilon",
+                      self.friction_compensation_epsilon)
+        for name in ("singular_value_threshold", "max_damping",
+                     "engage_residual_m"):
+            _positive(f"{prefix}.{name}", getattr(self, name))
+        for name in ("hold_kp", "hold_kd"):
+            value = getattr(self, name)
+            try:
+                array = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                array = None
+            if (array is None or array.shape != (num_joints,)
+                    or not np.all(np.isfinite(array)) or np.any(array < 0)):
+                raise ValueError(
+                    f"{prefix}.{name} must be {num_joints} finite numbers "
+                    f">= 0, got {value!r}")
+        return self
+
+
+def _positive(name, value):
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(number) or number <= 0.0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return number
+
+
+@dataclass(frozen=True)
+class ControllerMode:
+    """The controller's discrete variables (abstract state).
+
+    Attributes:
+        j: axis index of R_θ = Re(θ, e_j), 1, 2 or 3 (math.md §3.2).
+        jumps: number of jumps so far.
+        engaged: the task-space law is active.
+        engage_time: when it was engaged [s] (NaN = not yet).
+        q_hold: the hold configuration (encoder q at t = 0); None until
+            the first housekeeping update.
+    """
+
+    j: int = 1
+    jumps: int = 0
+    engaged: bool = False
+    engage_time: float = float("nan")
+    q_hold: tuple | None = None
+
+    def __deepcopy__(self, memo):
+        return self  # immutable; Drake clones abstract state often
+
+
+class HybridTaskSpaceController(LeafSystem):
+    """Hybrid task-space controller of the tool frame T (math.md §3, §4).
+
+    Input ports:
+        ``estimated_pose``: RigidTransform X̂_WS (the observer's ``pose``).
+        ``joint_state``: encoder [q; q̇] (nq + nv of the controller plant).
+        ``desired_pose``: RigidTransform X_WTd.
+        ``desired_twist``: z_d (6), body twist of T_d in T_d, [ω; v];
+            unconnected = 0.
+        ``desired_twist_rate``: ż_d (6); unconnected = 0.
+        ``observer_residual``: (1) [m]; the controller engages once it is
+            below ``engage_residual_m``; unconnected = engaged from the
+            first housekeeping update (t = 0).
+
+    Output ports:
+        ``torque``: τ (nv) for the plant's actuation input (the arm's
+            actuation matrix is the identity; checked).
+        ``mode``: [θ, j, jump count, engaged] (state only).
+        ``sigma_min``: smallest singular value of J_E (joint_state only).
+        ``lyapunov``: [Φ, V = Φ + ½‖y‖²] (math.md §3.4; the paper's U and
+            eq. 32 for "paper_literal"); NaN before engagement.
+        ``tracking_error``: [attitude error of X_e [rad], position error
+            [m]] (the estimated and desired poses only).
+
+    Args:
+        controller_plant: the controller's own finalized plant of the arm
+            (``model.make_controller_plant``; may carry model errors). Its
+            context is owned by this system; keep the plant alive.
+        arm: the arm's handles in ``controller_plant``.
+        X_ST: the fixed pose of T in the IMU frame S.
+        config: ControllerConfig.
+    """
+
+    def __init__(self, controller_plant: MultibodyPlant, arm: Arm,
+                 X_ST: RigidTransform, config: ControllerConfig):
+        super().__init__()
+        plant = controller_plant
+        if not plant.is_finalized():
+            raise ValueError("HybridTaskSpaceController needs a finalized "
+                             "controller plant")
+        nq, nv = plant.num_positions(), plant.num_velocities()
+        if nv != 6:
+            raise ValueError(f"HybridTaskSpaceController needs a 6-DOF "
+                             f"controller plant, got nv = {nv}")
+        config.validate(num_joints=nv)
+        if not np.array_equal(plant.MakeActuationMatrix(), np.eye(nv)):
+            raise ValueError("HybridTaskSpaceController: the controller "
+                             "plant's actuation matrix must be the identity")
+        self._config = config
+        self._gains = config.gains
+        self._delta = config.gains.delta_value
+        self._paper = config.variant == "paper_literal"
+        self._hybrid = config.hybrid
+        self._nq = nq
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
+        self._plant_x = None
+        self._forces = MultibodyForces(plant)
+        self._W = plant.world_frame()
+        self._T = arm.tool_frame
+        self._X_ST = RigidTransform(X_ST)
+        self._threshold = float(config.singular_value_threshold)
+        self._threshold_sq = self._threshold**2
+        self._origin = np.zeros(3)
+        self._max_damping_sq = float(config.max_damping) ** 2
+        self._hold_kp = np.array(config.hold_kp, dtype=float)
+        self._hold_kd = np.array(config.hold_kd, dtype=float)
+        self._friction = None
+        if config.compensate_friction:
+            epsilon = (config.friction.epsilon
+                       if config.friction_compensation_epsilon is None
+                       else config.friction_compensation_epsilon)
+            self._friction = replace(
+                config.friction,
+                coulomb=np.array(config.friction.coulomb, dtype=float),
+                viscous=np.array(config.friction.viscous, dtype=float),
+                epsilon=float(epsilon))
+        # The float-tuple law; the desired twist and its rate are passed in
+        # the argument that law._Core hands to its z_d / zdot_d signals
+        # (its "time"), so the core holds no per-call state.
+        self._core = law._Core(config.gains, config.variant, config.hybrid,
+                               True, lambda signal: signal[0],
+                               lambda signal: signal[1])
+
+        self.DeclareContinuousState(BasicVector([0.0]))
+        engaged = config.startup == "none"
+        self._mode = self.DeclareAbstractState(AbstractValue.Make(
+            ControllerMode(engaged=engaged,
+                           engage_time=0.0 if engaged else float("nan"))))
+
+        self._estimated_pose = self.DeclareAbstractInputPort(
+            "estimated_pose", AbstractValue.Make(RigidTransform()))
+        self._joint_state = self.DeclareVectorInputPort(
+            "joint_state", nq + nv)
+        self._desired_pose = self.DeclareAbstractInputPort(
+            "desired_pose", AbstractValue.Make(RigidTransform()))
+        self._desired_twist = self.DeclareVectorInputPort("desired_twist", 6)
+        self._desired_twist_rate = self.DeclareVectorInputPort(
+            "desired_twist_rate", 6)
+        self._residual = self.DeclareVectorInputPort("observer_residual", 1)
+
+        mode_ticket = self.abstract_state_ticket(self._mode)
+        poses = {self._estimated_pose.ticket(), self._desired_pose.ticket()}
+        encoders = {self._joint_state.ticket()}
+        twists = {self._desired_twist.ticket(),
+                  self._desired_twist_rate.ticket()}
+        self._error_cache = self.DeclareCacheEntry(
+            "tracking error X_e", ValueProducer(
+                allocate=lambda: AbstractValue.Make((None, None)),
+                calc=self._calc_error),
+            prerequisites_of_calc=poses)
+        self._kinematics_cache = self.DeclareCacheEntry(
+            "tool kinematics", ValueProducer(
+                allocate=lambda: AbstractValue.Make(None),
+                calc=self._calc_kinematics),
+            prerequisites_of_calc=encoders)
+        self._inverse_cache = self.DeclareCacheEntry(
+            "damped inverse of J_E", ValueProducer(
+                allocate=lambda: AbstractValue.Make(None),
+                calc=self._calc_inverse),
+            prerequisites_of_calc=encoders)
+        law_inputs = (poses | encoders | {self._desired_twist.ticket()}
+                      | {self.xc_ticket(), mode_ticket})
+        self._command_cache = self.DeclareCacheEntry(
+            "commanded twist rate", ValueProducer(
+                allocate=lambda: AbstractValue.Make((None, 0.0)),
+                calc=self._calc_command),
+            prerequisites_of_calc=law_inputs | twists)
+
+        self.DeclareVectorOutputPort(
+            "torque", nv, self._calc_torque,
+            prerequisites_of_calc=law_inputs | twists)
+        self.DeclareVectorOutputPort(
+            "mode", 4, self._calc_mode,
+            prerequisites_of_calc={self.xc_ticket(), mode_ticket})
+        self.DeclareVectorOutputPort(
+            "sigma_min", 1, self._calc_sigma_min,
+            prerequisites_of_calc=encoders)
+        self.DeclareVectorOutputPort(
+            "lyapunov", 2, self._calc_lyapunov,
+            prerequisites_of_calc=law_inputs)
+        self.DeclareVectorOutputPort(
+            "tracking_error", 2, self._calc_tracking_error,
+            prerequisites_of_calc=poses)
+
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._housekeeping)
+        # The first step's t = 0 event sees what the other systems'
+        # initialization events produced (sampled encoders, the first camera
+        # frame); jumps and engagement are then found by the witnesses, so
+        # a slow periodic check suffices (a per-step update would cost a
+        # full state copy on every step of a 1 ms grid).
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            _HOUSEKEEPING_PERIOD_S, 0.0, self._housekeeping)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._housekeeping)
+        reset = UnrestrictedUpdateEvent(
+            lambda context, event, state: self._housekeeping(context, state))
+        self._jump_set_witness = self.MakeWitnessFunction(
+            "controller_jump_set",
+            WitnessFunctionDirection.kPositiveThenNonPositive,
+            self._jump_witness, reset)
+        self._engage_witness = self.MakeWitnessFunction(
+            "controller_engage",
+            WitnessFunctionDirection.kPositiveThenNonPositive,
+            self._residual_witness, reset)
+
+    # ----------------------------------------------------------------- API
+
+    @property
+    def config(self) -> ControllerConfig:
+        return self._config
+
+    @property
+    def delta(self) -> float:
+        """The jump threshold δ (math.md §3.5)."""
+        return self._delta
+
+    def get_mode(self, context) -> ControllerMode:
+        """The discrete state in ``context`` (this system's context)."""
+        return context.get_abstract_state(self._mode).get_value()
+
+    def get_theta(self, context) -> float:
+        return float(context.get_continuous_state_vector()[0])
+
+    def set_hybrid_state(self, context, theta, j, engaged=None):
+        """Sets (θ, j) (and optionally the engaged flag) in ``context``."""
+        mode = self.get_mode(context)
+        if j not in (1, 2, 3):
+            raise ValueError(f"j must be 1, 2 or 3, got {j!r}")
+        if engaged is None:
+            engaged = mode.engaged
+        engage_time = (mode.engage_time if engaged == mode.engaged
+                       else (context.get_time() if engaged else math.nan))
+        context.get_mutable_continuous_state_vector().SetFromVector(
+            [float(theta)])
+        context.get_mutable_abstract_state(self._mode).set_value(replace(
+            mode, j=int(j), engaged=bool(engaged), engage_time=engage_time))
+
+    # ------------------------------------------------------------- helpers
+
+    def _sync_plant(self, x):
+        """Puts the encoder state into the controller plant's context
+        (only when it changed: that keeps Drake's kinematics cache)."""
+        key = x.tobytes()
+        if key != self._plant_x:
+            self._plant.SetPositionsAndVelocities(self._plant_context, x)
+            self._plant_x = key
+
+    @staticmethod
+    def _vector(port, context):
+        """A 6-vector input as a tuple; unconnected = zero."""
+        if not port.HasValue(context):
+            return _ZERO6
+        return tuple(port.Eval(context).tolist())
+
+    def _friction_compensation(self, v):
+        if self._friction is None:
+            return 0.0
+        return friction_torque(v, self._friction)
+
+    def _state(self, context):
+        return (float(context.get_continuous_state_vector()[0]),
+                context.get_abstract_state(self._mode).get_value())
+
+    # -------------------------------------------------------- cache entries
+
+    def _calc_error(self, context, value):
+        """X_e = X_WTd⁻¹ X̂_WS X_ST (math.md §3.1) as (R_e, p_e) tuples,
+        R_e row-major."""
+        X_WS = self._estimated_pose.Eval(context)
+        X_WTd = self._desired_pose.Eval(context)
+        m = X_WTd.InvertAndCompose(X_WS.multiply(self._X_ST)) \
+            .GetAsMatrix34().ravel().tolist()
+        value.set_value(((m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9],
+                          m[10]), (m[3], m[7], m[11])))
+
+    def _calc_kinematics(self, context, value):
+        """(J_E, z = J_E q̇, J̇q̇ = A_bias_E − [0; ω × v]) (math.md §4)."""
+        x = self._joint_state.Eval(context)
+        self._sync_plant(x)
+        J = self._plant.CalcJacobianSpatialVelocity(
+            self._plant_context, JacobianWrtVariable.kV, self._T,
+            self._origin, self._W, self._T)
+        z = (J @ x[self._nq:]).tolist()
+        bias = self._plant.CalcBiasSpatialAcceleration(
+            self._plant_context, JacobianWrtVariable.kV, self._T,
+            self._origin, self._W, self._T).get_coeffs()
+        w0, w1, w2, v0, v1, v2 = z
+        bias[3] -= w1 * v2 - w2 * v1
+        bias[4] -= w2 * v0 - w0 * v2
+        bias[5] -= w0 * v1 - w1 * v0
+        value.set_value((J, tuple(z), bias))
+
+    def _calc_inverse(self, context, value):
+        """(the damped least-squares inverse of J_E, σ_min or None).
+
+        1/‖J_E⁻¹‖_F ≤ σ_min, so when that bound clears the threshold the
+        plain inverse is the answer and the SVD is skipped (σ_min is then
+        left to the ``sigma_min`` output, computed only when asked for).
+        """
+        J = self._kinematics_cache.Eval(context)[0]
+        try:
+            J_inv = np.linalg.inv(J)
+            flat = J_inv.ravel()
+            if flat @ flat * self._threshold_sq <= 1.0:
+                value.set_value((J_inv, None))
+                return
+        except np.linalg.LinAlgError:
+            pass
+        U, S, Vt = np.linalg.svd(J)
+        sigma_min = float(S[-1])
+        value.set_value(((Vt.T * (S / (S * S + self._damping_sq(sigma_min))))
+                         @ U.T, sigma_min))
+
+    def _damping_sq(self, sigma_min):
+        """λ² = (1 − (σ_min/ε)²) λ_max² below ε, else 0."""
+        ratio = sigma_min / self._threshold
+        return (self._max_damping_sq * (1.0 - ratio * ratio)
+                if ratio < 1.0 else 0.0)
+
+    def _calc_command(self, context, value):
+        """(ż_cmd, θ̇) of math.md §3.4 (or the paper's eq. 37)."""
+        R_e, p_e = self._error_cache.Eval(context)
+        z = self._kinematics_cache.Eval(context)[1]
+        theta, mode = self._state(context)
+        _, zdot, thetadot = self._core.flow(
+            R_e, p_e, _ZERO6, z, theta, mode.j - 1,
+            (self._vector(self._desired_twist, context),
+             self._vector(self._desired_twist_rate, context)))
+        value.set_value((np.array(zdot), thetadot))
+
+    # ---------------------------------------------------------- callbacks
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        mode = context.get_abstract_state(self._mode).get_value()
+        thetadot = 0.0
+        if mode.engaged and self._hybrid and not self._paper:
+            thetadot = self._command_cache.Eval(context)[1]
+        derivatives.get_mutable_vector().SetAtIndex(0, thetadot)
+
+    def DoGetWitnessFunctions(self, context):
+        mode = context.get_abstract_state(self._mode).get_value()
+        if not mode.engaged:
+            return [self._engage_witness]
+        return [self._jump_set_witness] if self._hybrid else []
+
+    def _margin(self, context, theta, j):
+        """(margin, best (θ, j 1-based)) of the jump test (math.md §3.5)."""
+        R_e, p_e = self._error_cache.Eval(context)
+        _, _, margin, best, _ = self._core.measure(
+            R_e, p_e, _ZERO6, theta, j - 1, (_ZERO6, _ZERO6))
+        return margin, (best[0], best[1] + 1)
+
+    def _jump_witness(self, context):
+        theta, mode = self._state(context)
+        if not (self._hybrid and mode.engaged):
+            return 1.0
+        return self._delta - self._margin(context, theta, mode.j)[0]
+
+    def _residual_witness(self, context):
+        """residual − engage_residual_m while waiting for the observer."""
+        if (self._config.startup == "none"
+                or not self._residual.HasValue(context)
+                or self.get_mode(context).engaged):
+            return 1.0
+        residual = float(self._residual.Eval(context)[0])
+        if not math.isfinite(residual):
+            return 1.0
+        return residual - self._config.engage_residual_m
+
+    def _should_engage(self, context):
+        if self._config.startup == "none":
+            return True
+        if not self._residual.HasValue(context):
+            return True
+        residual = float(self._residual.Eval(context)[0])
+        return residual < self._config.engage_residual_m  # False for NaN
+
+    def _housekeeping(self, context, state):
+        theta, mode = self._state(context)
+        q_hold = mode.q_hold
+        if q_hold is None:
+            # Sampled encoders report NaN until their own initialization
+            # event has run (all initialization events see the pre-event
+            # context), so q_hold is taken at the first finite reading.
+            q_now = self._joint_state.Eval(context)[:self._nq]
+            if np.all(np.isfinite(q_now)):
+                q_hold = tuple(q_now.tolist())
+        engaged, engage_time = mode.engaged, mode.engage_time
+        if not engaged and self._should_engage(context):
+            engaged, engage_time = True, context.get_time()
+        j, jumps = mode.j, mode.jumps
+        if engaged and self._hybrid:
+            for _ in range(_MAX_JUMPS_PER_UPDATE):
+                margin, best = self._margin(context, theta, j)
+                if margin < self._delta:
+                    break
+                (theta, j), jumps = best, jumps + 1
+        new_mode = ControllerMode(j, jumps, engaged, engage_time, q_hold)
+        if new_mode == mode and theta == self.get_theta(context):
+            return EventStatus.DidNothing()
+        state.get_mutable_continuous_state().get_mutable_vector() \
+            .SetAtIndex(0, theta)
+        state.get_mutable_abstract_state(self._mode).set_value(new_mode)
+        return EventStatus.Succeeded()
+
+    # ------------------------------------------------------------ outputs
+
+    def _calc_torque(self, context, output):
+        x = self._joint_state.Eval(context)
+        v = x[self._nq:]
+        mode = context.get_abstract_state(self._mode).get_value()
+        if not mode.engaged:
+            output.SetFromVector(self._hold_torque(x, mode))
+            return
+        zdot_cmd, _ = self._command_cache.Eval(context)
+        jdot_qdot = self._kinematics_cache.Eval(context)[2]
+        vdot = self._inverse_cache.Eval(context)[0] @ (zdot_cmd - jdot_qdot)
+        self._sync_plant(x)
+        self._plant.CalcForceElementsContribution(
+            self._plant_context, self._forces)
+        tau = self._plant.CalcInverseDynamics(
+            self._plant_context, vdot, self._forces)
+        output.SetFromVector(tau + self._friction_compensation(v))
+
+    def _hold_torque(self, x, mode):
+        """τ = −τ_g(q) + K_p (q_hold − q) − K_d q̇ (+ F̂(q̇))."""
+        q, v = x[:self._nq], x[self._nq:]
+        self._sync_plant(x)
+        tau = -self._plant.CalcGravityGeneralizedForces(self._plant_context)
+        if mode.q_hold is not None:
+            tau += self._hold_kp * (np.asarray(mode.q_hold) - q)
+        return tau - self._hold_kd * v + self._friction_compensation(v)
+
+    def _calc_mode(self, context, output):
+        theta, mode = self._state(context)
+        output.SetFromVector([theta, mode.j, mode.jumps, float(mode.engaged)])
+
+    def _calc_sigma_min(self, context, output):
+        sigma_min = self._inverse_cache.Eval(context)[1]
+        if sigma_min is None:
+            sigma_min = np.linalg.svd(self._kinematics_cache.Eval(context)[0],
+                                      compute_uv=False)[-1]
+        output.SetAtIndex(0, sigma_min)
+
+    def _calc_lyapunov(self, context, output):
+        theta, mode = self._state(context)
+        if not mode.engaged:
+            output.SetFromVector([math.nan, math.nan])
+            return
+        R_e, p_e = self._error_cache.Eval(context)
+        z = self._kinematics_cache.Eval(context)[1]
+        phi, V, _, _, _ = self._core.measure(
+            R_e, p_e, z, theta, mode.j - 1,
+            (self._vector(self._desired_twist, context), _ZERO6))
+        output.SetFromVector([phi, V])
+
+    def _calc_tracking_error(self, context, output):
+        R_e, p_e = self._error_cache.Eval(context)
+        output.SetFromVector([
+            rotation_angle(np.reshape(R_e, (3, 3))),
+            math.sqrt(p_e[0] ** 2 + p_e[1] ** 2 + p_e[2] ** 2)])
+
+
+__all__ = [
+    "ControllerConfig",
+    "ControllerMode",
+    "HybridTaskSpaceController",
+    "STARTUPS",
+    "VARIANTS",
+]
