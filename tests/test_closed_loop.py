@@ -34,11 +34,10 @@ def test_every_input_port_is_connected(realistic_handles):
     plant = realistic_handles["plant"]
     connected = {(system.get_name(), int(index))
                  for system, index in diagram.connection_map().keys()}
-    optional = {plant.get_input_port(i).get_index()
-                for i in range(plant.num_input_ports())
-                if plant.get_input_port(i) not in (
-                    plant.get_actuation_input_port(),
-                    plant.get_applied_generalized_force_input_port())}
+    required = {plant.get_actuation_input_port().get_name(),
+                plant.get_applied_generalized_force_input_port().get_name()}
+    optional = {i for i in range(plant.num_input_ports())
+                if plant.get_input_port(i).get_name() not in required}
     missing = []
     for system in diagram.GetSystems():
         for i in range(system.num_input_ports()):
@@ -57,6 +56,10 @@ def test_the_diagram_has_no_algebraic_loop(realistic_handles):
     into itself (Drake raises on a real algebraic loop)."""
     diagram = realistic_handles["diagram"]
     context = diagram.CreateDefaultContext()
+    realistic_handles["plant"].SetPositions(
+        realistic_handles["plant"].GetMyMutableContextFromRoot(context),
+        realistic_handles["q0"])
+    diagram.ExecuteInitializationEvents(context)
     controller = realistic_handles["controller"]
     torque = controller.GetOutputPort("torque").Eval(
         controller.GetMyContextFromRoot(context))
@@ -153,13 +156,20 @@ def test_simulate_unreadable_file_and_missing_parent(tmp_path, capsys):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_nan_encoders_are_a_clear_error(realistic_handles):
+    diagram = realistic_handles["diagram"]
+    context = diagram.CreateDefaultContext()  # encoders not yet sampled
+    controller = realistic_handles["controller"]
+    with pytest.raises(RuntimeError, match="joint_state input is not"):
+        controller.GetOutputPort("torque").Eval(
+            controller.GetMyContextFromRoot(context))
+
+
 def test_simulate_writes_results(tmp_path):
     out = tmp_path / "short"
     status = cli.main(["simulate", "--scenario-text",
-                       "duration: 4.0\ntrajectory: {start_s: 2.0, "
-                       "seconds_per_side: 0.5}\n"
-                       "controller: {startup: none}",
-                       "--out", str(out)])
+                       "duration: 4.0\ntrajectory: {start_s: 1.5, "
+                       "seconds_per_side: 2.0}", "--out", str(out)])
     assert status == 0
     names = {p.name for p in out.iterdir()}
     assert names == {"metrics.json", "log.npz", "path_3d.png",

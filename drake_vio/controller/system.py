@@ -94,7 +94,6 @@ STARTUPS = ("hold_until_observer_converged", "none")
 
 # Joint-space hold gains [N·m/rad, N·m·s/rad], slew … tool_roll: ω_n ≈ 5-9
 # rad/s, ζ ≈ 0.6-0.9 with the arm's mass matrix near the square.
-_HOUSEKEEPING_PERIOD_S = 0.5
 _HOLD_KP = (4.0e4, 4.0e4, 2.0e4, 500.0, 500.0, 50.0)
 _HOLD_KD = (1.0e4, 1.0e4, 5.0e3, 100.0, 100.0, 10.0)
 _ZERO6 = (0.0,) * 6
@@ -343,6 +342,11 @@ class HybridTaskSpaceController(LeafSystem):
                 allocate=lambda: AbstractValue.Make(None),
                 calc=self._calc_inverse),
             prerequisites_of_calc=encoders)
+        self._jump_test_cache = self.DeclareCacheEntry(
+            "jump test", ValueProducer(
+                allocate=lambda: AbstractValue.Make((None, None)),
+                calc=self._calc_jump_test),
+            prerequisites_of_calc=poses | {self.xc_ticket(), mode_ticket})
         law_inputs = (poses | encoders | {self._desired_twist.ticket()}
                       | {self.xc_ticket(), mode_ticket})
         self._command_cache = self.DeclareCacheEntry(
@@ -368,13 +372,7 @@ class HybridTaskSpaceController(LeafSystem):
             prerequisites_of_calc=poses)
 
         self.DeclareInitializationUnrestrictedUpdateEvent(self._housekeeping)
-        # The first step's t = 0 event sees what the other systems'
-        # initialization events produced (sampled encoders, the first camera
-        # frame); jumps and engagement are then found by the witnesses, so
-        # a slow periodic check suffices (a per-step update would cost a
-        # full state copy on every step of a 1 ms grid).
-        self.DeclarePeriodicUnrestrictedUpdateEvent(
-            _HOUSEKEEPING_PERIOD_S, 0.0, self._housekeeping)
+        self.DeclarePerStepUnrestrictedUpdateEvent(self._housekeeping)
         self.DeclareForcedUnrestrictedUpdateEvent(self._housekeeping)
         reset = UnrestrictedUpdateEvent(
             lambda context, event, state: self._housekeeping(context, state))
@@ -426,6 +424,11 @@ class HybridTaskSpaceController(LeafSystem):
         (only when it changed: that keeps Drake's kinematics cache)."""
         key = x.tobytes()
         if key != self._plant_x:
+            if not np.all(np.isfinite(x)):
+                raise RuntimeError(
+                    "HybridTaskSpaceController: the joint_state input is not "
+                    "finite (a sampled encoder before its first sample, or "
+                    "a diverged simulation)")
             self._plant.SetPositionsAndVelocities(self._plant_context, x)
             self._plant_x = key
 
@@ -515,10 +518,25 @@ class HybridTaskSpaceController(LeafSystem):
     # ---------------------------------------------------------- callbacks
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        mode = context.get_abstract_state(self._mode).get_value()
+        """θ̇ = −k_θ ∂Φ/∂θ while engaged (math.md §3.4), else 0.
+
+        θ̇ depends on X_e and (θ, j) only. When the torque has just been
+        computed at this context, the command cache holds θ̇ already;
+        otherwise (e.g. a zero-order hold samples the torque at the
+        control rate) it is computed alone with ``law.theta_rate``, which
+        needs neither the kinematics nor the full law.
+        """
+        theta, mode = self._state(context)
         thetadot = 0.0
         if mode.engaged and self._hybrid and not self._paper:
-            thetadot = self._command_cache.Eval(context)[1]
+            if not self._command_cache.is_out_of_date(context):
+                thetadot = self._command_cache.Eval(context)[1]
+            else:
+                R_e, p_e = self._error_cache.Eval(context)
+                X_e = np.eye(4)
+                X_e[:3, :3] = np.reshape(R_e, (3, 3))
+                X_e[:3, 3] = p_e
+                thetadot = law.theta_rate(X_e, theta, mode.j, self._gains)
         derivatives.get_mutable_vector().SetAtIndex(0, thetadot)
 
     def DoGetWitnessFunctions(self, context):
@@ -528,17 +546,22 @@ class HybridTaskSpaceController(LeafSystem):
         return [self._jump_set_witness] if self._hybrid else []
 
     def _margin(self, context, theta, j):
-        """(margin, best (θ, j 1-based)) of the jump test (math.md §3.5)."""
+        """(margin, best (θ, j 1-based)) of the jump test (math.md §3.5) at
+        the poses of ``context`` and the given (θ, j)."""
         R_e, p_e = self._error_cache.Eval(context)
         _, _, margin, best, _ = self._core.measure(
             R_e, p_e, _ZERO6, theta, j - 1, (_ZERO6, _ZERO6))
         return margin, (best[0], best[1] + 1)
 
-    def _jump_witness(self, context):
+    def _calc_jump_test(self, context, value):
         theta, mode = self._state(context)
+        value.set_value(self._margin(context, theta, mode.j))
+
+    def _jump_witness(self, context):
+        mode = context.get_abstract_state(self._mode).get_value()
         if not (self._hybrid and mode.engaged):
             return 1.0
-        return self._delta - self._margin(context, theta, mode.j)[0]
+        return self._delta - self._jump_test_cache.Eval(context)[0]
 
     def _residual_witness(self, context):
         """residual − engage_residual_m while waiting for the observer."""
@@ -574,11 +597,14 @@ class HybridTaskSpaceController(LeafSystem):
             engaged, engage_time = True, context.get_time()
         j, jumps = mode.j, mode.jumps
         if engaged and self._hybrid:
+            # The first test is at the context's own (θ, j): cached, and
+            # shared with the witness at the start of the next step.
+            margin, best = self._jump_test_cache.Eval(context)
             for _ in range(_MAX_JUMPS_PER_UPDATE):
-                margin, best = self._margin(context, theta, j)
                 if margin < self._delta:
                     break
                 (theta, j), jumps = best, jumps + 1
+                margin, best = self._margin(context, theta, j)
         new_mode = ControllerMode(j, jumps, engaged, engage_time, q_hold)
         if new_mode == mode and theta == self.get_theta(context):
             return EventStatus.DidNothing()

@@ -2,8 +2,9 @@
 Drake's Graphviz export of the diagram that ``build_closed_loop`` builds.
 
 Drake names Graphviz nodes after system ids, which depend on how many
-systems a process has made before; ``closed_loop_dot`` renumbers them in
-order of appearance so the text depends on the code alone. The SVG carries
+systems a process has made before, and lists edges in a process-dependent
+order; ``closed_loop_dot`` renumbers the ids in order of appearance and
+sorts the edges, so the text depends on the code alone. The SVG carries
 the SHA-256 of that text in a comment, so a test can check that the
 committed ``diagrams/closed_loop.svg`` matches the code without Graphviz.
 """
@@ -36,7 +37,13 @@ def closed_loop_dot(scenario=None):
         return match.group(1) + ids[number]
 
     # System ids appear as "digraph _<id>", "cluster<id>…" and node "s<id>".
-    return re.sub(r"(digraph _|cluster|\bs)(\d+)", renumber, dot)
+    dot = re.sub(r"(digraph _|cluster|\bs)(\d+)", renumber, dot)
+    # Drake emits the edges in a process-dependent order: sort them in place.
+    lines = dot.split("\n")
+    slots = [i for i, line in enumerate(lines) if " -> " in line]
+    for i, line in zip(slots, sorted(lines[i] for i in slots), strict=True):
+        lines[i] = line
+    return "\n".join(lines)
 
 
 def dot_digest(dot):
