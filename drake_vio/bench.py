@@ -10,8 +10,8 @@ Runs, one after the other in the same process and on the same machine:
    Python system in the loop;
 
 and reports each real-time factor, the ratios, and the cost per call of the
-observer's derivative and of the controller's torque output, timed on a
-context taken from the end of the paper run.
+observer's derivative and of the controller's torque output, each timed
+alone with its inputs fixed at their values at the end of the paper run.
 """
 
 import json
@@ -75,26 +75,47 @@ def _cost_per_call(fn, calls=2000):
     return 1e6 * (time.perf_counter() - start) / calls
 
 
+def _isolated_context(system, root_context):
+    """A context of ``system`` alone: its state from ``root_context`` and
+    every input fixed at the value it had there."""
+    own = system.GetMyContextFromRoot(root_context)
+    context = system.CreateDefaultContext()
+    context.SetTimeStateAndParametersFrom(own)
+    for i in range(system.num_input_ports()):
+        port = system.get_input_port(i)
+        if port.HasValue(own):
+            port.FixValue(context, port.EvalAbstract(own))
+    return context
+
+
 def per_call_costs(handles):
     """µs per observer derivative and per controller torque output, each
-    evaluated with its cache invalidated (time nudged) every call."""
-    context = handles["simulator"].get_context().Clone()
+    system alone with its inputs fixed at their end-of-run values; the
+    state (observer) or the encoder input (controller) is nudged every call
+    so that no cache answers."""
+    root = handles["simulator"].get_context()
     observer, controller = handles["observer"], handles["controller"]
-    observer_context = observer.GetMyMutableContextFromRoot(context)
-    controller_context = controller.GetMyMutableContextFromRoot(context)
+    observer_context = _isolated_context(observer, root)
+    controller_context = _isolated_context(controller, root)
     derivatives = observer.AllocateTimeDerivatives()
+    x0 = observer_context.get_continuous_state_vector().CopyToVector()
+    joint_port = controller.GetInputPort("joint_state")
+    q0 = joint_port.Eval(controller_context).copy()
     torque = controller.GetOutputPort("torque")
-    t0 = context.get_time()
     tick = [0]
 
     def observer_call():
         tick[0] += 1
-        context.SetTime(t0 + 1e-9 * tick[0])
+        x = x0.copy()
+        x[12] += 1e-12 * (tick[0] % 2)
+        observer_context.SetContinuousState(x)
         observer.CalcTimeDerivatives(observer_context, derivatives)
 
     def controller_call():
         tick[0] += 1
-        context.SetTime(t0 + 1e-9 * tick[0])
+        q = q0.copy()
+        q[0] += 1e-12 * (tick[0] % 2)
+        joint_port.FixValue(controller_context, q)
         torque.Eval(controller_context)
 
     return {"observer_derivative_us": _cost_per_call(observer_call),

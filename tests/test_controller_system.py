@@ -359,6 +359,23 @@ def test_damped_least_squares_near_the_wrist_singularity():
     assert np.abs(torques[0.0]).max() < 3 * np.abs(torques[0.3]).max()
 
 
+def test_the_plant_clamps_actuation_at_the_effort_limits():
+    """Not in math.md §4: pydrake 1.51.1's continuous MultibodyPlant clamps
+    the actuation input at the URDF effort limits, so a torque beyond them
+    is not applied and ż ≠ ż_cmd (the tests keep |τ| below the limits)."""
+    plant, _ = _arm_plant()
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, Q0)
+    vdot = {}
+    for slew in (0.5 * EFFORT[0], EFFORT[0], 2 * EFFORT[0], 4 * EFFORT[0]):
+        plant.get_actuation_input_port().FixValue(context,
+                                                  np.r_[slew, [0.0] * 5])
+        vdot[slew] = plant.EvalTimeDerivatives(context).CopyToVector()[6:]
+    np.testing.assert_array_equal(vdot[2 * EFFORT[0]], vdot[EFFORT[0]])
+    np.testing.assert_array_equal(vdot[4 * EFFORT[0]], vdot[EFFORT[0]])
+    assert np.abs(vdot[EFFORT[0]] - vdot[0.5 * EFFORT[0]]).max() > 1.0
+
+
 # --------------------------------------------------------------------------
 # closed loop on the arm
 
@@ -710,3 +727,20 @@ def test_default_config_is_valid():
     config = ControllerConfig().validate()
     assert config.friction_compensation_epsilon > default_friction().epsilon
     assert config.startup == "hold_until_observer_converged"
+
+
+def test_only_the_hybrid_law_leaves_a_180_degree_error_on_the_arm():
+    """From 180° about the tool z axis (an undesired critical point of the
+    smooth law, math.md §3.4) the smooth law stays; the hybrid one jumps at
+    t = 0 and leaves (its first seconds saturate the slew actuator, which
+    the plant clamps at its effort limit)."""
+    X_e0 = _X_e(180.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])
+    final = {}
+    for hybrid in (False, True):
+        config = ControllerConfig(gains=GAINS, hybrid=hybrid, startup="none",
+                                  compensate_friction=False)
+        simulator, controller, _ = _closed_loop(config, X_e0)
+        log = _run(simulator, controller, 1.5)
+        final[hybrid] = (math.degrees(log[-1, 7]), log[-1, 3])
+    assert final[False][0] > 179.9 and final[False][1] == 0
+    assert final[True][0] < 45.0 and final[True][1] >= 1
