@@ -99,16 +99,18 @@ def project(p_C, config: StereoConfig):
     cx, cy = config.principal_point_px
     z = p_C[:, 2]
     in_front = z >= config.min_depth_m
-    z_safe = np.where(in_front, z, 1.0)
-    u = f * p_C[:, 0] / z_safe + cx
-    v = f * p_C[:, 1] / z_safe + cy
-    d = f * b / z_safe
-    u_right = u - d
+    inverse_depth = f / np.where(in_front, z, 1.0)
+    pixels = np.empty_like(p_C)
+    pixels[:, 0] = p_C[:, 0] * inverse_depth + cx
+    pixels[:, 1] = p_C[:, 1] * inverse_depth + cy
+    pixels[:, 2] = b * inverse_depth
+    u, v = pixels[:, 0], pixels[:, 1]
+    u_right = u - pixels[:, 2]
     visible = (in_front
                & (u >= 0) & (u < config.width_px)
                & (u_right >= 0) & (u_right < config.width_px)
                & (v >= 0) & (v < config.height_px))
-    return np.column_stack([u, v, d]), visible
+    return pixels, visible
 
 
 def triangulate(pixels, config: StereoConfig):
@@ -207,10 +209,10 @@ class StereoLandmarkCamera(LeafSystem):
         Returns:
             (y_S n×3, valid bool n): y_S[i] = R_WSᵀ(p_i − p_WS) measured.
         """
-        p_C = X_WC.inverse().multiply(self._p_W.T).T
+        p_C = (self._p_W - X_WC.translation()) @ X_WC.rotation().matrix()
         pixels, valid = project(p_C, self._config)
         if self._config.ideal:  # exact: skip the triangulation round trip
-            y_S = X_WS.inverse().multiply(self._p_W.T).T
+            y_S = (self._p_W - X_WS.translation()) @ X_WS.rotation().matrix()
             y_S[~valid] = 0.0
             return y_S, valid
         if noise is not None:
