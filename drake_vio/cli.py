@@ -10,34 +10,39 @@ import json
 import sys
 
 
-def _sensors_demo(args):
-    from drake_vio.demos.sensors_demo import SensorsDemoConfig, run
+def _run_and_report(args, run, live=False):
+    """Checks ``--out``, makes the Meshcat that records the replay (unless
+    ``--no-replay``; ``live`` also prints its URL), calls ``run(meshcat)``
+    and reports the metrics, warnings and where the results went."""
     from drake_vio.report.output import check_output_dir
     from drake_vio.report.replay import make_meshcat
 
     check_output_dir(args.out)
-    config = SensorsDemoConfig(seed=args.seed)
-    if args.seconds_per_side is not None:
-        config.seconds_per_side = args.seconds_per_side
-    config.imu.validate()
-    config.stereo.validate()
-    meshcat = None if args.no_replay else make_meshcat()
-    if meshcat is not None:
+    meshcat = None if args.no_replay and not live else make_meshcat()
+    if live:
         print(f"Meshcat (live, localhost only): {meshcat.web_url()}",
               file=sys.stderr)
-    metrics = run(config, args.out, meshcat=meshcat)
+    metrics = run(meshcat)
     print(json.dumps(metrics, indent=2))
     for warning in metrics["warnings"]:
         print(f"drake-vio: warning: {warning}", file=sys.stderr)
     print(f"results written to {args.out}/", file=sys.stderr)
 
 
+def _sensors_demo(args):
+    from drake_vio.demos.sensors_demo import SensorsDemoConfig, run
+
+    config = SensorsDemoConfig(seed=args.seed)
+    if args.seconds_per_side is not None:
+        config.seconds_per_side = args.seconds_per_side
+    config.imu.validate()
+    config.stereo.validate()
+    _run_and_report(args, lambda meshcat: run(config, args.out, meshcat))
+
+
 def _observer_demo(args):
     from drake_vio.demos.observer_demo import ObserverDemoConfig, run
-    from drake_vio.report.output import check_output_dir
-    from drake_vio.report.replay import make_meshcat
 
-    check_output_dir(args.out)
     config = ObserverDemoConfig(seed=args.seed)
     if args.seconds_per_side is not None:
         config.seconds_per_side = args.seconds_per_side
@@ -50,34 +55,17 @@ def _observer_demo(args):
     config.imu.validate()
     config.stereo.validate()
     config.observer.validate()
-    meshcat = None if args.no_replay else make_meshcat()
-    metrics = run(config, args.out, meshcat=meshcat)
-    print(json.dumps(metrics, indent=2))
-    for warning in metrics["warnings"]:
-        print(f"drake-vio: warning: {warning}", file=sys.stderr)
-    print(f"results written to {args.out}/", file=sys.stderr)
+    _run_and_report(args, lambda meshcat: run(config, args.out, meshcat))
 
 
 def _simulate(args):
-    from drake_vio.report.output import check_output_dir
-    from drake_vio.report.replay import make_meshcat
     from drake_vio.scenario import load_scenario
     from drake_vio.simulate import write_results
 
-    check_output_dir(args.out)
     scenario = load_scenario(args.scenario, args.scenario_name,
                              args.scenario_text)
-    # The replay records through a Meshcat; --meshcat also keeps the live
-    # view (localhost only) open for the run.
-    meshcat = None if args.no_replay and not args.meshcat else make_meshcat()
-    if args.meshcat:
-        print(f"Meshcat (live, localhost only): {meshcat.web_url()}",
-              file=sys.stderr)
-    metrics = write_results(scenario, args.out, meshcat=meshcat)
-    print(json.dumps(metrics, indent=2))
-    for warning in metrics["warnings"]:
-        print(f"drake-vio: warning: {warning}", file=sys.stderr)
-    print(f"results written to {args.out}/", file=sys.stderr)
+    _run_and_report(args, lambda meshcat: write_results(
+        scenario, args.out, meshcat), live=args.meshcat)
 
 
 def _diagram(args):
