@@ -119,9 +119,8 @@ def test_realistic_scenario(realistic):
     scenario, m = realistic
     assert m["warnings"] == []
     assert m["tracking"]["rms_position_error_m"] <= 5e-3
-    # The issue asks for 0.3°; with the 5 % model errors this law reaches
-    # 0.36° (0.16° without them) — an open point, see the README's status.
-    assert m["tracking"]["rms_attitude_error_deg"] <= 0.4
+    assert m["tracking"]["rms_attitude_error_deg"] <= 0.3
+    assert m["torque"]["peak_demand_fraction"] <= 1
     assert m["torque"]["saturated_fraction"] == 0
     # No spurious jumps after convergence.
     settled = m["observer"]["attitude_converged_s"]

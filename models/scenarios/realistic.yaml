@@ -2,9 +2,17 @@
 # stereo with pixel noise, datasheet IMU noise and bias walk, encoder noise,
 # a controller model 5 % heavier with 5 % more friction, 1 kHz control.
 # Gains differ from the paper's where noise demands it:
-# - controller k_d = 35 (zeta ~ 0.7) with gamma = 150, k_theta = 0.5
-#   (math.md §3.6): the paper's k_d = 5 (zeta ~ 0.1) amplifies estimate
-#   noise;
+# - controller k_c = [1200, 1200, 1200, 300], k_d = 50, gamma = 150,
+#   k_theta = 0.25: the paper's k_d = 5 (zeta ~ 0.1) amplifies estimate
+#   noise, and with k_c = 300 the 5 % model errors leave 0.36 deg RMS
+#   attitude error (0.16 deg without them); a 4x stiffer attitude loop
+#   (omega_n ~ 49 rad/s, zeta ~ 0.5; position omega_n ~ 17 rad/s) brings it
+#   to ~0.24 deg. k_theta is halved so that the theta loop's fast rate
+#   k_theta (2k + gamma) = 640 1/s stays well inside RK2's stability region
+#   on the 1 ms grid. delta = gap*/2 follows from these gains;
+# - engage when the observer's landmark residual is below 5 mm (not 1 cm):
+#   engaging at ~1 s with the estimate still 1-2 cm off threw the wrist to
+#   1.3x its speed limit with the stiffer gains;
 # - observer landmark_weight = 0.5: the estimate follows each frame's
 #   depth noise less (docs/observer.md);
 # - friction compensation with the plant's own tanh width (0.02 rad/s):
@@ -47,9 +55,11 @@ observer:
   initial_position: [3.6, 0.0, 1.0]
   landmark_weight: 0.5
 controller:
-  k_d: 35.0
+  k_c: [1200.0, 1200.0, 1200.0, 300.0]
+  k_d: 50.0
   gamma: 150.0
-  k_theta: 0.5
+  k_theta: 0.25
+  engage_residual_m: 0.005
   rate_hz: 1000.0
   mass_error: 0.05
   friction_error: 0.05
