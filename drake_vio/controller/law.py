@@ -33,15 +33,17 @@ import numpy as np
 from drake_vio.lie import (
     ad,
     adjoint,
+    hat,
     phi,
     phi_bar,
     psi,
     psi_inv,
-    rodrigues,
     wedge,
 )
 
 _AXES = np.eye(3)
+_I3 = np.eye(3)
+_AXIS_HATS = tuple((hat(e), hat(e) @ hat(e)) for e in _AXES)
 _VARIANTS = ("corrected", "paper_literal")
 
 
@@ -210,8 +212,12 @@ def _axis(j):
 
 
 def rotation_theta(theta, j) -> np.ndarray:
-    """R_theta = Re(theta, e_j) (math.md section 3.2, j in {1, 2, 3})."""
-    return rodrigues(theta, _axis(j))
+    """R_theta = Re(theta, e_j) (math.md section 3.2, j in {1, 2, 3}):
+    I + sin(theta) hat(e_j) + (1 - cos(theta)) hat(e_j)^2, with the two
+    constant matrices precomputed (this is on the integrator's hot path)."""
+    _axis(j)
+    H, H2 = _AXIS_HATS[j - 1]
+    return _I3 + math.sin(theta) * H + (1.0 - math.cos(theta)) * H2
 
 
 def _split(X_e):

@@ -96,6 +96,7 @@ class LandmarkGeometry:
         candidates: the three R_q = ℜ(θ, u_q).
         delta: the jump threshold δ.
         total_weight: k_c = Σ k_i.
+        candidate_stack: the candidates as one 3×3×3 array.
     """
 
     index: np.ndarray
@@ -108,6 +109,7 @@ class LandmarkGeometry:
     candidates: tuple
     delta: float
     total_weight: float
+    candidate_stack: np.ndarray
 
 
 def delta_bound(eigenvalues, jump_angle):
@@ -149,7 +151,7 @@ def landmark_geometry(landmarks_W, valid, gains):
     delta = gains.delta_fraction * delta_bound(eigenvalues, gains.jump_angle)
     return LandmarkGeometry(index, weights, centroid, offsets, M3,
                             eigenvalues, eigenvectors, candidates, delta,
-                            float(weights.sum()))
+                            float(weights.sum()), np.array(candidates))
 
 
 @dataclass(frozen=True)
@@ -223,10 +225,10 @@ def jump_margin(R_hat, stats, geometry):
     Φ(R_qᵀR̂) − Φ(R̂) = tr(R̂C) − tr(R_qᵀR̂C), so only traces are needed.
     """
     RC = R_hat @ stats.C
-    base = np.trace(RC)
-    gains = [float(np.sum(R_q * RC)) - base for R_q in geometry.candidates]
+    gains = np.einsum("qij,ij->q", geometry.candidate_stack, RC) - np.trace(
+        RC)
     q = int(np.argmax(gains))
-    return gains[q], q
+    return float(gains[q]), q
 
 
 def landmark_residual(R_hat, p_hat, stats, geometry):
