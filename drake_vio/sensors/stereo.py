@@ -105,10 +105,9 @@ def project(p_C, config: StereoConfig):
     pixels[:, 1] = p_C[:, 1] * inverse_depth + cy
     pixels[:, 2] = b * inverse_depth
     u, v = pixels[:, 0], pixels[:, 1]
-    u_right = u - pixels[:, 2]
-    visible = (in_front
-               & (u >= 0) & (u < config.width_px)
-               & (u_right >= 0) & (u_right < config.width_px)
+    # u_R = u_L − d ≤ u_L in front of the camera, so "inside both images"
+    # is u_L < width and u_R ≥ 0.
+    visible = (in_front & (u < config.width_px) & (u >= pixels[:, 2])
                & (v >= 0) & (v < config.height_px))
     return pixels, visible
 
