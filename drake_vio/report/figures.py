@@ -122,6 +122,14 @@ def closed_loop_figures(scenario, data, s, metrics, folder):
     ax.plot(*estimated.T, "b--", lw=1, label="estimated (observer)")
     ax.plot(*actual.T, "r-", lw=1, label="actual")
     ax.scatter(*estimated[0], color="b", marker="o", label="estimate at t=0")
+    # Equal scales on the three axes, so the square looks square.
+    points = np.vstack([desired, actual, estimated])
+    middle = 0.5 * (points.max(axis=0) + points.min(axis=0))
+    half = 0.5 * (points.max(axis=0) - points.min(axis=0)).max()
+    for set_limits, m in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim),
+                             middle, strict=True):
+        set_limits(m - half, m + half)
+    ax.set_box_aspect((1, 1, 1))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
