@@ -192,3 +192,23 @@ def test_simulate_writes_results(tmp_path):
                 "desired_tool_position", "state", "torque",
                 "controller_mode", "observer_mode"):
         assert key in log
+
+
+def test_friction_compensation_does_not_chatter_on_noisy_velocities():
+    """Realistic encoder velocity noise (1e-3 rad/s) around zero: the
+    compensation's tanh (the realistic scenario's ε_c = 0.02 rad/s) moves
+    the torque by ~F_C σ_v/ε_c, a few % of F_C, where a sign-like model
+    would flip it by ±F_C."""
+    from drake_vio.arm import FrictionParams, friction_torque
+    scenario = load_scenario(name="realistic")
+    sigma_v = scenario.encoders.velocity_noise_rad_s
+    epsilon = scenario.controller.friction_compensation_epsilon
+    rng = np.random.default_rng(0)
+    v = rng.normal(0.0, sigma_v, size=(5000, 6))
+    coulomb = np.array([500.0, 1300.0, 1300.0, 50.0, 50.0, 20.0])
+    smooth = friction_torque(v, FrictionParams(
+        coulomb=coulomb.tolist(), viscous=[0.0] * 6, epsilon=epsilon))
+    sign_like = friction_torque(v, FrictionParams(
+        coulomb=coulomb.tolist(), viscous=[0.0] * 6, epsilon=1e-6))
+    assert np.all(np.std(smooth, axis=0) < 0.1 * coulomb)
+    assert np.all(np.std(sign_like, axis=0) > 0.9 * coulomb)
