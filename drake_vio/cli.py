@@ -90,6 +90,20 @@ def _positive_float(text):
     return value
 
 
+def _demo_parser(commands, name, default_out, help_text):
+    """A demo subcommand with the arguments every demo takes."""
+    demo = commands.add_parser(name, help=help_text)
+    demo.add_argument("--out", default=default_out,
+                      help="output folder (default: %(default)s)")
+    demo.add_argument("--seed", type=int, default=0,
+                      help="seed of the sensor noise (default: %(default)s)")
+    demo.add_argument("--seconds-per-side", type=_positive_float,
+                      default=None, help="time per side of the square [s]")
+    demo.add_argument("--no-replay", action="store_true",
+                      help="skip the Meshcat replay (replay.html)")
+    return demo
+
+
 def make_parser():
     parser = argparse.ArgumentParser(
         prog="drake-vio",
@@ -132,37 +146,21 @@ def make_parser():
                             "scenarios' own)")
     bench.set_defaults(func=_bench)
 
-    demo = commands.add_parser(
-        "sensors-demo",
-        help="move the arm through the square's corners and record the "
-             "IMU and stereo landmark sensor")
-    demo.add_argument("--out", default="results/sensors",
-                      help="output folder (default: %(default)s)")
-    demo.add_argument("--seed", type=int, default=0,
-                      help="seed of the sensor noise (default: %(default)s)")
-    demo.add_argument("--seconds-per-side", type=_positive_float,
-                      default=None, help="time per side of the square [s]")
-    demo.add_argument("--no-replay", action="store_true",
-                      help="skip the Meshcat replay (replay.html)")
+    demo = _demo_parser(
+        commands, "sensors-demo", "results/sensors",
+        "move the arm around the square and record the IMU and stereo "
+        "landmark sensor")
     demo.set_defaults(func=_sensors_demo)
 
-    demo = commands.add_parser(
-        "observer-demo",
-        help="run the hybrid observer while the arm moves around the "
-             "square (joint-space control on true states)")
-    demo.add_argument("--out", default="results/observer",
-                      help="output folder (default: %(default)s)")
-    demo.add_argument("--seed", type=int, default=0,
-                      help="seed of the sensor noise (default: %(default)s)")
-    demo.add_argument("--seconds-per-side", type=_positive_float,
-                      default=None, help="time per side of the square [s]")
+    demo = _demo_parser(
+        commands, "observer-demo", "results/observer",
+        "run the hybrid observer while the arm moves around the square "
+        "(joint-space control on true states)")
     demo.add_argument("--ideal", action="store_true",
                       help="exact sensors, stereo at 1 kHz (the paper's "
                            "assumptions)")
     demo.add_argument("--flow-only", action="store_true",
                       help="disable the observer's jumps")
-    demo.add_argument("--no-replay", action="store_true",
-                      help="skip the Meshcat replay (replay.html)")
     demo.set_defaults(func=_observer_demo)
     return parser
 
