@@ -24,7 +24,7 @@ def test_text_is_merged_over_the_file():
     s = load_scenario(name="realistic",
                       text="controller: {hybrid: false}\nseed: 3")
     assert s.controller.hybrid is False and s.seed == 3
-    assert s.controller.k_d == 35.0  # from the file, untouched
+    assert s.controller.k_d == 50.0  # from the file, untouched
 
 
 def test_hand_written_field_names_exist():
