@@ -744,3 +744,28 @@ def test_only_the_hybrid_law_leaves_a_180_degree_error_on_the_arm():
         final[hybrid] = (math.degrees(log[-1, 7]), log[-1, 3])
     assert final[False][0] > 179.9 and final[False][1] == 0
     assert final[True][0] < 45.0 and final[True][1] >= 1
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_vectorized_jump_test_equals_law_jump_target(seed):
+    """The controller's matrix-product jump test (used by its witness)
+    against law.jump_target on random errors and hybrid states."""
+    rng = np.random.default_rng(seed)
+    controller, plant, arm = _controller(gains=law.ControllerGains())
+    context = controller.CreateDefaultContext()
+    X_ST = _X_ST(plant, arm)
+    X_WTd = RigidTransform(RotationMatrix(rodrigues(0.3, [0, 1, 0])),
+                           [3.2, 0.0, 1.0])
+    X_e = psi(rodrigues(rng.uniform(0, math.pi), rng.normal(size=3)),
+              rng.uniform(-0.5, 0.5, 3))
+    X_WT = X_WTd.multiply(RigidTransform(X_e))
+    controller.GetInputPort("estimated_pose").FixValue(
+        context, X_WT.multiply(X_ST.inverse()))
+    controller.GetInputPort("desired_pose").FixValue(context, X_WTd)
+    theta, j = rng.uniform(-1.0, 1.0), int(rng.integers(1, 4))
+    margin, best = controller._margin(context, theta, j)
+    expected_margin, expected_best = law.jump_target(
+        X_e, theta, j, law.ControllerGains())
+    assert margin == pytest.approx(expected_margin, abs=1e-9)
+    assert best[0] == pytest.approx(expected_best[0])
+    assert best[1] == expected_best[1]

@@ -304,6 +304,13 @@ class HybridTaskSpaceController(LeafSystem):
         self._core = law._Core(config.gains, config.variant, config.hybrid,
                                True, lambda signal: signal[0],
                                lambda signal: signal[1])
+        # The jump test of the corrected law as one matrix product over the
+        # 7 candidates: Φ(c) = Σk − ⟨R_e, W_c⟩ + ½k4‖p_e‖² + ½γθ_c²
+        # (the witness evaluates it twice per step).
+        self._cand_W = np.array([c[2] for c in self._core.cands])
+        self._cand_s = np.array([c[3] for c in self._core.cands])
+        self._cand_h = [(c[0], c[1] + 1) for c in self._core.cands]
+        self._k = np.array(config.gains.k_c[:3], dtype=float)
 
         self.DeclareContinuousState(BasicVector([0.0]))
         engaged = config.startup == "none"
@@ -549,9 +556,23 @@ class HybridTaskSpaceController(LeafSystem):
         """(margin, best (θ, j 1-based)) of the jump test (math.md §3.5) at
         the poses of ``context`` and the given (θ, j)."""
         R_e, p_e = self._error_cache.Eval(context)
-        _, _, margin, best, _ = self._core.measure(
-            R_e, p_e, _ZERO6, theta, j - 1, (_ZERO6, _ZERO6))
-        return margin, (best[0], best[1] + 1)
+        if self._paper:
+            _, _, margin, best, _ = self._core.measure(
+                R_e, p_e, _ZERO6, theta, j - 1, (_ZERO6, _ZERO6))
+            return margin, (best[0], best[1] + 1)
+        R_e = np.asarray(R_e).reshape(3, 3)
+        R_theta = law.rotation_theta(theta, j)
+        # tr(K1 R_e R_θ) and the candidates' traces; the ½k4‖p_e‖² terms
+        # cancel in the margin.
+        trace_now = float(self._k @ np.einsum("ik,ki->i", R_e, R_theta))
+        values = self._cand_s - self._cand_W @ R_e.ravel()
+        best = int(np.argmin(values))
+        margin = (0.5 * self._core.gamma * theta * theta - trace_now
+                  - values[best])
+        theta_best, j_best = self._cand_h[best]
+        if theta_best == 0.0:  # Φ does not depend on j at θ = 0
+            j_best = j
+        return float(margin), (theta_best, j_best)
 
     def _calc_jump_test(self, context, value):
         theta, mode = self._state(context)
