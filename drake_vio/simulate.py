@@ -211,6 +211,10 @@ def write_results(scenario, out_dir, meshcat=None, progress=True):
                 [X.translation() for X in s["X_WT_hat"]]),
             desired_tool_position=np.array(
                 [X.translation() for X in s["X_WT_desired"]]),
+            **{f"{name}_tool_pose": np.array(
+                [X.GetAsMatrix4() for X in s[key]])
+               for name, key in (("true", "X_WT"), ("estimated", "X_WT_hat"),
+                                 ("desired", "X_WT_desired"))},
             **{k: s[k] for k in ("estimation_attitude_deg",
                                  "estimation_position_m",
                                  "tracking_attitude_deg",

@@ -192,6 +192,11 @@ def test_simulate_writes_results(tmp_path):
                 "desired_tool_position", "state", "torque",
                 "controller_mode", "observer_mode"):
         assert key in log
+    for name in ("true", "estimated", "desired"):
+        poses = log[f"{name}_tool_pose"]
+        assert poses.shape == (len(log["state_t"]), 4, 4)
+        np.testing.assert_allclose(poses[:, :3, 3],
+                                   log[f"{name}_tool_position"])
 
 
 def test_friction_compensation_does_not_chatter_on_noisy_velocities():
