@@ -288,7 +288,10 @@ def predict_statistics(stats, tau, delta_R, delta_v, delta_p, R_hat, v_hat,
 
 def extrapolated_increments(gyro, accel, tau):
     """IMU increments (ΔR, Δv, Δp) over τ at constant ω, a (to second
-    order), for the time between a capture and the observer noticing it."""
+    order), for the time between a capture and the observer noticing it
+    (none for a continuous sensor: τ = 0 gives the identity directly)."""
+    if tau == 0.0:
+        return np.eye(3), np.zeros(3), np.zeros(3)
     delta_R = so3_exp(np.asarray(gyro) * tau)
     delta_v = np.asarray(accel) * tau
     return delta_R, delta_v, 0.5 * tau * delta_v

@@ -337,13 +337,10 @@ class HybridObserver(LeafSystem):
         jumps, last_q, frame_time = mode.jumps, mode.last_q, mode.frame_time
         t_c = self._capture(context)
         if self._predict and t_c is not None and t_c != frame_time:
-            tau = context.get_time() - t_c
-            if tau == 0.0:
-                x[_DR], x[_DV], x[_DP] = _IDENTITY, 0.0, 0.0
-            else:
-                gyro, accel = self._imu(context)
-                dR, dv, dp = law.extrapolated_increments(gyro, accel, tau)
-                x[_DR], x[_DV], x[_DP] = dR.ravel(), dv, dp
+            gyro, accel = self._imu(context)
+            dR, dv, dp = law.extrapolated_increments(
+                gyro, accel, context.get_time() - t_c)
+            x[_DR], x[_DV], x[_DP] = dR.ravel(), dv, dp
             frame_time = t_c
         for part in (_R, _DR):
             R = x[part].reshape(3, 3)
