@@ -11,7 +11,6 @@ This is the only module that knows how the blocks connect::
 """
 
 import numpy as np
-from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
@@ -31,6 +30,7 @@ from drake_vio.controller.system import (
 )
 from drake_vio.observer.law import ObserverGains
 from drake_vio.observer.system import HybridObserver, ObserverConfig
+from drake_vio.report.replay import add_visualizer
 from drake_vio.sensors.encoders import add_encoders
 from drake_vio.sensors.imu import add_imu
 from drake_vio.sensors.stereo import add_stereo_landmark_sensor
@@ -93,8 +93,8 @@ def build_closed_loop(scenario, meshcat=None, log=True):
     Returns:
         dict with ``diagram``, ``plant``, ``arm``, the blocks by name
         (``BLOCKS``), ``q0`` (the arm's start: the trajectory's first pose
-        by inverse kinematics), ``logs`` (name → VectorLogSink) and
-        ``visualizer`` (or None).
+        by inverse kinematics), ``X_ST`` (the tool in the IMU frame),
+        ``logs`` (name → VectorLogSink) and ``visualizer`` (or None).
     """
     scenario.validate()
     builder = DiagramBuilder()
@@ -133,11 +133,10 @@ def build_closed_loop(scenario, meshcat=None, log=True):
 
     controller_plant, controller_arm = make_controller_plant(
         mass_scale=1.0 + scenario.controller.mass_error)
-    X_GS = arm.pose_in_gripper(plant, arm.imu_frame)
-    X_GT = arm.pose_in_gripper(plant, arm.tool_frame)
+    X_ST = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
+        arm.pose_in_gripper(plant, arm.tool_frame))
     controller = builder.AddNamedSystem("controller", HybridTaskSpaceController(
-        controller_plant, controller_arm, X_GS.InvertAndCompose(X_GT),
-        controller_config(scenario)))
+        controller_plant, controller_arm, X_ST, controller_config(scenario)))
     blocks["controller"] = controller
     builder.Connect(observer.GetOutputPort("pose"),
                     controller.GetInputPort("estimated_pose"))
@@ -169,16 +168,12 @@ def build_closed_loop(scenario, meshcat=None, log=True):
                 ("controller_mode", controller.GetOutputPort("mode")),
                 ("sigma_min", controller.GetOutputPort("sigma_min"))):
             logs[name] = LogVectorOutput(port, builder, period)
-    visualizer = None
-    if meshcat is not None:
-        visualizer = MeshcatVisualizer.AddToBuilder(
-            builder, scene_graph, meshcat,
-            MeshcatVisualizerParams(publish_period=1.0 / 30.0))
+    visualizer = add_visualizer(builder, scene_graph, meshcat)
     diagram = builder.Build()
     diagram.set_name("drake_vio_closed_loop")
     X_WT0 = trajectory.motion(0.0)[0]
     q0 = solve_tool_pose_ik(plant, arm, X_WT0, _IK_GUESS)
-    return dict(diagram=diagram, arm=arm, q0=q0, logs=logs,
+    return dict(diagram=diagram, arm=arm, q0=q0, X_ST=X_ST, logs=logs,
                 visualizer=visualizer, **blocks)
 
 

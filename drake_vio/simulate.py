@@ -9,30 +9,21 @@ import time
 
 import numpy as np
 from pydrake.common import RandomGenerator
-from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from drake_vio.demos.rig import (
+from drake_vio.diagram import build_closed_loop
+from drake_vio.report import figures, replay
+from drake_vio.report.measures import (
+    estimated_poses,
     frame_poses,
     frame_velocities,
     limit_metrics,
-    progress_monitor,
+    pose_errors,
+    rise_times,
+    settle_time,
 )
-from drake_vio.diagram import build_closed_loop
-from drake_vio.lie import project_to_so3, rotation_angle
-from drake_vio.report import figures, replay
 from drake_vio.report.output import staged_output_dir
-
-
-def settle_time(t, error, threshold):
-    """First time after which ``error`` stays below ``threshold`` (None if
-    it ends above)."""
-    above = np.flatnonzero(~(error < threshold))
-    if above.size == 0:
-        return float(t[0])
-    if above[-1] == len(t) - 1:
-        return None
-    return float(t[above[-1] + 1])
+from drake_vio.report.progress import progress_monitor
 
 
 def simulate(scenario, meshcat=None, progress=True):
@@ -61,15 +52,6 @@ def simulate(scenario, meshcat=None, progress=True):
     return handles, data, wall
 
 
-def _pose_errors(X_ref, X):
-    att = np.array([np.degrees(rotation_angle(
-        a.rotation().matrix().T @ b.rotation().matrix()))
-        for a, b in zip(X_ref, X, strict=True)])
-    pos = np.array([np.linalg.norm(a.translation() - b.translation())
-                    for a, b in zip(X_ref, X, strict=True)])
-    return att, pos
-
-
 def series(scenario, handles, data):
     """Time series behind the metrics and figures."""
     plant, arm = handles["plant"], handles["arm"]
@@ -77,16 +59,13 @@ def series(scenario, handles, data):
     X_WS = frame_poses(plant, arm.imu_frame, states)
     X_WT = frame_poses(plant, arm.tool_frame, states)
     estimate = data["estimate"][1]
-    X_WS_hat = [RigidTransform(RotationMatrix(project_to_so3(
-        e[:9].reshape(3, 3))), e[12:15]) for e in estimate]
-    X_GS = arm.pose_in_gripper(plant, arm.imu_frame)
-    X_ST = X_GS.InvertAndCompose(arm.pose_in_gripper(plant, arm.tool_frame))
-    X_WT_hat = [X.multiply(X_ST) for X in X_WS_hat]
+    X_WS_hat = estimated_poses(estimate)
+    X_WT_hat = [X.multiply(handles["X_ST"]) for X in X_WS_hat]
     trajectory = handles["trajectory"]
     X_WT_desired = [trajectory.motion(ti)[0] for ti in t]
-    est_att, est_pos = _pose_errors(X_WS, X_WS_hat)
+    est_att, est_pos = pose_errors(X_WS, X_WS_hat)
     v_true = frame_velocities(plant, arm.imu_frame, states)
-    track_att, track_pos = _pose_errors(X_WT_desired, X_WT)
+    track_att, track_pos = pose_errors(X_WT_desired, X_WT)
     return dict(t=t, X_WS=X_WS, X_WT=X_WT, X_WS_hat=X_WS_hat,
                 X_WT_hat=X_WT_hat, X_WT_desired=X_WT_desired,
                 estimation_attitude_deg=est_att,
@@ -95,14 +74,6 @@ def series(scenario, handles, data):
                     v_true - estimate[:, 9:12], axis=1),
                 tracking_attitude_deg=track_att,
                 tracking_position_m=track_pos)
-
-
-def _jump_count_times(times, counts):
-    rises = np.flatnonzero(np.diff(counts) > 0) + 1
-    out = times[rises]
-    if counts[0] > 0:
-        out = np.concatenate([[times[0]], out])
-    return out
 
 
 def metrics(scenario, handles, data, wall, s):
@@ -120,8 +91,8 @@ def metrics(scenario, handles, data, wall, s):
     mode_t, mode = data["controller_mode"]
     engaged = np.flatnonzero(mode[:, 3] > 0.5)
     obs_t, obs_mode = data["observer_mode"]
-    ctrl_jumps = _jump_count_times(mode_t, mode[:, 2])
-    obs_jumps = _jump_count_times(obs_t, obs_mode[:, 0])
+    ctrl_jumps = rise_times(mode_t, mode[:, 2])
+    obs_jumps = rise_times(obs_t, obs_mode[:, 0])
     att, pos = s["estimation_attitude_deg"], s["estimation_position_m"]
     t_att = settle_time(t, att, 1.0)
     t_pos = settle_time(t, pos, 0.01)

@@ -15,54 +15,37 @@ import json
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_vio.demos import rig
-from drake_vio.landmarks import DEFAULT_LANDMARKS_W
-from drake_vio.lie import project_to_so3, rodrigues, rotation_angle
+from drake_vio.lie import rodrigues
 from drake_vio.observer.law import ObserverGains
 from drake_vio.observer.system import HybridObserver, ObserverConfig
-from drake_vio.report import figures, replay
+from drake_vio.report import figures, measures, replay
 from drake_vio.report.output import staged_output_dir
-from drake_vio.sensors.imu import ImuConfig
-from drake_vio.sensors.stereo import StereoConfig
 
 _INPUTS = ("gyro", "accel", "landmarks", "landmark_valid", "capture_time")
 
 
 @dataclass
-class ObserverDemoConfig:
-    """What the demo runs (realistic sensors by default).
+class ObserverDemoConfig(rig.RigConfig):
+    """What the observer demo runs: ``rig.RigConfig`` with a longer hold
+    (the observer converges during it), plus
 
     Attributes:
-        seconds_per_side: time for each side of the square.
-        hold_s: rest at the first corner before and after the lap.
-        seed: seed of the diagram's random context (sensor noise).
-        log_period_s: sampling period of the logs.
         contrast: also run the hybrid / flow-only pair from 180°.
+        observer: the observer under test.
     """
 
-    seconds_per_side: float = 5.0
     hold_s: float = 2.0
-    seed: int = 0
-    log_period_s: float = 0.01
     contrast: bool = True
-    imu: ImuConfig = field(default_factory=ImuConfig)
-    stereo: StereoConfig = field(default_factory=StereoConfig)
     # k_i = 0.5 rather than 1: with 30 Hz stereo the estimate follows each
     # frame's depth noise less (lap RMS 4.3 mm / 0.17° against 5.5 mm /
     # 0.22° for k_i = 1, seed 0), at the price of a slower attitude
     # convergence (0.9 s against 0.47 s); see docs/observer.md.
     observer: ObserverConfig = field(default_factory=lambda: ObserverConfig(
         gains=ObserverGains(landmark_weight=0.5)))
-    landmarks: list = field(
-        default_factory=lambda: DEFAULT_LANDMARKS_W.tolist())
-
-    @property
-    def duration(self):
-        return 4 * self.seconds_per_side + 2 * self.hold_s
 
 
 def _add_observer(builder, name, sensors, suffix, landmarks, gravity,
@@ -112,7 +95,7 @@ def build(config, meshcat=None):
             observer.GetOutputPort("mode"), builder, period)
     logs["degraded"] = LogVectorOutput(
         observers["observer"].GetOutputPort("degraded"), builder, period)
-    visualizer = rig.add_visualizer(builder, handles["scene_graph"], meshcat)
+    visualizer = replay.add_visualizer(builder, handles["scene_graph"], meshcat)
     diagram = builder.Build()
     diagram.set_name("observer_demo")
     return dict(diagram=diagram, logs=logs, observers=observers,
@@ -125,7 +108,7 @@ def _set_contrast_start(config, handles):
     observer = handles["observers"]["observer"]
     u3 = observer.geometry(np.ones(len(config.landmarks))).eigenvectors[:, 2]
     x0 = np.concatenate([handles["path"].value(0.0).ravel(), np.zeros(6)])
-    X_WS = rig.frame_poses(plant, arm.imu_frame, [x0])[0]
+    X_WS = measures.frame_poses(plant, arm.imu_frame, [x0])[0]
     R_start = rodrigues(np.pi, u3).T @ X_WS.rotation().matrix()
 
     def configure(simulator, root_context):
@@ -136,41 +119,17 @@ def _set_contrast_start(config, handles):
     return configure
 
 
-def settle_time(t, error, threshold):
-    """First time after which ``error`` stays below ``threshold``; None if
-    it ends above."""
-    above = np.flatnonzero(error >= threshold)
-    if above.size == 0:
-        return float(t[0])
-    if above[-1] == len(t) - 1:
-        return None
-    return float(t[above[-1] + 1])
-
-
 def estimation_errors(handles, data, name):
     """Attitude [°], position [m] and velocity [m/s] errors of X̂_WS."""
     plant, arm = handles["plant"], handles["arm"]
     t, estimate = data[name]
     states = data["state"][1]
-    poses = rig.frame_poses(plant, arm.imu_frame, states)
-    v_true = rig.frame_velocities(plant, arm.imu_frame, states)
-    attitude = np.array([np.degrees(rotation_angle(
-        X.rotation().matrix() @ e[:9].reshape(3, 3).T))
-        for X, e in zip(poses, estimate, strict=True)])
-    position = np.linalg.norm(
-        np.array([X.translation() for X in poses]) - estimate[:, 12:15],
-        axis=1)
+    poses = measures.frame_poses(plant, arm.imu_frame, states)
+    v_true = measures.frame_velocities(plant, arm.imu_frame, states)
+    attitude, position = measures.pose_errors(poses, measures.estimated_poses(
+        estimate))
     velocity = np.linalg.norm(v_true - estimate[:, 9:12], axis=1)
     return t, attitude, position, velocity, poses
-
-
-def jump_times(data, name):
-    """Times at which the logged jump count of ``name`` rose."""
-    mode_t, mode = data[name + "_mode"]
-    times = mode_t[np.flatnonzero(np.diff(mode[:, 0]) > 0) + 1]
-    if mode[0, 0] > 0:
-        times = np.concatenate([[mode_t[0]], times])
-    return times
 
 
 def observer_metrics(config, handles, data, wall):
@@ -178,14 +137,14 @@ def observer_metrics(config, handles, data, wall):
     RMS errors over the lap (after the start-up hold)."""
     t, att, pos, vel, _ = estimation_errors(handles, data, "observer")
     mode = data["observer_mode"][1]
-    t_att = settle_time(t, att, 1.0)
-    t_pos = settle_time(t, pos, 0.01)
+    t_att = measures.settle_time(t, att, 1.0)
+    t_pos = measures.settle_time(t, pos, 0.01)
     lap = t >= config.hold_s
     first_below = np.flatnonzero((att < 1.0) & (pos < 0.01))
     converged = lap & (first_below.size > 0) & (
         t >= (t[first_below[0]] if first_below.size else np.inf))
-    jumps = jump_times(data, "observer")
-    warnings, limits = rig.limit_metrics(
+    jumps = measures.rise_times(data["observer_mode"][0], mode[:, 0])
+    warnings, limits = measures.limit_metrics(
         handles["plant"], handles["arm"], data["state"][1],
         data["torque"][1])
     if not np.all(np.isfinite(data["observer"][1])):
@@ -231,7 +190,7 @@ def observer_metrics(config, handles, data, wall):
                 "jumps": int(data[name + "_mode"][1][-1, 0]),
                 "seconds_above_179_deg": float(
                     config.log_period_s * np.sum(att_k > 179.0)),
-                "attitude_converged_s": settle_time(t_k, att_k, 1.0),
+                "attitude_converged_s": measures.settle_time(t_k, att_k, 1.0),
             }
         metrics["from_180_deg"] = contrast
     return metrics
@@ -244,10 +203,8 @@ def _record_scene(meshcat, config, handles, data):
     replay.add_triad(meshcat, "imu_true", length=0.3)
     replay.add_triad(meshcat, "imu_estimate", length=0.3, opacity=0.4)
     t, _, _, _, poses = estimation_errors(handles, data, "observer")
-    estimate = data["observer"][1]
-    estimated = [RigidTransform(RotationMatrix(project_to_so3(
-        e[:9].reshape(3, 3))), e[12:15]) for e in estimate]
-    cameras = rig.frame_poses(plant, arm.camera_frame, data["state"][1])
+    estimated = measures.estimated_poses(data["observer"][1])
+    cameras = measures.frame_poses(plant, arm.camera_frame, data["state"][1])
     step = 3
     replay.animate(meshcat, "camera", t[::step], cameras[::step])
     replay.animate(meshcat, "imu_true", t[::step], poses[::step])

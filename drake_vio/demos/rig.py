@@ -8,25 +8,49 @@ along a joint path that inverse kinematics finds for points of the square
 tested on before the task-space controller closes the loop.
 """
 
-import sys
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common import RandomGenerator
-from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import EventStatus
 from pydrake.systems.primitives import Adder, Gain, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_vio.arm import Friction, add_hydraulic_arm, solve_tool_pose_ik
+from drake_vio.landmarks import DEFAULT_LANDMARKS_W
+from drake_vio.report.progress import progress_monitor
 from drake_vio.sensors.imu import ImuConfig, add_imu
 from drake_vio.sensors.stereo import StereoConfig, add_stereo_landmark_sensor
 from drake_vio.trajectory import R_W_TOOL_DOWN, square_position
+
+
+@dataclass
+class RigConfig:
+    """What a demo on the rig runs (realistic sensors by default).
+
+    Attributes:
+        seconds_per_side: time for each side of the square.
+        hold_s: rest at the first corner before and after the lap.
+        seed: seed of the diagram's random context (sensor noise).
+        log_period_s: sampling period of the logs.
+    """
+
+    seconds_per_side: float = 5.0
+    hold_s: float = 1.0
+    seed: int = 0
+    log_period_s: float = 0.01
+    imu: ImuConfig = field(default_factory=ImuConfig)
+    stereo: StereoConfig = field(default_factory=StereoConfig)
+    landmarks: list = field(
+        default_factory=lambda: DEFAULT_LANDMARKS_W.tolist())
+
+    @property
+    def duration(self):
+        return 4 * self.seconds_per_side + 2 * self.hold_s
 
 
 def joint_path(plant, arm, seconds_per_side, hold_s, samples_per_side=10):
@@ -121,29 +145,6 @@ def add_sensors(builder, plant, arm, imu_config, stereo_config, landmarks,
     return sensors
 
 
-def add_visualizer(builder, scene_graph, meshcat):
-    if meshcat is None:
-        return None
-    return MeshcatVisualizer.AddToBuilder(
-        builder, scene_graph, meshcat,
-        MeshcatVisualizerParams(publish_period=1.0 / 30.0))
-
-
-def progress_monitor(duration, every_s=5.0):
-    """A simulator monitor that reports progress on stderr every
-    ``every_s`` simulated seconds."""
-    next_report = [every_s]
-
-    def monitor(context):
-        t = context.get_time()
-        if t >= next_report[0]:
-            print(f"  simulated {t:5.1f} / {duration:.1f} s",
-                  file=sys.stderr)
-            next_report[0] += every_s
-        return EventStatus.Succeeded()
-    return monitor
-
-
 def simulate(diagram, handles, logs, duration, seed, visualizer=None,
              progress=True, configure=None, accuracy=1e-5):
     """Runs ``diagram`` from the path's start with error-controlled
@@ -173,54 +174,3 @@ def simulate(diagram, handles, logs, duration, seed, visualizer=None,
     return data, wall
 
 
-def frame_poses(plant, frame, states):
-    """X_WF for each logged arm state [q; v]."""
-    context = plant.CreateDefaultContext()
-    poses = []
-    for x in states:
-        plant.SetPositions(context, x[:plant.num_positions()])
-        poses.append(plant.CalcRelativeTransform(
-            context, plant.world_frame(), frame))
-    return poses
-
-
-def frame_velocities(plant, frame, states):
-    """v_WF (velocity of F's origin in world) for each logged state."""
-    context = plant.CreateDefaultContext()
-    velocities = []
-    for x in states:
-        plant.SetPositionsAndVelocities(context, x)
-        J = plant.CalcJacobianTranslationalVelocity(
-            context, JacobianWrtVariable.kV, frame, np.zeros(3),
-            plant.world_frame(), plant.world_frame())
-        velocities.append(J @ x[plant.num_positions():])
-    return np.array(velocities)
-
-
-def limit_metrics(plant, arm, states, torques):
-    """Peak torque demand and joint speed against the limits, with
-    warnings when a limit is exceeded or the state is not finite."""
-    effort = np.array([plant.get_joint_actuator(i).effort_limit()
-                       for i in plant.GetJointActuatorIndices(
-                           arm.model_instance)])
-    v = states[:, plant.num_positions():]
-    speed_limit = np.array([j.velocity_upper_limits()[0]
-                            for j in arm.joints])
-    peak = np.abs(torques).max(axis=0)
-    demand = float((peak / effort).max())
-    speed = float((np.abs(v).max(axis=0) / speed_limit).max())
-    warnings = []
-    if demand > 1.0:
-        warnings.append(f"torque demand reached {demand:.2f}× the effort "
-                        f"limit (the plant clamps it)")
-    if speed > 1.0:
-        warnings.append(f"joint speed reached {speed:.2f}× the velocity "
-                        f"limit (the plant does not enforce it)")
-    if not np.all(np.isfinite(states)):
-        warnings.append("the joint state became NaN or infinite")
-    return warnings, {
-        "torque": {"peak_abs_nm": peak.tolist(),
-                   "effort_limit_nm": effort.tolist(),
-                   "peak_demand_fraction": demand},
-        "joints": {"peak_speed_fraction": speed},
-    }

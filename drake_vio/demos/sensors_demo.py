@@ -6,43 +6,20 @@ can be shown against exact values taken at the same instants.
 """
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_vio.demos import rig
-from drake_vio.landmarks import DEFAULT_LANDMARKS_W
-from drake_vio.report import figures, replay
+from drake_vio.report import figures, measures, replay
 from drake_vio.report.output import staged_output_dir
-from drake_vio.sensors.imu import ImuConfig
-from drake_vio.sensors.stereo import StereoConfig
 
 
 @dataclass
-class SensorsDemoConfig:
-    """What the demo runs.
-
-    Attributes:
-        seconds_per_side: time for each side of the square.
-        hold_s: rest at the first corner before and after the lap.
-        seed: seed of the diagram's random context (sensor noise).
-        log_period_s: sampling period of the logged joint state.
-    """
-
-    seconds_per_side: float = 5.0
-    hold_s: float = 1.0
-    seed: int = 0
-    log_period_s: float = 0.01
-    imu: ImuConfig = field(default_factory=ImuConfig)
-    stereo: StereoConfig = field(default_factory=StereoConfig)
-    landmarks: list = field(
-        default_factory=lambda: DEFAULT_LANDMARKS_W.tolist())
-
-    @property
-    def duration(self):
-        return 4 * self.seconds_per_side + 2 * self.hold_s
+class SensorsDemoConfig(rig.RigConfig):
+    """What the sensors demo runs (``rig.RigConfig``)."""
 
 
 def build(config, meshcat=None):
@@ -69,7 +46,7 @@ def build(config, meshcat=None):
             logs[port + suffix] = LogVectorOutput(
                 sensors["stereo" + suffix].GetOutputPort(port), builder,
                 frame_period)
-    visualizer = rig.add_visualizer(builder, handles["scene_graph"], meshcat)
+    visualizer = replay.add_visualizer(builder, handles["scene_graph"], meshcat)
     diagram = builder.Build()
     diagram.set_name("sensors_demo")
     return dict(diagram=diagram, logs=logs, visualizer=visualizer, **handles)
@@ -95,7 +72,7 @@ def sensor_metrics(config, handles, data, wall):
     y_true = data["landmarks_truth"][1].reshape(-1, n, 3)
     stereo_error = np.linalg.norm(y - y_true, axis=2)[both]
     depth = np.linalg.norm(y_true, axis=2)[both]
-    warnings, limits = rig.limit_metrics(
+    warnings, limits = measures.limit_metrics(
         handles["plant"], handles["arm"], data["state"][1],
         data["torque"][1])
     return {
@@ -124,7 +101,7 @@ def _record_scene(meshcat, config, handles, data):
     replay.add_landmarks(meshcat, config.landmarks)
     replay.add_frustum(meshcat, config.stereo, depth=1.2, path="camera")
     times, states = data["state"]
-    poses = rig.frame_poses(plant, arm.camera_frame, states)
+    poses = measures.frame_poses(plant, arm.camera_frame, states)
     replay.animate(meshcat, "camera", times[::3], poses[::3])
 
 

@@ -11,6 +11,8 @@ from pydrake.geometry import (
     Cylinder,
     Meshcat,
     MeshcatParams,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
     Rgba,
     Sphere,
 )
@@ -28,6 +30,16 @@ def make_meshcat(port=None):
     if port is not None:
         params.port = port
     return Meshcat(params)
+
+
+def add_visualizer(builder, scene_graph, meshcat):
+    """Adds a 30 Hz MeshcatVisualizer of ``scene_graph`` (None without a
+    Meshcat)."""
+    if meshcat is None:
+        return None
+    return MeshcatVisualizer.AddToBuilder(
+        builder, scene_graph, meshcat,
+        MeshcatVisualizerParams(publish_period=1.0 / 30.0))
 
 
 def add_landmarks(meshcat, landmarks_W, radius=0.03, path="landmarks"):
