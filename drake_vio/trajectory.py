@@ -108,6 +108,12 @@ class SquareTrajectory(LeafSystem):
             "trajectory.rpy_deg", rpy_deg, (3,)))).ToRotationMatrix()
         self._corners = square_corners(self._center, self._side, plane)
         self._R_T = self._R.matrix().T
+        self._deltas = np.roll(self._corners, -1, axis=0) - self._corners
+        self._deltas_T = [tuple(d) for d in
+                          (self._deltas @ self._R_T.T).tolist()]
+        self._corner_list = [tuple(c) for c in self._corners.tolist()]
+        self._delta_list = [tuple(d) for d in self._deltas.tolist()]
+        self._last_t, self._last = None, None
         # One evaluation of the motion per time, shared by the outputs.
         self._now = self.DeclareCacheEntry(
             "motion", ValueProducer(
@@ -135,15 +141,24 @@ class SquareTrajectory(LeafSystem):
 
     def motion(self, t):
         """(X_WTd, z_d, ż_d) at time t (``square_position`` on the stored
-        corners)."""
-        lap = 4 * self._T
-        tau_lap = min(max(t - self._start, 0.0), lap)
+        corners). The last result is kept: the integrator sets the same
+        time again for the end of a step and its witnesses."""
+        if t == self._last_t:
+            return self._last
+        tau_lap = min(max(t - self._start, 0.0), 4 * self._T)
         k = min(int(tau_lap // self._T), 3)
-        s, ds, dds = rest_to_rest((tau_lap - k * self._T) / self._T)
-        start = self._corners[k]
-        delta = self._corners[(k + 1) % 4] - start
-        zero = np.zeros(3)
-        return (RigidTransform(self._R, start + s * delta),
-                np.concatenate([zero, self._R_T @ (ds / self._T * delta)]),
-                np.concatenate([zero, self._R_T @ (dds / self._T**2
-                                                   * delta)]))
+        tau = min(max((tau_lap - k * self._T) / self._T, 0.0), 1.0)
+        # rest_to_rest on a float (numpy's per-call cost dominates here).
+        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+        ds = 30.0 * tau * tau * (1.0 - tau) ** 2 / self._T
+        dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / self._T**2
+        start, (dx, dy, dz) = self._corner_list[k], self._delta_list[k]
+        p = (start[0] + s * dx, start[1] + s * dy, start[2] + s * dz)
+        v = self._deltas_T[k]
+        self._last_t = t
+        self._last = (RigidTransform(self._R, p),
+                      np.array([0.0, 0.0, 0.0, ds * v[0], ds * v[1],
+                                ds * v[2]]),
+                      np.array([0.0, 0.0, 0.0, dds * v[0], dds * v[1],
+                                dds * v[2]]))
+        return self._last

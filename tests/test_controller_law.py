@@ -172,6 +172,11 @@ def test_dpotential_dtheta_matches_finite_differences(state):
     assert abs(five_point(f, 1e-3) - d) <= 1e-9 * max(abs(d), 1.0)
     assert law.theta_rate(X_e, theta, j, gains) == pytest.approx(
         -gains.k_theta * d)
+    # The controller system's float form of the same rate.
+    core = law._Core(gains, "corrected", True, True, None, None)
+    assert core.theta_rate(tuple(X_e[:3, :3].ravel()), theta,
+                           j - 1) == pytest.approx(-gains.k_theta * d,
+                                                   rel=1e-12, abs=1e-12)
 
 
 @SETTINGS

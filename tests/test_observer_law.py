@@ -327,3 +327,49 @@ def test_landmark_residual_is_the_rms_of_the_residuals():
     # engagement threshold.
     assert law.landmark_residual(
         R, p, law.frame_statistics(exact, g), g) < 1e-6
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_float_forms_match_numpy_forms(seed):
+    """flow_floats, predict_statistics_floats and jump_margin_floats (the
+    hot path) equal flow, predict_statistics and jump_margin."""
+    rng = np.random.default_rng(seed)
+    geometry = _geometry()
+    R, dR = _random_rotation(rng), _random_rotation(rng)
+    v, p, dv, dp = rng.normal(size=(4, 3))
+    gyro, accel = rng.normal(size=(2, 3))
+    y = rng.normal(size=(4, 3))
+    stats = law.frame_statistics(y, geometry)
+    x = np.concatenate([R.ravel(), v, p, dR.ravel(), dv, dp]).tolist()
+    C, s = tuple(stats.C.ravel()), tuple(stats.s)
+    g = tuple(rb.GRAVITY)
+
+    flow = law.flow_floats(x, tuple(gyro), tuple(accel), C, s,
+                           geometry.total_weight, tuple(geometry.centroid),
+                           K_R, GAINS.k_v2, GAINS.k_p, g)
+    dR_hat, dv_hat, dp_hat = law.flow(R, v, p, gyro, accel, stats, geometry,
+                                      GAINS, rb.GRAVITY)
+    expected = np.concatenate([dR_hat.ravel(), dv_hat, dp_hat,
+                               (dR @ hat(gyro)).ravel(), dR @ accel, dv])
+    np.testing.assert_allclose(flow, expected, atol=1e-12)
+    imu_only = law.flow_floats(x, tuple(gyro), tuple(accel), None, None,
+                               None, None, K_R, GAINS.k_v2, GAINS.k_p, g)
+    expected[:15] = np.concatenate(
+        [m.ravel() for m in law.flow(R, v, p, gyro, accel, None, None,
+                                     GAINS, rb.GRAVITY)])
+    np.testing.assert_allclose(imu_only, expected, atol=1e-12)
+
+    tau = rng.uniform(0.0, 0.05)
+    now = law.predict_statistics(stats, tau, dR, dv, dp, R, v, rb.GRAVITY,
+                                 geometry.total_weight)
+    C_now, s_now = law.predict_statistics_floats(C, s, tau, x, g,
+                                                 geometry.total_weight)
+    np.testing.assert_allclose(np.reshape(C_now, (3, 3)), now.C, atol=1e-12)
+    np.testing.assert_allclose(s_now, now.s, atol=1e-12)
+
+    margin, q = law.jump_margin(R, stats, geometry)
+    margin_f, q_f = law.jump_margin_floats(
+        tuple(R.ravel()), C, [tuple(c.ravel()) for c in geometry.candidates])
+    assert q_f == q
+    assert margin_f == pytest.approx(margin, abs=1e-12)

@@ -2,9 +2,14 @@
 
 import numpy as np
 import pytest
+from pydrake.math import RollPitchYaw
 
 from drake_vio.lie import se3_log
-from drake_vio.trajectory import SquareTrajectory, square_corners
+from drake_vio.trajectory import (
+    SquareTrajectory,
+    square_corners,
+    square_position,
+)
 
 
 def test_corners_are_the_papers():
@@ -42,6 +47,23 @@ def test_twist_and_rate_match_finite_differences(t):
     np.testing.assert_allclose(twist, z, atol=1e-7)
     np.testing.assert_allclose((z_plus - z_minus) / (2 * h), zdot,
                                atol=1e-6)
+
+
+@pytest.mark.parametrize("t", [0.0, 1.3, 4.0, 6.5, 12.2, 19.0, 25.0])
+def test_motion_matches_square_position_in_another_plane(t):
+    traj = SquareTrajectory(center=(1.0, 2.0, 0.5), side=0.3, plane="xy",
+                            seconds_per_side=2.0, start_s=1.0,
+                            rpy_deg=(10.0, -20.0, 30.0))
+    p, v, a = square_position(t - 1.0, (1.0, 2.0, 0.5), 0.3, 2.0, "xy")
+    R = RollPitchYaw(np.radians([10.0, -20.0, 30.0])).ToRotationMatrix()
+    X, z, zdot = traj.motion(t)
+    assert traj.motion(t)[0] is X  # the last motion is kept
+    np.testing.assert_allclose(X.translation(), p, atol=1e-12)
+    np.testing.assert_allclose(X.rotation().matrix(), R.matrix())
+    np.testing.assert_allclose(z, np.r_[0, 0, 0, R.matrix().T @ v],
+                               atol=1e-12)
+    np.testing.assert_allclose(zdot, np.r_[0, 0, 0, R.matrix().T @ a],
+                               atol=1e-12)
 
 
 def test_output_ports_follow_time():

@@ -636,6 +636,17 @@ class _Core:
             thetadot = 0.0
         return _dexpinv(xi, y), zdot, thetadot
 
+    def theta_rate(self, Re, theta, j):
+        """θ̇ = −k_θ (2 φ(K1 R_e R_θ)_j + γθ) alone (math.md §3.4; the
+        corrected law), j 0-based."""
+        Rt = _rot_axis(theta, j)
+        k = self.k
+        # φ(K1 R_e R_θ)_j from the two entries of K1 R_e R_θ it needs.
+        r, c = ((2, 1), (0, 2), (1, 0))[j]
+        upper = k[c] * sum(Re[3 * c + m] * Rt[3 * m + r] for m in range(3))
+        lower = k[r] * sum(Re[3 * r + m] * Rt[3 * m + c] for m in range(3))
+        return -self.k_theta * ((lower - upper) + self.gamma * theta)
+
     def measure(self, Re, pe, z, theta, j, t):
         """(Phi, V, margin, best, min Phi) at the current state; best is
         the minimising (theta, j) with j 0-based."""

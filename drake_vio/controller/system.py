@@ -311,6 +311,7 @@ class HybridTaskSpaceController(LeafSystem):
         self._cand_s = np.array([c[3] for c in self._core.cands])
         self._cand_h = [(c[0], c[1] + 1) for c in self._core.cands]
         self._k = np.array(config.gains.k_c[:3], dtype=float)
+        self._last_jump_test = None
 
         self.DeclareContinuousState(BasicVector([0.0]))
         engaged = config.startup == "none"
@@ -530,8 +531,9 @@ class HybridTaskSpaceController(LeafSystem):
         θ̇ depends on X_e and (θ, j) only. When the torque has just been
         computed at this context, the command cache holds θ̇ already;
         otherwise (e.g. a zero-order hold samples the torque at the
-        control rate) it is computed alone with ``law.theta_rate``, which
-        needs neither the kinematics nor the full law.
+        control rate) it is computed alone (``law._Core.theta_rate``, the
+        same formula as ``law.theta_rate``), which needs neither the
+        kinematics nor the full law.
         """
         theta, mode = self._state(context)
         thetadot = 0.0
@@ -539,11 +541,8 @@ class HybridTaskSpaceController(LeafSystem):
             if not self._command_cache.is_out_of_date(context):
                 thetadot = self._command_cache.Eval(context)[1]
             else:
-                R_e, p_e = self._error_cache.Eval(context)
-                X_e = np.eye(4)
-                X_e[:3, :3] = np.reshape(R_e, (3, 3))
-                X_e[:3, 3] = p_e
-                thetadot = law.theta_rate(X_e, theta, mode.j, self._gains)
+                thetadot = self._core.theta_rate(
+                    self._error_cache.Eval(context)[0], theta, mode.j - 1)
         derivatives.get_mutable_vector().SetAtIndex(0, thetadot)
 
     def DoGetWitnessFunctions(self, context):
@@ -575,8 +574,23 @@ class HybridTaskSpaceController(LeafSystem):
         return float(margin), (theta_best, j_best)
 
     def _calc_jump_test(self, context, value):
+        """The jump test at the context's (θ, j). The last answer is kept
+        with the X_e it was computed from: the per-step housekeeping
+        rewrites the state (Drake applies an unrestricted update even when
+        it did nothing), which would otherwise recompute the test at the
+        start of every step on the state the end of the last step tested.
+        """
         theta, mode = self._state(context)
-        value.set_value(self._margin(context, theta, mode.j))
+        error = self._error_cache.Eval(context)
+        key = (error, theta, mode.j)
+        last = self._last_jump_test
+        if last is not None and last[0][0] is error and last[0][1:] == \
+                key[1:]:
+            value.set_value(last[1])
+            return
+        result = self._margin(context, theta, mode.j)
+        self._last_jump_test = (key, result)
+        value.set_value(result)
 
     def _jump_witness(self, context):
         mode = context.get_abstract_state(self._mode).get_value()

@@ -295,3 +295,119 @@ def extrapolated_increments(gyro, accel, tau):
     delta_R = so3_exp(np.asarray(gyro) * tau)
     delta_v = np.asarray(accel) * tau
     return delta_R, delta_v, 0.5 * tau * delta_v
+
+
+# --------------------------------------------------------------------------
+# The same formulas on plain floats, for the observer's hot path (the
+# integrator calls them several times per step; numpy's per-call cost
+# dominates at 3×3). Matrices are row-major 9-tuples, vectors 3-tuples. The
+# tests check each against its numpy form above.
+
+
+def flow_floats(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
+    """The observer's 30 state derivatives: ``flow`` (math.md §2.3) for
+    X̂ = x[0:15] = [R̂ row-major, v̂, p̂] with the statistics (C, s) now,
+    then the IMU increments x[15:30] = [ΔR, Δv, Δp] of
+    ``predict_measurements``: dΔR/dt = ΔR hat(ω), dΔv/dt = ΔR a,
+    dΔp/dt = Δv.
+
+    With Δ_R = k_R skew(M3 − R̂C) = ½k_R((R̂C)ᵀ − R̂C) (M3 is symmetric),
+    the entries δ01, δ02, δ12 above its diagonal are all it needs.
+    ``C`` None = IMU-only propagation (no valid landmark geometry).
+
+    Returns:
+        list of 30 floats.
+    """
+    (r0, r1, r2, r3, r4, r5, r6, r7, r8, v0, v1, v2, p0, p1, p2,
+     d0, d1, d2, d3, d4, d5, d6, d7, d8, u0, u1, u2) = x[:27]
+    w0, w1, w2 = gyro
+    a0, a1, a2 = accel
+    out = [
+        r1 * w2 - r2 * w1, r2 * w0 - r0 * w2, r0 * w1 - r1 * w0,
+        r4 * w2 - r5 * w1, r5 * w0 - r3 * w2, r3 * w1 - r4 * w0,
+        r7 * w2 - r8 * w1, r8 * w0 - r6 * w2, r6 * w1 - r7 * w0,
+        r0 * a0 + r1 * a1 + r2 * a2 + gravity[0],
+        r3 * a0 + r4 * a1 + r5 * a2 + gravity[1],
+        r6 * a0 + r7 * a1 + r8 * a2 + gravity[2],
+        v0, v1, v2,
+        d1 * w2 - d2 * w1, d2 * w0 - d0 * w2, d0 * w1 - d1 * w0,
+        d4 * w2 - d5 * w1, d5 * w0 - d3 * w2, d3 * w1 - d4 * w0,
+        d7 * w2 - d8 * w1, d8 * w0 - d6 * w2, d6 * w1 - d7 * w0,
+        d0 * a0 + d1 * a1 + d2 * a2, d3 * a0 + d4 * a1 + d5 * a2,
+        d6 * a0 + d7 * a1 + d8 * a2,
+        u0, u1, u2]
+    if C is None:
+        return out
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
+    h = 0.5 * k_R
+    x01 = h * ((r3 * c0 + r4 * c3 + r5 * c6) - (r0 * c1 + r1 * c4 + r2 * c7))
+    x02 = h * ((r6 * c0 + r7 * c3 + r8 * c6) - (r0 * c2 + r1 * c5 + r2 * c8))
+    x12 = h * ((r6 * c1 + r7 * c4 + r8 * c7) - (r3 * c2 + r4 * c5 + r5 * c8))
+    s0, s1, s2 = s
+    e0 = k_c * (p_c[0] - p0) - (r0 * s0 + r1 * s1 + r2 * s2)
+    e1 = k_c * (p_c[1] - p1) - (r3 * s0 + r4 * s1 + r5 * s2)
+    e2 = k_c * (p_c[2] - p2) - (r6 * s0 + r7 * s1 + r8 * s2)
+    o0, o1, o2 = p0 - p_c[0], p1 - p_c[1], p2 - p_c[2]
+    # Δ_R = [[0, δ01, δ02], [−δ01, 0, δ12], [−δ02, −δ12, 0]]
+    out[0] += x01 * r3 + x02 * r6
+    out[1] += x01 * r4 + x02 * r7
+    out[2] += x01 * r5 + x02 * r8
+    out[3] += x12 * r6 - x01 * r0
+    out[4] += x12 * r7 - x01 * r1
+    out[5] += x12 * r8 - x01 * r2
+    out[6] -= x02 * r0 + x12 * r3
+    out[7] -= x02 * r1 + x12 * r4
+    out[8] -= x02 * r2 + x12 * r5
+    out[9] += x01 * v1 + x02 * v2 + k_v2 * e0
+    out[10] += x12 * v2 - x01 * v0 + k_v2 * e1
+    out[11] += k_v2 * e2 - x02 * v0 - x12 * v1
+    out[12] += x01 * o1 + x02 * o2 + k_p * e0
+    out[13] += x12 * o2 - x01 * o0 + k_p * e1
+    out[14] += k_p * e2 - x02 * o0 - x12 * o1
+    return out
+
+
+def predict_statistics_floats(C, s, tau, x, gravity, k_c):
+    """``predict_statistics`` on floats: (C(t), s(t)) from the statistics
+    at capture and the state list x (R̂, v̂ and the increments ΔR, Δv, Δp
+    at their ``flow_floats`` places)."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8, v0, v1, v2 = x[:12]
+    d0, d1, d2, d3, d4, d5, d6, d7, d8, u0, u1, u2, q0, q1, q2 = x[15:30]
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
+    # b = τΔv − Δp and c = τv̂ − ½τ²g; w = ΔRᵀ b − R̂ᵀ c.
+    b0, b1, b2 = tau * u0 - q0, tau * u1 - q1, tau * u2 - q2
+    half = 0.5 * tau * tau
+    e0 = tau * v0 - half * gravity[0]
+    e1 = tau * v1 - half * gravity[1]
+    e2 = tau * v2 - half * gravity[2]
+    t0, t1, t2 = s[0] + k_c * b0, s[1] + k_c * b1, s[2] + k_c * b2
+    return ((d0 * c0 + d3 * c3 + d6 * c6, d0 * c1 + d3 * c4 + d6 * c7,
+             d0 * c2 + d3 * c5 + d6 * c8, d1 * c0 + d4 * c3 + d7 * c6,
+             d1 * c1 + d4 * c4 + d7 * c7, d1 * c2 + d4 * c5 + d7 * c8,
+             d2 * c0 + d5 * c3 + d8 * c6, d2 * c1 + d5 * c4 + d8 * c7,
+             d2 * c2 + d5 * c5 + d8 * c8),
+            (d0 * t0 + d3 * t1 + d6 * t2
+             - k_c * (r0 * e0 + r3 * e1 + r6 * e2),
+             d1 * t0 + d4 * t1 + d7 * t2
+             - k_c * (r1 * e0 + r4 * e1 + r7 * e2),
+             d2 * t0 + d5 * t1 + d8 * t2
+             - k_c * (r2 * e0 + r5 * e1 + r8 * e2)))
+
+
+def jump_margin_floats(R, C, candidates):
+    """``jump_margin`` on floats: R and C row-major 9-tuples, candidates
+    the three R_q as 9-tuples. Returns (margin, q*)."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
+    RC = (r0 * c0 + r1 * c3 + r2 * c6, r0 * c1 + r1 * c4 + r2 * c7,
+          r0 * c2 + r1 * c5 + r2 * c8, r3 * c0 + r4 * c3 + r5 * c6,
+          r3 * c1 + r4 * c4 + r5 * c7, r3 * c2 + r4 * c5 + r5 * c8,
+          r6 * c0 + r7 * c3 + r8 * c6, r6 * c1 + r7 * c4 + r8 * c7,
+          r6 * c2 + r7 * c5 + r8 * c8)
+    trace = RC[0] + RC[4] + RC[8]
+    best, best_q = -float("inf"), 0
+    for q, W in enumerate(candidates):
+        value = sum(w * m for w, m in zip(W, RC, strict=True)) - trace
+        if value > best:
+            best, best_q = value, q
+    return best, best_q

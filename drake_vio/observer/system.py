@@ -41,7 +41,7 @@ from pydrake.systems.framework import (
 )
 
 from drake_vio.landmarks import validate_landmarks
-from drake_vio.lie import hat, project_to_so3
+from drake_vio.lie import project_to_so3
 from drake_vio.observer import law
 from drake_vio.validation import require_positive, require_shape
 
@@ -145,6 +145,9 @@ class HybridObserver(LeafSystem):
         self._k_R = config.gains.attitude_gain(self._g)
         self._predict = config.predict_held_measurements
         self._geometries = {}
+        self._floats = {}
+        self._g_floats = tuple(self._g.tolist())
+        self._last_witness = None
 
         x0 = np.concatenate([
             config.initial_rotation().matrix().ravel(),
@@ -164,7 +167,7 @@ class HybridObserver(LeafSystem):
         # (30 Hz), not with every derivative evaluation.
         self._frame_cache = self.DeclareCacheEntry(
             "landmark frame", ValueProducer(
-                allocate=lambda: AbstractValue.Make((None, None, None)),
+                allocate=lambda: AbstractValue.Make((None,) * 4),
                 calc=self._calc_frame),
             prerequisites_of_calc={self._landmarks.ticket(),
                                    self._valid.ticket()})
@@ -173,10 +176,10 @@ class HybridObserver(LeafSystem):
         # witness and the residual output at one context.
         self._now_cache = self.DeclareCacheEntry(
             "statistics now", ValueProducer(
-                allocate=lambda: AbstractValue.Make((None, None)),
+                allocate=lambda: AbstractValue.Make((None,) * 4),
                 calc=lambda c, value: value.set_value(self._statistics_now(
-                    c, c.get_continuous_state_vector().CopyToVector(),
-                    c.get_abstract_state(self._mode).get_value()))),
+                    c, c.get_continuous_state_vector().CopyToVector()
+                    .tolist(), c.get_abstract_state(self._mode).get_value()))),
             prerequisites_of_calc={
                 self.xc_ticket(), self.abstract_state_ticket(self._mode),
                 self._frame_cache.ticket(), self._capture_time.ticket(),
@@ -269,7 +272,9 @@ class HybridObserver(LeafSystem):
         geometry = self.geometry(valid)
         stats = None if geometry is None else law.frame_statistics(
             np.where(valid[:, None], y, 0.0), geometry)
-        value.set_value((geometry, stats, valid))
+        floats = None if geometry is None else (
+            tuple(stats.C.ravel().tolist()), tuple(stats.s.tolist()))
+        value.set_value((geometry, stats, valid, floats))
 
     def _frame(self, context):
         return self._frame_cache.Eval(context)
@@ -282,54 +287,83 @@ class HybridObserver(LeafSystem):
         t_c = float(self._capture_time.Eval(context)[0])
         return t_c if np.isfinite(t_c) else None
 
+    def _geometry_floats(self, geometry):
+        """(k_c, p_c, the candidates R_q) of ``geometry`` as floats."""
+        key = id(geometry)  # geometries live as long as this system
+        if key not in self._floats:
+            self._floats[key] = (
+                geometry.total_weight, tuple(geometry.centroid.tolist()),
+                [tuple(R.ravel().tolist()) for R in geometry.candidates])
+        return self._floats[key]
+
     def _statistics_now(self, context, x, mode):
-        """(geometry, statistics) of the held frame moved to the present
-        (module docstring); geometry None = too few valid landmarks."""
-        geometry, stats, _ = self._frame(context)
+        """(geometry, C, s, q) of the held frame moved to the present
+        (module docstring), C and s as float tuples (row-major C), for the
+        state list ``x``; geometry None = too few valid landmarks."""
+        geometry, stats, _, floats = self._frame(context)
         if geometry is None:
-            return None, None
+            return None, None, None, None
+        C, s = floats
         t_c = self._capture(context)
         if not self._predict or t_c is None:
-            return geometry, stats
+            return geometry, C, s, stats.q
         tau = context.get_time() - t_c
         if tau == 0.0:  # a continuous sensor, or a frame taken just now
-            return geometry, stats
-        if t_c == mode.frame_time:
-            dR, dv, dp = x[_DR].reshape(3, 3), x[_DV], x[_DP]
-        else:  # a new frame the increments do not know of yet
+            return geometry, C, s, stats.q
+        if t_c != mode.frame_time:  # a new frame the increments do not know
             gyro, accel = self._imu(context)
             dR, dv, dp = law.extrapolated_increments(gyro, accel, tau)
-        return geometry, law.predict_statistics(
-            stats, tau, dR, dv, dp, x[_R].reshape(3, 3), x[_V], self._g,
-            geometry.total_weight)
+            x = list(x)
+            x[_DR], x[_DV], x[_DP] = (dR.ravel().tolist(), dv.tolist(),
+                                      dp.tolist())
+        C, s = law.predict_statistics_floats(C, s, tau, x, self._g_floats,
+                                             geometry.total_weight)
+        return geometry, C, s, stats.q
+
+    @staticmethod
+    def _as_statistics(C, s, q):
+        return law.FrameStatistics(np.reshape(C, (3, 3)), np.array(s), q)
 
     # ---------------------------------------------------------- callbacks
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        x = context.get_continuous_state_vector().CopyToVector()
+        """math.md §2.3 and the IMU increments (``law.flow_floats``)."""
+        x = context.get_continuous_state_vector().CopyToVector().tolist()
         gyro, accel = self._imu(context)
-        geometry, stats = self._now_cache.Eval(context)
-        R_hat = x[_R].reshape(3, 3)
-        dR, dv, dp = law.flow(R_hat, x[_V], x[_P], gyro, accel, stats,
-                              geometry, self._gains, self._g)
-        delta_R = x[_DR].reshape(3, 3)
-        derivatives.get_mutable_vector().SetFromVector(np.concatenate([
-            dR.ravel(), dv, dp, (delta_R @ hat(gyro)).ravel(),
-            delta_R @ accel, x[_DV]]))
+        geometry, C, s, _ = self._now_cache.Eval(context)
+        if geometry is None:
+            k_c = p_c = None
+        else:
+            k_c, p_c, _ = self._geometry_floats(geometry)
+        derivatives.get_mutable_vector().SetFromVector(law.flow_floats(
+            x, gyro.tolist(), accel.tolist(), C, s, k_c, p_c, self._k_R,
+            self._gains.k_v2, self._gains.k_p, self._g_floats))
 
     def DoGetWitnessFunctions(self, context):
         return [self._witness]
 
     def _jump_witness(self, context):
+        """δ − margin (math.md §2.4). The last answer is kept with the
+        statistics and R̂ it came from: the witness is evaluated at the end
+        of a step and again, on the same state, at the start of the next.
+        """
         if not self._gains.hybrid:
             return 1.0
-        geometry, stats = self._now_cache.Eval(context)
+        now = self._now_cache.Eval(context)
+        geometry = now[0]
         if geometry is None:
             return 1.0
-        R_hat = np.reshape(
-            context.get_continuous_state_vector().CopyToVector()[_R], (3, 3))
-        margin, _ = law.jump_margin(R_hat, stats, geometry)
-        return geometry.delta - margin
+        R_hat = tuple(
+            context.get_continuous_state_vector().CopyToVector()[_R]
+            .tolist())
+        last = self._last_witness
+        if last is not None and last[0] is now and last[1] == R_hat:
+            return last[2]
+        margin, _ = law.jump_margin_floats(
+            R_hat, now[1], self._geometry_floats(geometry)[2])
+        value = geometry.delta - margin
+        self._last_witness = (now, R_hat, value)
+        return value
 
     def _housekeeping(self, context, state):
         x = context.get_continuous_state_vector().CopyToVector()
@@ -348,13 +382,15 @@ class HybridObserver(LeafSystem):
                 x[part] = project_to_so3(R).ravel()
         if self._gains.hybrid:
             new_mode = ObserverMode(jumps, last_q, frame_time)
-            geometry, stats = self._statistics_now(context, x, new_mode)
+            geometry, C, s, q_stat = self._statistics_now(
+                context, x.tolist(), new_mode)
             # Each jump lowers Φ by ≥ δ; the bound is a guard, not a limit.
             for _ in range(100):
                 if geometry is None:
                     break
                 R_hat = x[_R].reshape(3, 3)
-                margin, q = law.jump_margin(R_hat, stats, geometry)
+                margin, q = law.jump_margin(
+                    R_hat, self._as_statistics(C, s, q_stat), geometry)
                 if margin < geometry.delta:
                     break
                 R_new, v_new, p_new = law.jump(R_hat, x[_V], x[_P], q,
@@ -362,7 +398,8 @@ class HybridObserver(LeafSystem):
                 x[_R], x[_V], x[_P] = R_new.ravel(), v_new, p_new
                 jumps, last_q = jumps + 1, q + 1
                 # The held frame's prediction uses R̂ and v̂.
-                geometry, stats = self._statistics_now(context, x, new_mode)
+                geometry, C, s, q_stat = self._statistics_now(
+                    context, x.tolist(), new_mode)
         state.get_mutable_continuous_state().SetFromVector(x)
         state.get_mutable_abstract_state(self._mode).set_value(
             ObserverMode(jumps, last_q, frame_time))
@@ -385,11 +422,11 @@ class HybridObserver(LeafSystem):
 
     def _calc_residual(self, context, output):
         x = context.get_continuous_state_vector().CopyToVector()
-        geometry, stats = self._now_cache.Eval(context)
+        geometry, C, s, q = self._now_cache.Eval(context)
         output.SetFromVector([np.inf if geometry is None else
                               law.landmark_residual(
-                                  x[_R].reshape(3, 3), x[_P], stats,
-                                  geometry)])
+                                  x[_R].reshape(3, 3), x[_P],
+                                  self._as_statistics(C, s, q), geometry)])
 
     def _calc_degraded(self, context, output):
         output.SetFromVector([float(self._frame(context)[0] is None)])
