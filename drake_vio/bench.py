@@ -1,17 +1,22 @@
 """``drake-vio bench``: real-time factors side by side, in one process.
 
-Runs, one after the other in the same process and on the same machine:
+Runs, interleaved and ``--repeat`` times each, in the same process on the
+same machine:
 
 1. the closed loop of the ``paper`` scenario (no replay, 100 Hz logging);
 2. the closed loop of the ``realistic`` scenario (likewise);
-3. the all-C++ loop a Drake user would write instead: the same plant under
+3. both again on the integrators they used before (error-controlled RK3;
+   RK2 on the 1 ms grid), which shows what the scenarios' own integrators
+   buy;
+4. the all-C++ loop a Drake user would write instead: the same plant under
    Drake's ``InverseDynamicsController`` tracking the same square through
    inverse kinematics (a joint-space spline through IK solutions), with no
    Python system in the loop;
 
-and reports each real-time factor, the ratios, and the cost per call of the
-observer's derivative and of the controller's torque output, each timed
-alone with its inputs fixed at their values at the end of the paper run.
+and reports the median real-time factor of each with its spread, the
+ratios, and the cost per call of the observer's derivative and of the
+controller's torque output, each timed alone with its inputs fixed at their
+values at the end of the paper run.
 """
 
 import json
@@ -122,44 +127,91 @@ def per_call_costs(handles):
             "controller_torque_us": _cost_per_call(controller_call)}
 
 
-def run(duration=None):
-    results = {}
-    for name in ("paper", "realistic"):
-        scenario = load_scenario(name=name)
-        if duration is not None:
-            scenario.duration = duration
-        print(f"bench: {name} ({scenario.duration:.0f} s simulated) …",
-              file=sys.stderr)
-        handles, _, wall = simulate(scenario, progress=False)
-        results[name] = {"simulated_s": scenario.duration,
-                         "wall_s": wall,
-                         "realtime_factor": scenario.duration / wall}
-        if name == "paper":
-            results["per_call"] = per_call_costs(handles)
+# The loops timed, by name: (scenario, YAML merged over it). The last two
+# are the same scenarios on the integrators they used before (error-
+# controlled RK3; RK2 on the 1 ms grid), to show what the scenarios' own
+# integrators buy (docs/performance.md).
+LOOPS = {
+    "paper": ("paper", None),
+    "realistic": ("realistic", None),
+    "paper_rk3_error_controlled": (
+        "paper", "simulator: {integration_scheme: runge_kutta3, "
+                 "use_error_control: true, accuracy: 1.0e-4}"),
+    "realistic_rk2": (
+        "realistic", "simulator: {integration_scheme: runge_kutta2}"),
+}
+
+
+def _scenario(name, duration):
+    base, text = LOOPS[name]
+    scenario = load_scenario(name=base, text=text)
+    if duration is not None:
+        scenario.duration = duration
+    return scenario
+
+
+def run(duration=None, repeat=3):
+    """Times every loop ``repeat`` times, interleaved (so that a busy spell
+    of the machine hits all of them alike), and reports the median real-
+    time factor of each with its spread."""
+    walls = {name: [] for name in LOOPS}
+    cpp = []
+    per_call = None
     paper = load_scenario(name="paper")
     length = duration if duration is not None else paper.duration
-    print("bench: all-C++ inverse-dynamics loop …", file=sys.stderr)
-    cpp = cpp_loop_realtime_factor(paper, length)
-    results["cpp_inverse_dynamics"] = {"simulated_s": length,
-                                       "realtime_factor": cpp}
+    for round_ in range(repeat):
+        for name in LOOPS:
+            scenario = _scenario(name, duration)
+            print(f"bench {round_ + 1}/{repeat}: {name} "
+                  f"({scenario.duration:.0f} s simulated) …", file=sys.stderr)
+            handles, _, wall = simulate(scenario, progress=False)
+            walls[name].append(wall)
+            if name == "paper" and per_call is None:
+                per_call = per_call_costs(handles)
+        print(f"bench {round_ + 1}/{repeat}: all-C++ inverse-dynamics loop …",
+              file=sys.stderr)
+        cpp.append(cpp_loop_realtime_factor(paper, length))
+    results = {}
+    for name, values in walls.items():
+        simulated = _scenario(name, duration).duration
+        factors = sorted(simulated / w for w in values)
+        results[name] = {"simulated_s": simulated,
+                         "wall_s": sorted(values),
+                         "realtime_factor": float(np.median(factors)),
+                         "realtime_factor_min_max": [factors[0],
+                                                     factors[-1]]}
+    results["per_call"] = per_call
+    results["cpp_inverse_dynamics"] = {
+        "simulated_s": length, "realtime_factor": float(np.median(cpp)),
+        "realtime_factor_min_max": [min(cpp), max(cpp)]}
+    rtf = {name: results[name]["realtime_factor"] for name in walls}
+    cpp_rtf = results["cpp_inverse_dynamics"]["realtime_factor"]
     results["ratios"] = {
-        "paper_over_cpp": results["paper"]["realtime_factor"] / cpp,
-        "realistic_over_cpp": results["realistic"]["realtime_factor"] / cpp,
-        "paper_over_realistic": results["paper"]["realtime_factor"]
-        / results["realistic"]["realtime_factor"],
+        "paper_over_cpp": rtf["paper"] / cpp_rtf,
+        "realistic_over_cpp": rtf["realistic"] / cpp_rtf,
+        "paper_over_realistic": rtf["paper"] / rtf["realistic"],
+        "paper_over_paper_rk3": rtf["paper"]
+        / rtf["paper_rk3_error_controlled"],
+        "realistic_over_realistic_rk2": rtf["realistic"]
+        / rtf["realistic_rk2"],
     }
+    results["repeat"] = repeat
     return results
 
 
-def main(duration=None):
-    results = run(duration)
+def main(duration=None, repeat=3):
+    results = run(duration, repeat)
     print(json.dumps(results, indent=2))
-    rows = [("paper closed loop", results["paper"]["realtime_factor"]),
-            ("realistic closed loop", results["realistic"]["realtime_factor"]),
-            ("all-C++ IDC + IK loop",
-             results["cpp_inverse_dynamics"]["realtime_factor"])]
-    print("\nreal-time factor (simulated s per wall s), same process:")
-    for label, rtf in rows:
-        print(f"  {label:24s} {rtf:8.2f}×")
+    rows = [("paper closed loop", results["paper"]),
+            ("realistic closed loop", results["realistic"]),
+            ("paper, RK3 1e-4", results["paper_rk3_error_controlled"]),
+            ("realistic, RK2", results["realistic_rk2"]),
+            ("all-C++ IDC + IK loop", results["cpp_inverse_dynamics"])]
+    print(f"\nreal-time factor (simulated s per wall s), same process, "
+          f"median of {repeat} [min – max]:")
+    for label, entry in rows:
+        low, high = entry["realtime_factor_min_max"]
+        print(f"  {label:24s} {entry['realtime_factor']:8.2f}×   "
+              f"[{low:.2f} – {high:.2f}]")
     for key, value in results["per_call"].items():
         print(f"  {key:24s} {value:8.1f} µs")

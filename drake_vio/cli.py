@@ -76,7 +76,7 @@ def _diagram(args):
 
 def _bench(args):
     from drake_vio.bench import main as bench_main
-    bench_main(duration=args.duration)
+    bench_main(duration=args.duration, repeat=args.repeat)
 
 
 def _positive_float(text):
@@ -87,6 +87,17 @@ def _positive_float(text):
             f"expected a number, got {text!r}") from None
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def _positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
     return value
 
 
@@ -144,6 +155,9 @@ def make_parser():
     bench.add_argument("--duration", type=_positive_float, default=None,
                        help="simulated seconds per run (default: the "
                             "scenarios' own)")
+    bench.add_argument("--repeat", type=_positive_int, default=3,
+                       help="runs of each loop, interleaved; the median is "
+                            "reported (default: %(default)s)")
     bench.set_defaults(func=_bench)
 
     demo = _demo_parser(

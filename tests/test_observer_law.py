@@ -373,3 +373,24 @@ def test_float_forms_match_numpy_forms(seed):
         tuple(R.ravel()), C, [tuple(c.ravel()) for c in geometry.candidates])
     assert q_f == q
     assert margin_f == pytest.approx(margin, abs=1e-12)
+
+
+def test_frame_statistics_are_the_defining_sums():
+    """C = Σ k_i y_i o_iᵀ, s = Σ k_i y_i, q = Σ k_i ‖y_i − ȳ‖² over the valid
+    rows only, written out term by term."""
+    rng = np.random.default_rng(11)
+    valid = [True, False, True, True, True, False]
+    landmarks = rng.normal(size=(6, 3))
+    g = law.landmark_geometry(landmarks, valid, GAINS)
+    y = rng.normal(size=(6, 3)) * 2.0
+    y[1] = np.nan  # invalid rows are never read
+    stats = law.frame_statistics(y, g)
+    rows = np.flatnonzero(valid)
+    k = GAINS.landmark_weight
+    p_c = landmarks[rows].mean(axis=0)
+    y_bar = y[rows].mean(axis=0)
+    C = sum(k * np.outer(y[i], landmarks[i] - p_c) for i in rows)
+    q = sum(k * (y[i] - y_bar) @ (y[i] - y_bar) for i in rows)
+    np.testing.assert_allclose(stats.C, C, atol=1e-12)
+    np.testing.assert_allclose(stats.s, k * y[rows].sum(axis=0), atol=1e-12)
+    assert stats.q == pytest.approx(q, rel=1e-12)

@@ -18,6 +18,7 @@ from drake_vio.sensors.stereo import (
     StereoLandmarkCamera,
     add_stereo_landmark_sensor,
     project,
+    visible,
 )
 
 # Landmarks on the ground and on low posts below the paper's square.
@@ -202,9 +203,28 @@ def test_landmarks_outside_the_view_are_invalid():
         # u_L = 700·(−0.87) + 640 = 31 px, u_R = u_L − 84 < 0.
         [-0.87, 0.0, 1.0],
     ])
-    _, visible = project(p_C, config)
-    np.testing.assert_array_equal(
-        visible, [True, False, False, False, False, False])
+    expected = [True, False, False, False, False, False]
+    np.testing.assert_array_equal(project(p_C, config)[1], expected)
+    assert visible(p_C.tolist(), config) == expected
+
+
+def test_float_visibility_equals_projection():
+    """The ideal sensor's point-by-point ``visible`` equals ``project``'s,
+    on random points and on points placed at the image borders."""
+    config = StereoConfig()
+    rng = np.random.default_rng(7)
+    p_C = rng.uniform([-3, -2, -0.5], [3, 2, 4], size=(4000, 3))
+    f, b, (cx, cy) = config.focal_px, config.baseline_m, \
+        config.principal_point_px
+    z = 1.5
+    borders = np.array([  # u = d, u = width, v = 0, v = height, z = min
+        [(b * f / z - cx) * z / f, 0.0, z],
+        [(config.width_px - cx) * z / f, 0.0, z],
+        [0.0, -cy * z / f, z], [0.0, (config.height_px - cy) * z / f, z],
+        [0.0, 0.0, config.min_depth_m]])
+    for points in (p_C, borders):
+        assert visible(points.tolist(), config) == \
+            project(points, config)[1].tolist()
 
 
 def test_sensor_flags_invalid_and_zeroes_them():

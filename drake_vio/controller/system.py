@@ -453,7 +453,7 @@ class HybridTaskSpaceController(LeafSystem):
         return friction_torque(v, self._friction)
 
     def _state(self, context):
-        return (float(context.get_continuous_state_vector()[0]),
+        return (context.get_continuous_state_vector().GetAtIndex(0),
                 context.get_abstract_state(self._mode).get_value())
 
     # -------------------------------------------------------- cache entries

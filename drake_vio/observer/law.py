@@ -97,6 +97,7 @@ class LandmarkGeometry:
         delta: the jump threshold δ.
         total_weight: k_c = Σ k_i.
         candidate_stack: the candidates as one 3×3×3 array.
+        weighted_offsets: k_i (p_i − p_c) (m×3).
     """
 
     index: np.ndarray
@@ -110,6 +111,7 @@ class LandmarkGeometry:
     delta: float
     total_weight: float
     candidate_stack: np.ndarray
+    weighted_offsets: np.ndarray
 
 
 def delta_bound(eigenvalues, jump_angle):
@@ -151,7 +153,8 @@ def landmark_geometry(landmarks_W, valid, gains):
     delta = gains.delta_fraction * delta_bound(eigenvalues, gains.jump_angle)
     return LandmarkGeometry(index, weights, centroid, offsets, M3,
                             eigenvalues, eigenvectors, candidates, delta,
-                            float(weights.sum()), np.array(candidates))
+                            float(weights.sum()), np.array(candidates),
+                            offsets * weights[:, None])
 
 
 @dataclass(frozen=True)
@@ -174,15 +177,14 @@ class FrameStatistics:
 
 def frame_statistics(y_S, geometry):
     """FrameStatistics of the measurements y_S (n×3; only the rows in
-    ``geometry.index`` are used)."""
+    ``geometry.index`` are used). With the weighted offsets
+    W = [k_i o_i] and ȳ = s/k_c: C = yᵀW, s = Σ k_i y_i and
+    q = Σ k_i ‖y_i‖² − k_c ‖ȳ‖²."""
     y = y_S[geometry.index]
-    weighted = y * geometry.weights[:, None]
-    s = weighted.sum(axis=0)
-    y_bar = s / geometry.total_weight
-    centered = y - y_bar
-    return FrameStatistics(
-        weighted.T @ geometry.offsets, s,
-        float(geometry.weights @ np.einsum("ij,ij->i", centered, centered)))
+    s = geometry.weights @ y
+    q = float(np.einsum("i,ij,ij->", geometry.weights, y, y)
+              - s @ s / geometry.total_weight)
+    return FrameStatistics(y.T @ geometry.weighted_offsets, s, max(q, 0.0))
 
 
 def flow(R_hat, v_hat, p_hat, gyro, accel, stats, geometry, gains, gravity):

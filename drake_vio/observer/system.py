@@ -26,6 +26,7 @@ Drake dispatches simultaneous events on the same pre-event context, so
 identical handlers cannot overwrite each other's work.
 """
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -255,9 +256,10 @@ class HybridObserver(LeafSystem):
     # ------------------------------------------------------------- helpers
 
     def _imu(self, context):
-        gyro = self._gyro.Eval(context)
-        accel = self._accel.Eval(context)
-        if not np.isfinite(gyro @ gyro + accel @ accel):
+        """(gyro, accel) as lists of floats; raises on a non-finite one."""
+        gyro = self._gyro.Eval(context).tolist()
+        accel = self._accel.Eval(context).tolist()
+        if not math.isfinite(sum(gyro) + sum(accel)):
             raise RuntimeError(
                 f"HybridObserver: the IMU input is not finite at t = "
                 f"{context.get_time():.6g} s (gyro {gyro}, accel {accel})")
@@ -268,10 +270,12 @@ class HybridObserver(LeafSystem):
         non-finite rows are rejected as invalid."""
         y = np.reshape(self._landmarks.Eval(context), (self._n, 3))
         valid = self._valid.Eval(context) > 0.5
-        valid &= np.all(np.isfinite(y), axis=1)
+        if not np.isfinite(y.sum()):
+            valid &= np.all(np.isfinite(y), axis=1)
         geometry = self.geometry(valid)
+        # (frame_statistics reads the valid rows only)
         stats = None if geometry is None else law.frame_statistics(
-            np.where(valid[:, None], y, 0.0), geometry)
+            y, geometry)
         floats = None if geometry is None else (
             tuple(stats.C.ravel().tolist()), tuple(stats.s.tolist()))
         value.set_value((geometry, stats, valid, floats))
@@ -336,7 +340,7 @@ class HybridObserver(LeafSystem):
         else:
             k_c, p_c, _ = self._geometry_floats(geometry)
         derivatives.get_mutable_vector().SetFromVector(law.flow_floats(
-            x, gyro.tolist(), accel.tolist(), C, s, k_c, p_c, self._k_R,
+            x, gyro, accel, C, s, k_c, p_c, self._k_R,
             self._gains.k_v2, self._gains.k_p, self._g_floats))
 
     def DoGetWitnessFunctions(self, context):

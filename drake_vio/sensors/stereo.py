@@ -112,6 +112,31 @@ def project(p_C, config: StereoConfig):
     return pixels, visible
 
 
+def visible(p_C, config: StereoConfig):
+    """``project``'s visibility alone, point by point on floats (the ideal
+    continuous sensor asks for it at every derivative evaluation, where
+    numpy's per-call cost dominates for a handful of landmarks).
+
+    Args:
+        p_C: sequence of [x, y, z] in the left camera frame.
+
+    Returns:
+        list of bool, as ``project(p_C, config)[1]``.
+    """
+    f, b = config.focal_px, config.baseline_m
+    cx, cy = config.principal_point_px
+    width, height = config.width_px, config.height_px
+    out = []
+    for x, y, z in p_C:
+        if not z >= config.min_depth_m:
+            out.append(False)
+            continue
+        k = f / z
+        u, v = x * k + cx, y * k + cy
+        out.append(b * k <= u < width and 0.0 <= v < height)
+    return out
+
+
 def triangulate(pixels, config: StereoConfig):
     """Inverts ``project``: pixels n×3 [u_L, v_L, d] (d > 0) → p_C n×3."""
     pixels = np.asarray(pixels, dtype=float)
@@ -209,11 +234,13 @@ class StereoLandmarkCamera(LeafSystem):
             (y_S n×3, valid bool n): y_S[i] = R_WSᵀ(p_i − p_WS) measured.
         """
         p_C = (self._p_W - X_WC.translation()) @ X_WC.rotation().matrix()
-        pixels, valid = project(p_C, self._config)
         if self._config.ideal:  # exact: skip the triangulation round trip
+            valid = np.array(visible(p_C.tolist(), self._config))
             y_S = (self._p_W - X_WS.translation()) @ X_WS.rotation().matrix()
-            y_S[~valid] = 0.0
+            if not valid.all():
+                y_S[~valid] = 0.0
             return y_S, valid
+        pixels, valid = project(p_C, self._config)
         if noise is not None:
             pixels = pixels + self._sigma * np.reshape(noise, (-1, 3))
             valid &= pixels[:, 2] > 0.0

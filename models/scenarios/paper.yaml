@@ -50,7 +50,14 @@ controller:
   mass_error: 0.0
   friction_error: 0.0
   startup: hold_until_observer_converged
+# The 100 Hz logging puts a step boundary every 10 ms anyway: fixed-step
+# RK2 on that grid (2 derivative evaluations per step) gives the figures of
+# error-controlled RK3 at accuracy 1e-4 (3.1 evaluations per step): tracking
+# RMS 3.0e-6 m / 9.2e-6 deg against 2.6e-6 m / 9.0e-6 deg, the same
+# convergence times (0.46 s, 0.78 s) and peaks, at 1.6x the speed
+# (docs/performance.md).
 simulator:
-  integration_scheme: runge_kutta3
-  accuracy: 1.0e-4     # tracking RMS 3.8e-6 m at 1e-4, 1e-5 and 1e-6 alike
+  integration_scheme: runge_kutta2
   max_step_size: 0.01
+  use_error_control: false
+  accuracy: 1.0e-4     # witness localization

@@ -64,11 +64,16 @@ controller:
   mass_error: 0.05
   friction_error: 0.05
   friction_compensation_epsilon: 0.02
-# The 1 kHz zero-order hold fixes a 1 ms step grid anyway: fixed-step RK2
-# on it (error control only shrank steps below 1 ms on the friction's
-# stiffness near zero velocity, 3.5x the steps for no accuracy gain).
+# The 1 kHz zero-order hold fixes a 1 ms step grid anyway (error control
+# only shrank steps below 1 ms on the friction's stiffness near zero
+# velocity, 3.5x the steps for no accuracy gain). On that grid,
+# semi-explicit Euler (1 derivative evaluation per step) stays as close to
+# a reference (RK3, accuracy 1e-6, steps <= 1 ms) as RK2 (2 per step) does:
+# tracking RMS 2.91 mm / 0.212 deg and RK2's 2.87 mm / 0.232 deg against
+# the reference's 2.85 mm / 0.224 deg, observer 4.58 / 4.59 / 4.56 mm; the
+# sensor noise, not the integrator, sets these figures (docs/performance.md).
 simulator:
-  integration_scheme: runge_kutta2
+  integration_scheme: semi_explicit_euler
   max_step_size: 0.001
   use_error_control: false
   accuracy: 1.0e-5
