@@ -11,7 +11,10 @@ This is the only module that knows how the blocks connect::
 """
 
 import numpy as np
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.multibody.plant import (
+    AddMultibodyPlantSceneGraph,
+    MultibodyPlant,
+)
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 
@@ -36,7 +39,8 @@ from drake_vio.sensors.imu import add_imu
 from drake_vio.sensors.stereo import add_stereo_landmark_sensor
 from drake_vio.trajectory import SquareTrajectory
 
-# Blocks of the block diagram, by name.
+# Blocks of the block diagram, by name ("scene_graph" only with geometry, see
+# build_closed_loop).
 BLOCKS = ("plant", "scene_graph", "friction", "imu", "stereo", "encoders",
           "observer", "trajectory", "controller")
 
@@ -87,20 +91,38 @@ def trajectory_system(scenario):
                             start_s=t.start_s, rpy_deg=t.rpy_deg)
 
 
-def build_closed_loop(scenario, meshcat=None, log=True):
+def build_closed_loop(scenario, meshcat=None, log=True, geometry=None):
     """Builds the closed-loop diagram of ``scenario``.
+
+    SceneGraph (and the arm's geometry) is there to draw the arm: with
+    ``geometry`` (default: when there is a ``meshcat``). Without it the
+    plant has no geometry, which changes nothing along the scenarios (the
+    arm touches nothing: no other body, no self-collision on the square,
+    tests/test_arm.py) but saves the continuous plant's contact queries at
+    every derivative evaluation and SceneGraph's state in every state copy
+    (about 14 % of a run).
 
     Returns:
         dict with ``diagram``, ``plant``, ``arm``, the blocks by name
-        (``BLOCKS``), ``q0`` (the arm's start: the trajectory's first pose
+        (``BLOCKS``; ``scene_graph`` None without geometry), ``q0`` (the
+        arm's start: the trajectory's first pose
         by inverse kinematics), ``X_ST`` (the tool in the IMU frame),
         ``logs`` (name → VectorLogSink) and ``visualizer`` (or None).
     """
     scenario.validate()
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-    plant.set_name("plant")
-    scene_graph.set_name("scene_graph")
+    if geometry is None:
+        geometry = meshcat is not None
+    if geometry:
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder,
+                                                         time_step=0.0)
+        plant.set_name("plant")
+        scene_graph.set_name("scene_graph")
+    elif meshcat is not None:
+        raise ValueError("build_closed_loop: a Meshcat needs geometry")
+    else:
+        plant = builder.AddNamedSystem("plant", MultibodyPlant(0.0))
+        scene_graph = None
     arm = add_hydraulic_arm(plant)
     plant.Finalize()
     gravity = plant.gravity_field().gravity_vector()
@@ -168,7 +190,8 @@ def build_closed_loop(scenario, meshcat=None, log=True):
                 ("controller_mode", controller.GetOutputPort("mode")),
                 ("sigma_min", controller.GetOutputPort("sigma_min"))):
             logs[name] = LogVectorOutput(port, builder, period)
-    visualizer = add_visualizer(builder, scene_graph, meshcat)
+    visualizer = (add_visualizer(builder, scene_graph, meshcat)
+                  if geometry else None)
     diagram = builder.Build()
     diagram.set_name("drake_vio_closed_loop")
     X_WT0 = trajectory.motion(0.0)[0]

@@ -4,6 +4,8 @@ import json
 
 import numpy as np
 import pytest
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_vio import cli
 from drake_vio.diagram import BLOCKS, build_closed_loop
@@ -19,7 +21,7 @@ from drake_vio.simulate import metrics, series, simulate
 
 @pytest.fixture(scope="module")
 def realistic_handles():
-    return build_closed_loop(load_scenario(name="realistic"))
+    return build_closed_loop(load_scenario(name="realistic"), geometry=True)
 
 
 def test_every_block_is_present_by_name(realistic_handles):
@@ -27,6 +29,36 @@ def test_every_block_is_present_by_name(realistic_handles):
     names = {s.get_name() for s in diagram.GetSystems()}
     assert set(BLOCKS) <= names
     assert "control_hold" in names  # 1 kHz zero-order hold
+    # Without geometry (no Meshcat): every block but SceneGraph.
+    bare = build_closed_loop(load_scenario(name="realistic"))
+    names = {s.get_name() for s in bare["diagram"].GetSystems()}
+    assert "scene_graph" not in names
+    assert set(BLOCKS) - {"scene_graph"} <= names
+    assert bare["scene_graph"] is None
+    assert bare["plant"].num_collision_geometries() == 0
+
+
+def test_geometry_changes_nothing_along_the_run():
+    """SceneGraph is there to draw the arm: with it (collision geometry
+    and contact queries included) the closed loop computes the same
+    trajectory as without."""
+    scenario = load_scenario(name="realistic", text="duration: 1.5")
+    runs = []
+    for geometry in (False, True):
+        handles = build_closed_loop(scenario, geometry=geometry)
+        if geometry:
+            assert handles["plant"].num_collision_geometries() > 0
+        simulator = Simulator(handles["diagram"])
+        ApplySimulatorConfig(scenario.simulator, simulator)
+        context = simulator.get_mutable_context()
+        handles["diagram"].SetRandomContext(
+            context, RandomGenerator(scenario.seed))
+        handles["plant"].SetPositions(
+            handles["plant"].GetMyMutableContextFromRoot(context),
+            handles["q0"])
+        simulator.AdvanceTo(scenario.duration)
+        runs.append(handles["logs"]["state"].FindLog(context).data())
+    np.testing.assert_allclose(runs[1], runs[0], rtol=0, atol=1e-12)
 
 
 def test_every_input_port_is_connected(realistic_handles):

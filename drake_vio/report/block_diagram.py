@@ -26,7 +26,8 @@ def closed_loop_dot(scenario=None):
     """Normalized Graphviz text of the closed loop (blocks, ports and
     connections; subsystems of the sensor blocks collapsed)."""
     scenario = scenario or load_scenario(name="realistic")
-    diagram = build_closed_loop(scenario, log=False)["diagram"]
+    diagram = build_closed_loop(scenario, log=False,
+                                geometry=True)["diagram"]
     dot = diagram.GetGraphvizString(max_depth=1)
     ids = {}
 
