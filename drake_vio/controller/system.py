@@ -304,13 +304,10 @@ class HybridTaskSpaceController(LeafSystem):
         self._core = law._Core(config.gains, config.variant, config.hybrid,
                                True, lambda signal: signal[0],
                                lambda signal: signal[1])
-        # The jump test of the corrected law as one matrix product over the
-        # 7 candidates: Φ(c) = Σk − ⟨R_e, W_c⟩ + ½k4‖p_e‖² + ½γθ_c²
-        # (the witness evaluates it twice per step).
-        self._cand_W = np.array([c[2] for c in self._core.cands])
-        self._cand_s = np.array([c[3] for c in self._core.cands])
+        # The jump test of the corrected law over the 7 candidates:
+        # Φ(c) = Σk − ⟨R_e, W_c⟩ + ½k4‖p_e‖² + ½γθ_c².
+        self._cands = [(c[2], c[3]) for c in self._core.cands]
         self._cand_h = [(c[0], c[1] + 1) for c in self._core.cands]
-        self._k = np.array(config.gains.k_c[:3], dtype=float)
         self._last_jump_test = None
 
         self.DeclareContinuousState(BasicVector([0.0]))
@@ -559,19 +556,24 @@ class HybridTaskSpaceController(LeafSystem):
             _, _, margin, best, _ = self._core.measure(
                 R_e, p_e, _ZERO6, theta, j - 1, (_ZERO6, _ZERO6))
             return margin, (best[0], best[1] + 1)
-        R_e = np.asarray(R_e).reshape(3, 3)
-        R_theta = law.rotation_theta(theta, j)
-        # tr(K1 R_e R_θ) and the candidates' traces; the ½k4‖p_e‖² terms
-        # cancel in the margin.
-        trace_now = float(self._k @ np.einsum("ik,ki->i", R_e, R_theta))
-        values = self._cand_s - self._cand_W @ R_e.ravel()
-        best = int(np.argmin(values))
-        margin = (0.5 * self._core.gamma * theta * theta - trace_now
-                  - values[best])
+        # tr(K1 R_e R_θ) and the candidates' traces ⟨R_e, W_c⟩ on floats;
+        # the ½k4‖p_e‖² terms cancel in the margin.
+        Rt = law._rot_axis(theta, j - 1)
+        k = self._core.k
+        trace_now = sum(k[i] * (R_e[3 * i] * Rt[i] + R_e[3 * i + 1]
+                                * Rt[3 + i] + R_e[3 * i + 2] * Rt[6 + i])
+                        for i in range(3))
+        best, best_value = 0, math.inf
+        for c, (W, s_c) in enumerate(self._cands):
+            value = s_c - sum(r * w for r, w in zip(R_e, W, strict=True))
+            if value < best_value:
+                best, best_value = c, value
+        margin = 0.5 * self._core.gamma * theta * theta - trace_now \
+            - best_value
         theta_best, j_best = self._cand_h[best]
         if theta_best == 0.0:  # Φ does not depend on j at θ = 0
             j_best = j
-        return float(margin), (theta_best, j_best)
+        return margin, (theta_best, j_best)
 
     def _calc_jump_test(self, context, value):
         """The jump test at the context's (θ, j). The last answer is kept
