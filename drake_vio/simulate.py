@@ -26,9 +26,10 @@ from drake_vio.report.output import staged_output_dir
 from drake_vio.report.progress import progress_monitor
 
 
-def simulate(scenario, meshcat=None, progress=True):
-    """Builds and runs the closed loop; returns (handles, data, wall)."""
-    handles = build_closed_loop(scenario, meshcat)
+def simulate(scenario, meshcat=None, progress=True, geometry=None):
+    """Builds and runs the closed loop (``build_closed_loop``'s
+    ``geometry``); returns (handles, data, wall)."""
+    handles = build_closed_loop(scenario, meshcat, geometry=geometry)
     diagram, plant = handles["diagram"], handles["plant"]
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)

@@ -77,11 +77,16 @@ def test_too_fast_a_lap_is_reported(tmp_path, capsys):
     assert "warning: joint speed" in capsys.readouterr().err
 
 
-def test_bad_number_is_rejected_by_the_parser(capsys):
+@pytest.mark.parametrize("argv, message", [
+    (["sensors-demo", "--seconds-per-side", "-1"], "must be positive"),
+    (["bench", "--repeat", "0"], "--repeat: must be positive"),
+    (["bench", "--repeat", "2.5"], "--repeat: expected a whole number"),
+])
+def test_bad_number_is_rejected_by_the_parser(capsys, argv, message):
     with pytest.raises(SystemExit) as exit_info:
-        cli.main(["sensors-demo", "--seconds-per-side", "-1"])
+        cli.main(argv)
     assert exit_info.value.code == 2
-    assert "must be positive" in capsys.readouterr().err
+    assert message in capsys.readouterr().err
 
 
 def test_observer_demo_writes_figures_and_replay(tmp_path):

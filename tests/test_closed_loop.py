@@ -4,8 +4,6 @@ import json
 
 import numpy as np
 import pytest
-from pydrake.common import RandomGenerator
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_vio import cli
 from drake_vio.diagram import BLOCKS, build_closed_loop
@@ -45,19 +43,10 @@ def test_geometry_changes_nothing_along_the_run():
     scenario = load_scenario(name="realistic", text="duration: 1.5")
     runs = []
     for geometry in (False, True):
-        handles = build_closed_loop(scenario, geometry=geometry)
-        if geometry:
-            assert handles["plant"].num_collision_geometries() > 0
-        simulator = Simulator(handles["diagram"])
-        ApplySimulatorConfig(scenario.simulator, simulator)
-        context = simulator.get_mutable_context()
-        handles["diagram"].SetRandomContext(
-            context, RandomGenerator(scenario.seed))
-        handles["plant"].SetPositions(
-            handles["plant"].GetMyMutableContextFromRoot(context),
-            handles["q0"])
-        simulator.AdvanceTo(scenario.duration)
-        runs.append(handles["logs"]["state"].FindLog(context).data())
+        handles, data, _ = simulate(scenario, progress=False,
+                                    geometry=geometry)
+        assert (handles["plant"].num_collision_geometries() > 0) == geometry
+        runs.append(data["state"][1])
     np.testing.assert_allclose(runs[1], runs[0], rtol=0, atol=1e-12)
 
 
