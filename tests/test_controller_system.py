@@ -747,11 +747,13 @@ def test_only_the_hybrid_law_leaves_a_180_degree_error_on_the_arm():
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_vectorized_jump_test_equals_law_jump_target(seed):
-    """The controller's matrix-product jump test (used by its witness)
+@pytest.mark.parametrize("k_c", [[300.0] * 4, [300.0, 500.0, 700.0, 300.0]])
+def test_closed_form_jump_test_equals_law_jump_target(seed, k_c):
+    """The controller's closed-form jump test (used by its witness)
     against law.jump_target on random errors and hybrid states."""
     rng = np.random.default_rng(seed)
-    controller, plant, arm = _controller(gains=law.ControllerGains())
+    gains = law.ControllerGains(k_c=k_c)
+    controller, plant, arm = _controller(gains=gains)
     context = controller.CreateDefaultContext()
     X_ST = _X_ST(plant, arm)
     X_WTd = RigidTransform(RotationMatrix(rodrigues(0.3, [0, 1, 0])),
@@ -764,8 +766,7 @@ def test_vectorized_jump_test_equals_law_jump_target(seed):
     controller.GetInputPort("desired_pose").FixValue(context, X_WTd)
     theta, j = rng.uniform(-1.0, 1.0), int(rng.integers(1, 4))
     margin, best = controller._margin(context, theta, j)
-    expected_margin, expected_best = law.jump_target(
-        X_e, theta, j, law.ControllerGains())
+    expected_margin, expected_best = law.jump_target(X_e, theta, j, gains)
     assert margin == pytest.approx(expected_margin, abs=1e-9)
     assert best[0] == pytest.approx(expected_best[0])
     assert best[1] == expected_best[1]

@@ -608,7 +608,7 @@ class _Core:
             f = _phi9(N)
             zdot = (-f[0] - kd * y[0], -f[1] - kd * y[1], -f[2] - kd * y[2],
                     -0.5 * kd * y[3], -0.5 * kd * y[4], -0.5 * kd * y[5])
-            return _dexpinv(xi, y), zdot, 0.0
+            return (_dexpinv(xi, y) if any(xi) else y), zdot, 0.0
         k0, k1, k2 = self.k
         KRe = (k0 * Re[0], k0 * Re[1], k0 * Re[2], k1 * Re[3], k1 * Re[4],
                k1 * Re[5], k2 * Re[6], k2 * Re[7], k2 * Re[8])
@@ -634,7 +634,8 @@ class _Core:
             thetadot = -self.k_theta * (2.0 * f[j] + self.gamma * theta)
         else:
             thetadot = 0.0
-        return _dexpinv(xi, y), zdot, thetadot
+        # dexp⁻¹ at ξ = 0 is the identity.
+        return (_dexpinv(xi, y) if any(xi) else y), zdot, thetadot
 
     def theta_rate(self, Re, theta, j):
         """θ̇ = −k_θ (2 φ(K1 R_e R_θ)_j + γθ) alone (math.md §3.4; the

@@ -304,10 +304,16 @@ class HybridTaskSpaceController(LeafSystem):
         self._core = law._Core(config.gains, config.variant, config.hybrid,
                                True, lambda signal: signal[0],
                                lambda signal: signal[1])
-        # The jump test of the corrected law over the 7 candidates:
-        # Φ(c) = Σk − ⟨R_e, W_c⟩ + ½k4‖p_e‖² + ½γθ_c².
-        self._cands = [(c[2], c[3]) for c in self._core.cands]
+        # The jump test of the corrected law over the 7 candidates of
+        # law.candidates, in their order (ties go to the first).
+        self._cand_s = [c[3] for c in self._core.cands]  # ½γθ_c²
         self._cand_h = [(c[0], c[1] + 1) for c in self._core.cands]
+        if self._cand_h != [(0.0, 1)] + [
+                (sign * self._core.theta_bar, j) for j in (1, 2, 3)
+                for sign in (1.0, -1.0)]:
+            raise AssertionError("law.candidates changed its order")
+        self._cos_sin_bar = (math.cos(self._core.theta_bar),
+                             math.sin(self._core.theta_bar))
         self._last_jump_test = None
 
         self.DeclareContinuousState(BasicVector([0.0]))
@@ -429,7 +435,7 @@ class HybridTaskSpaceController(LeafSystem):
         (only when it changed: that keeps Drake's kinematics cache)."""
         key = x.tobytes()
         if key != self._plant_x:
-            if not np.all(np.isfinite(x)):
+            if not math.isfinite(x.sum()):  # any NaN or ±inf
                 raise RuntimeError(
                     "HybridTaskSpaceController: the joint_state input is not "
                     "finite (a sampled encoder before its first sample, or "
@@ -556,18 +562,26 @@ class HybridTaskSpaceController(LeafSystem):
             _, _, margin, best, _ = self._core.measure(
                 R_e, p_e, _ZERO6, theta, j - 1, (_ZERO6, _ZERO6))
             return margin, (best[0], best[1] + 1)
-        # tr(K1 R_e R_θ) and the candidates' traces ⟨R_e, W_c⟩ on floats;
+        # Φ(θ, j) = Σk − tr(K1 R_e R_θ) + ½k4‖p_e‖² + ½γθ² (math.md §3.2),
+        # and about axis j, tr(K1 R_e R_θ) = A_j + B_j cos θ + C_j sin θ;
         # the ½k4‖p_e‖² terms cancel in the margin.
-        Rt = law._rot_axis(theta, j - 1)
-        k = self._core.k
-        trace_now = sum(k[i] * (R_e[3 * i] * Rt[i] + R_e[3 * i + 1]
-                                * Rt[3 + i] + R_e[3 * i + 2] * Rt[6 + i])
-                        for i in range(3))
-        best, best_value = 0, math.inf
-        for c, (W, s_c) in enumerate(self._cands):
-            value = s_c - sum(r * w for r, w in zip(R_e, W, strict=True))
-            if value < best_value:
-                best, best_value = c, value
+        k0, k1, k2 = self._core.k
+        r0, r1, r2, r3, r4, r5, r6, r7, r8 = R_e
+        abc = ((k0 * r0, k1 * r4 + k2 * r8, k1 * r5 - k2 * r7),
+               (k1 * r4, k0 * r0 + k2 * r8, k2 * r6 - k0 * r2),
+               (k2 * r8, k0 * r0 + k1 * r4, k0 * r1 - k1 * r3))
+        a, b, c = abc[j - 1]
+        trace_now = a + b * math.cos(theta) + c * math.sin(theta)
+        best, best_value = 0, -(k0 * r0 + k1 * r4 + k2 * r8)  # θ = 0
+        cos_bar, sin_bar = self._cos_sin_bar
+        index = 1
+        for a, b, c in abc:  # then (±θ̄, j) for j = 1, 2, 3
+            for sign in (1.0, -1.0):
+                value = self._cand_s[index] - (a + b * cos_bar
+                                               + sign * c * sin_bar)
+                if value < best_value:
+                    best, best_value = index, value
+                index += 1
         margin = 0.5 * self._core.gamma * theta * theta - trace_now \
             - best_value
         theta_best, j_best = self._cand_h[best]
