@@ -19,6 +19,7 @@ Typical use::
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -336,6 +337,13 @@ def _friction_torque(v, coulomb, viscous, epsilon):
     return coulomb * np.tanh(v / epsilon) + viscous * v
 
 
+def friction_torque_floats(v, coulomb, viscous, epsilon):
+    """``friction_torque`` of one velocity vector on plain floats (the
+    integrator's hot path): v, coulomb, viscous sequences of floats."""
+    return [c * math.tanh(x / epsilon) + b * x
+            for x, c, b in zip(v, coulomb, viscous, strict=True)]
+
+
 class Friction(LeafSystem):
     """Joint friction of the arm as an applied generalized force.
 
@@ -377,6 +385,10 @@ class Friction(LeafSystem):
         self._v_index = plant.GetVelocitiesFromArray(
             model_instance,
             np.arange(self._num_velocities, dtype=float)).astype(int)
+        self._coulomb_list = self._coulomb.tolist()
+        self._viscous_list = self._viscous.tolist()
+        self._whole_plant = np.array_equal(self._v_index,
+                                           np.arange(self._num_velocities))
         self._state = self.DeclareVectorInputPort("state", nq + nv)
         self.DeclareVectorOutputPort(
             "generalized_force", self._num_velocities,
@@ -384,8 +396,12 @@ class Friction(LeafSystem):
             prerequisites_of_calc={self._state.ticket()})
 
     def _calc_generalized_force(self, context, output):
-        v = self._state.Eval(context)[self._nq:]
+        v = self._state.Eval(context)[self._nq:].tolist()
+        force = friction_torque_floats(v, self._coulomb_list,
+                                       self._viscous_list, self._epsilon)
+        if self._whole_plant:
+            output.SetFromVector([-f for f in force])
+            return
         tau = np.zeros(self._num_velocities)
-        tau[self._v_index] = -_friction_torque(
-            v, self._coulomb, self._viscous, self._epsilon)
+        tau[self._v_index] = np.negative(force)
         output.SetFromVector(tau)

@@ -29,6 +29,7 @@ from drake_vio.arm import (
     configure_parser,
     default_friction,
     friction_torque,
+    friction_torque_floats,
     solve_tool_pose_ik,
 )
 
@@ -385,12 +386,14 @@ def test_friction_torque_matches_formula():
     # Lift at v = ε: 1300 tanh(1) + 330 · 0.02.
     v = np.array([0.0, 0.02, -0.01, 0.3, -1.0, 0.005])
     tau = friction_torque(v, params)
+    floats = friction_torque_floats(v.tolist(), COULOMB, VISCOUS, 0.02)
     assert tau[0] == 0.0
     assert tau[1] == pytest.approx(996.6722, abs=1e-3)
     for i in range(6):
         expected = (COULOMB[i] * math.tanh(v[i] / 0.02)
                     + VISCOUS[i] * v[i])
         assert tau[i] == pytest.approx(expected, rel=1e-12, abs=1e-12)
+        assert floats[i] == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
 def test_friction_torque_is_odd_and_saturates():

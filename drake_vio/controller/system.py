@@ -85,7 +85,12 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from drake_vio.arm import Arm, FrictionParams, default_friction, friction_torque
+from drake_vio.arm import (
+    Arm,
+    FrictionParams,
+    default_friction,
+    friction_torque_floats,
+)
 from drake_vio.controller import law
 from drake_vio.lie import rotation_angle
 
@@ -293,11 +298,10 @@ class HybridTaskSpaceController(LeafSystem):
             epsilon = (config.friction.epsilon
                        if config.friction_compensation_epsilon is None
                        else config.friction_compensation_epsilon)
-            self._friction = replace(
-                config.friction,
-                coulomb=np.array(config.friction.coulomb, dtype=float),
-                viscous=np.array(config.friction.viscous, dtype=float),
-                epsilon=float(epsilon))
+            # F̂(q̇) on floats: (F_C, b, ε_c).
+            self._friction = ([float(c) for c in config.friction.coulomb],
+                              [float(b) for b in config.friction.viscous],
+                              float(epsilon))
         # The float-tuple law; the desired twist and its rate are passed in
         # the argument that law._Core hands to its z_d / zdot_d signals
         # (its "time"), so the core holds no per-call state.
@@ -453,7 +457,7 @@ class HybridTaskSpaceController(LeafSystem):
     def _friction_compensation(self, v):
         if self._friction is None:
             return 0.0
-        return friction_torque(v, self._friction)
+        return np.array(friction_torque_floats(v.tolist(), *self._friction))
 
     def _state(self, context):
         return (context.get_continuous_state_vector().GetAtIndex(0),
