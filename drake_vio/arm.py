@@ -378,15 +378,13 @@ class Friction(LeafSystem):
         nv = plant.num_velocities(model_instance)
         params.validate(num_joints=nv)
         self._nq = nq
-        self._coulomb = np.array(params.coulomb, dtype=float)
-        self._viscous = np.array(params.viscous, dtype=float)
+        self._coulomb = [float(c) for c in params.coulomb]
+        self._viscous = [float(b) for b in params.viscous]
         self._epsilon = float(params.epsilon)
         self._num_velocities = plant.num_velocities()
         self._v_index = plant.GetVelocitiesFromArray(
             model_instance,
             np.arange(self._num_velocities, dtype=float)).astype(int)
-        self._coulomb_list = self._coulomb.tolist()
-        self._viscous_list = self._viscous.tolist()
         self._whole_plant = np.array_equal(self._v_index,
                                            np.arange(self._num_velocities))
         self._state = self.DeclareVectorInputPort("state", nq + nv)
@@ -397,8 +395,8 @@ class Friction(LeafSystem):
 
     def _calc_generalized_force(self, context, output):
         v = self._state.Eval(context)[self._nq:].tolist()
-        force = friction_torque_floats(v, self._coulomb_list,
-                                       self._viscous_list, self._epsilon)
+        force = friction_torque_floats(v, self._coulomb, self._viscous,
+                                       self._epsilon)
         if self._whole_plant:
             output.SetFromVector([-f for f in force])
             return

@@ -45,11 +45,11 @@ def corner_poses(center=(3.25, 0.0, 1.0), side=0.5,
 def rest_to_rest(tau):
     """Quintic time scaling s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ on τ ∈ [0, 1] (clipped):
     zero velocity and acceleration at both ends. Returns (s, ds/dτ,
-    d²s/dτ²)."""
-    tau = np.clip(tau, 0.0, 1.0)
-    s = tau**3 * (10 - 15 * tau + 6 * tau**2)
-    ds = 30 * tau**2 * (1 - tau) ** 2
-    dds = 60 * tau * (1 - tau) * (1 - 2 * tau)
+    d²s/dτ²), on floats (the trajectory evaluates it at every step)."""
+    tau = min(max(float(tau), 0.0), 1.0)
+    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+    ds = 30.0 * tau * tau * (1.0 - tau) ** 2
+    dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau)
     return s, ds, dds
 
 
@@ -147,11 +147,9 @@ class SquareTrajectory(LeafSystem):
             return self._last
         tau_lap = min(max(t - self._start, 0.0), 4 * self._T)
         k = min(int(tau_lap // self._T), 3)
-        tau = min(max((tau_lap - k * self._T) / self._T, 0.0), 1.0)
-        # rest_to_rest on a float (numpy's per-call cost dominates here).
-        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
-        ds = 30.0 * tau * tau * (1.0 - tau) ** 2 / self._T
-        dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / self._T**2
+        s, ds, dds = rest_to_rest((tau_lap - k * self._T) / self._T)
+        ds /= self._T
+        dds /= self._T**2
         start, (dx, dy, dz) = self._corner_list[k], self._delta_list[k]
         p = (start[0] + s * dx, start[1] + s * dy, start[2] + s * dz)
         v = self._deltas_T[k]

@@ -765,7 +765,8 @@ def test_closed_form_jump_test_equals_law_jump_target(seed, k_c):
         context, X_WT.multiply(X_ST.inverse()))
     controller.GetInputPort("desired_pose").FixValue(context, X_WTd)
     theta, j = rng.uniform(-1.0, 1.0), int(rng.integers(1, 4))
-    margin, best = controller._margin(context, theta, j)
+    margin, best = controller._margin(
+        controller._error_cache.Eval(context), theta, j)
     expected_margin, expected_best = law.jump_target(X_e, theta, j, gains)
     assert margin == pytest.approx(expected_margin, abs=1e-9)
     assert best[0] == pytest.approx(expected_best[0])

@@ -558,10 +558,11 @@ class HybridTaskSpaceController(LeafSystem):
             return [self._engage_witness]
         return [self._jump_set_witness] if self._hybrid else []
 
-    def _margin(self, context, theta, j):
+    def _margin(self, error, theta, j):
         """(margin, best (θ, j 1-based)) of the jump test (math.md §3.5) at
-        the poses of ``context`` and the given (θ, j)."""
-        R_e, p_e = self._error_cache.Eval(context)
+        the error ``error`` = (R_e, p_e) of the error cache and the given
+        (θ, j)."""
+        R_e, p_e = error
         if self._paper:
             _, _, margin, best, _ = self._core.measure(
                 R_e, p_e, _ZERO6, theta, j - 1, (_ZERO6, _ZERO6))
@@ -608,7 +609,7 @@ class HybridTaskSpaceController(LeafSystem):
                 key[1:]:
             value.set_value(last[1])
             return
-        result = self._margin(context, theta, mode.j)
+        result = self._margin(error, theta, mode.j)
         self._last_jump_test = (key, result)
         value.set_value(result)
 
@@ -659,7 +660,8 @@ class HybridTaskSpaceController(LeafSystem):
                 if margin < self._delta:
                     break
                 (theta, j), jumps = best, jumps + 1
-                margin, best = self._margin(context, theta, j)
+                margin, best = self._margin(
+                    self._error_cache.Eval(context), theta, j)
         new_mode = ControllerMode(j, jumps, engaged, engage_time, q_hold)
         if new_mode == mode and theta == self.get_theta(context):
             return EventStatus.DidNothing()

@@ -386,15 +386,16 @@ class HybridObserver(LeafSystem):
                 x[part] = project_to_so3(R).ravel()
         if self._gains.hybrid:
             new_mode = ObserverMode(jumps, last_q, frame_time)
-            geometry, C, s, q_stat = self._statistics_now(
+            geometry, C, _, _ = self._statistics_now(
                 context, x.tolist(), new_mode)
             # Each jump lowers Φ by ≥ δ; the bound is a guard, not a limit.
             for _ in range(100):
                 if geometry is None:
                     break
                 R_hat = x[_R].reshape(3, 3)
-                margin, q = law.jump_margin(
-                    R_hat, self._as_statistics(C, s, q_stat), geometry)
+                margin, q = law.jump_margin_floats(
+                    tuple(x[_R].tolist()), C,
+                    self._geometry_floats(geometry)[2])
                 if margin < geometry.delta:
                     break
                 R_new, v_new, p_new = law.jump(R_hat, x[_V], x[_P], q,
@@ -402,7 +403,7 @@ class HybridObserver(LeafSystem):
                 x[_R], x[_V], x[_P] = R_new.ravel(), v_new, p_new
                 jumps, last_q = jumps + 1, q + 1
                 # The held frame's prediction uses R̂ and v̂.
-                geometry, C, s, q_stat = self._statistics_now(
+                geometry, C, _, _ = self._statistics_now(
                     context, x.tolist(), new_mode)
         state.get_mutable_continuous_state().SetFromVector(x)
         state.get_mutable_abstract_state(self._mode).set_value(
