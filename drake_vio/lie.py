@@ -339,6 +339,64 @@ def project_to_so3(R):
     return U @ np.diag([1.0, 1.0, d]) @ Vt
 
 
+def quaternion_to_rotation(q):
+    """R(q/|q|) for a quaternion q = (w, x, y, z) (Hamilton, body to
+    world, like Drake's); any nonzero q gives an exact rotation, which is
+    why the observer keeps its attitude as a quaternion (docs/observer.md,
+    "The estimate lives on SO(3)")."""
+    w, x, y, z = _vector(q, 4, "q")
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    return np.array([
+        [1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
+        [s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)],
+        [s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)],
+    ])
+
+
+def quaternion_from_rotation(R):
+    """A unit quaternion (w, x, y, z) of the rotation nearest to R
+    (Shepperd's method on ``project_to_so3(R)``: the largest of the four
+    squared components is taken by its square root, the others from it)."""
+    R = project_to_so3(R)
+    t = np.trace(R)
+    squares = (1.0 + t, 1.0 + 2 * R[0, 0] - t, 1.0 + 2 * R[1, 1] - t,
+               1.0 + 2 * R[2, 2] - t)
+    k = int(np.argmax(squares))
+    r = 0.5 * math.sqrt(squares[k])
+    f = 0.25 / r
+    if k == 0:
+        q = (r, f * (R[2, 1] - R[1, 2]), f * (R[0, 2] - R[2, 0]),
+             f * (R[1, 0] - R[0, 1]))
+    elif k == 1:
+        q = (f * (R[2, 1] - R[1, 2]), r, f * (R[0, 1] + R[1, 0]),
+             f * (R[0, 2] + R[2, 0]))
+    elif k == 2:
+        q = (f * (R[0, 2] - R[2, 0]), f * (R[0, 1] + R[1, 0]), r,
+             f * (R[1, 2] + R[2, 1]))
+    else:
+        q = (f * (R[1, 0] - R[0, 1]), f * (R[0, 2] + R[2, 0]),
+             f * (R[1, 2] + R[2, 1]), r)
+    q = np.array(q)
+    return q if q[0] >= 0.0 else -q
+
+
+def quaternion_exp(w):
+    """The unit quaternion of so3_exp(w): (cos(t/2), sin(t/2) w/t),
+    t = |w|."""
+    w = _vector(w, 3, "w")
+    t = float(np.linalg.norm(w))
+    half = 0.5 * t
+    # sin(t/2)/t by its series below 1e-4 (error < 1e-17)
+    k = (math.sin(half) / t) if t > 1e-4 else 0.5 - t * t / 48.0
+    return np.concatenate([[math.cos(half)], k * w])
+
+
+def orthonormality_error(R):
+    """max |RᵀR − I|, the distance from O(3) that the issue tracks."""
+    R = _matrix(R, 3, "R")
+    return float(np.abs(R.T @ R - np.eye(3)).max())
+
+
 def rotation_angle(R):
     """Geodesic angle of R from the identity, in [0, pi]: the clipped
     arccos((tr R - 1)/2), evaluated as atan2(|phi(R)|, (tr R - 1)/2),

@@ -369,3 +369,28 @@ def test_rotation_angle_tiny_and_slightly_non_orthogonal():
     assert lie.rotation_angle(1.000001 * np.eye(3)) == 0.0
     assert lie.rotation_angle(-np.eye(3) + 2 * np.diag([1, 0, 0])) == (
         pytest.approx(np.pi))
+
+
+def test_quaternions_round_trip_and_match_drake():
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.math import RotationMatrix
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q = rng.normal(size=4)
+        R = lie.quaternion_to_rotation(3.7 * q)  # any scale
+        unit = q / np.linalg.norm(q)
+        drake = RotationMatrix(Quaternion(unit)).matrix()
+        np.testing.assert_allclose(R, drake, atol=1e-14)
+        assert lie.orthonormality_error(R) < 1e-14
+        back = lie.quaternion_from_rotation(R)
+        assert abs(abs(back @ unit) - 1.0) < 1e-12
+        w = rng.normal(size=3) * rng.choice([1e-6, 1.0, 3.0])
+        np.testing.assert_allclose(
+            lie.quaternion_to_rotation(lie.quaternion_exp(w)),
+            lie.so3_exp(w), atol=1e-14)
+    # 180° rotations (the trace-based branch is not enough there).
+    for axis in np.eye(3):
+        R = lie.rodrigues(np.pi, axis)
+        np.testing.assert_allclose(
+            lie.quaternion_to_rotation(lie.quaternion_from_rotation(R)), R,
+            atol=1e-14)

@@ -6,6 +6,7 @@ import rigid_body_truth as rb
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from drake_vio import lie
 from drake_vio.lie import hat, rodrigues, rotation_angle, skew, so3_exp
 from drake_vio.observer import law
 
@@ -317,61 +318,102 @@ def test_landmark_residual_is_the_rms_of_the_residuals():
     y = rng.normal(size=(4, 3))
     e = rb.LANDMARKS_6_1 - p_hat - y @ R_hat.T
     expected = np.sqrt(np.mean(np.sum(e * e, axis=1)))
-    stats = law.frame_statistics(y, g)
-    assert law.landmark_residual(R_hat, p_hat, stats, g) == pytest.approx(
-        expected)
+    assert law.landmark_residual(R_hat, p_hat, y, g) == pytest.approx(
+        expected, rel=1e-12)
     R, p = _random_rotation(rng), rng.normal(size=3)
     exact = (rb.LANDMARKS_6_1 - p) @ R
-    # Φ comes from a difference of sums, so the square root carries
-    # √(machine ε) of the scale: 1e-7 m resolution is ample for a 1 cm
-    # engagement threshold.
-    assert law.landmark_residual(
-        R, p, law.frame_statistics(exact, g), g) < 1e-6
+    assert law.landmark_residual(R, p, exact, g) < 1e-12
+
+
+def test_residual_tells_the_truth_off_so3():
+    """With R̂ = 1.035·R (det R̂ = 1.11, the kind of non-rotation an RK2
+    step left in the old matrix state) and p̂ where the old identity
+    2Φ + k_c‖offset‖² goes negative, the identity read 0 (clipped) while
+    the residuals themselves are centimetres."""
+    g = _geometry()
+    rng = np.random.default_rng(8)
+    R, p = _random_rotation(rng), rng.normal(size=3)
+    y = (rb.LANDMARKS_6_1 - p) @ R  # exact measurements
+    R_hat = 1.035 * R
+    stats = law.frame_statistics(y, g)
+    p_hat = g.centroid - R_hat @ (stats.s / g.total_weight)
+    assert law.residual_by_identity(R_hat, p_hat, stats, g) == 0.0
+    e = rb.LANDMARKS_6_1 - p_hat - y @ R_hat.T
+    direct = law.landmark_residual(R_hat, p_hat, y, g)
+    assert direct == pytest.approx(
+        np.sqrt(np.mean(np.sum(e * e, axis=1))), rel=1e-12)
+    assert direct > 0.05
+    # On SO(3) both forms agree.
+    R_hat = _random_rotation(rng)
+    assert law.residual_by_identity(R_hat, p, stats, g) == pytest.approx(
+        law.landmark_residual(R_hat, p, y, g), rel=1e-6)
+
+
+def _quaternion_product(a, b):
+    a0, av, b0, bv = a[0], np.asarray(a[1:]), b[0], np.asarray(b[1:])
+    return np.concatenate([[a0 * b0 - av @ bv],
+                           a0 * bv + b0 * av + np.cross(av, bv)])
+
+
+def _rotation_rate(q, qdot):
+    """dR/dt of R(q) for a unit q: R hat(ω) with (0, ω) = 2 q* ⊗ q̇."""
+    conj = np.array([q[0], -q[1], -q[2], -q[3]])
+    body = 2.0 * _quaternion_product(conj, qdot)
+    assert abs(body[0]) < 1e-12  # q̇ ⟂ q: the norm does not change
+    return lie.quaternion_to_rotation(q) @ hat(body[1:])
 
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**31 - 1))
 def test_float_forms_match_numpy_forms(seed):
     """flow_floats, predict_statistics_floats and jump_margin_floats (the
-    hot path) equal flow, predict_statistics and jump_margin."""
+    hot path, on the quaternion state) equal flow, predict_statistics and
+    jump_margin (on matrices)."""
     rng = np.random.default_rng(seed)
     geometry = _geometry()
-    R, dR = _random_rotation(rng), _random_rotation(rng)
+    q, dq = rng.normal(size=(2, 4))
+    q, dq = q / np.linalg.norm(q), dq / np.linalg.norm(dq)
+    R, dR = lie.quaternion_to_rotation(q), lie.quaternion_to_rotation(dq)
     v, p, dv, dp = rng.normal(size=(4, 3))
     gyro, accel = rng.normal(size=(2, 3))
     y = rng.normal(size=(4, 3))
     stats = law.frame_statistics(y, geometry)
-    x = np.concatenate([R.ravel(), v, p, dR.ravel(), dv, dp]).tolist()
+    x = np.concatenate([q, v, p, dq, dv, dp]).tolist()
+    np.testing.assert_allclose(law.rotation_floats(x[0:4]), R.ravel(),
+                               atol=1e-15)
     C, s = tuple(stats.C.ravel()), tuple(stats.s)
     g = tuple(rb.GRAVITY)
 
-    flow = law.flow_floats(x, tuple(gyro), tuple(accel), C, s,
-                           geometry.total_weight, tuple(geometry.centroid),
-                           K_R, GAINS.k_v2, GAINS.k_p, g)
-    dR_hat, dv_hat, dp_hat = law.flow(R, v, p, gyro, accel, stats, geometry,
-                                      GAINS, rb.GRAVITY)
-    expected = np.concatenate([dR_hat.ravel(), dv_hat, dp_hat,
-                               (dR @ hat(gyro)).ravel(), dR @ accel, dv])
-    np.testing.assert_allclose(flow, expected, atol=1e-12)
-    imu_only = law.flow_floats(x, tuple(gyro), tuple(accel), None, None,
-                               None, None, K_R, GAINS.k_v2, GAINS.k_p, g)
-    expected[:15] = np.concatenate(
-        [m.ravel() for m in law.flow(R, v, p, gyro, accel, None, None,
-                                     GAINS, rb.GRAVITY)])
-    np.testing.assert_allclose(imu_only, expected, atol=1e-12)
+    for landmarks in (True, False):
+        args = ((C, s, geometry.total_weight, tuple(geometry.centroid))
+                if landmarks else (None,) * 4)
+        flow = np.array(law.flow_floats(x, tuple(gyro), tuple(accel), *args,
+                                        K_R, GAINS.k_v2, GAINS.k_p, g))
+        dR_hat, dv_hat, dp_hat = law.flow(
+            R, v, p, gyro, accel, stats if landmarks else None,
+            geometry if landmarks else None, GAINS, rb.GRAVITY)
+        np.testing.assert_allclose(_rotation_rate(q, flow[0:4]), dR_hat,
+                                   atol=1e-10)
+        np.testing.assert_allclose(flow[4:10], np.concatenate(
+            [dv_hat, dp_hat]), atol=1e-10)
+        np.testing.assert_allclose(_rotation_rate(dq, flow[10:14]),
+                                   dR @ hat(gyro), atol=1e-12)
+        np.testing.assert_allclose(flow[14:20], np.concatenate(
+            [dR @ accel, dv]), atol=1e-12)
 
     tau = rng.uniform(0.0, 0.05)
     now = law.predict_statistics(stats, tau, dR, dv, dp, R, v, rb.GRAVITY,
                                  geometry.total_weight)
-    C_now, s_now = law.predict_statistics_floats(C, s, tau, x, g,
-                                                 geometry.total_weight)
+    C_now, s_now = law.predict_statistics_floats(
+        C, s, tau, tuple(R.ravel()), tuple(v), tuple(dR.ravel()), tuple(dv),
+        tuple(dp), g, geometry.total_weight)
     np.testing.assert_allclose(np.reshape(C_now, (3, 3)), now.C, atol=1e-12)
     np.testing.assert_allclose(s_now, now.s, atol=1e-12)
 
-    margin, q = law.jump_margin(R, stats, geometry)
+    margin, q_star = law.jump_margin(R, stats, geometry)
     margin_f, q_f = law.jump_margin_floats(
         tuple(R.ravel()), C, [tuple(c.ravel()) for c in geometry.candidates])
-    assert q_f == q
+    assert q_f == q_star
     assert margin_f == pytest.approx(margin, abs=1e-12)
 
 

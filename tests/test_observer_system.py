@@ -8,7 +8,12 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
 from drake_vio.lie import rodrigues, rotation_angle
-from drake_vio.observer.law import ObserverGains, landmark_geometry
+from drake_vio.observer.law import (
+    P_HAT,
+    V_HAT,
+    ObserverGains,
+    landmark_geometry,
+)
 from drake_vio.observer.system import HybridObserver, ObserverConfig
 
 GEOMETRY = landmark_geometry(rb.LANDMARKS_6_1, [1] * 4,
@@ -148,13 +153,13 @@ def test_too_few_valid_landmarks_is_degraded_imu_only():
     R, v, p = observer.get_estimate(context)
     derivatives = observer.EvalTimeDerivatives(context).CopyToVector()
     accel = np.array([0, 0, 9.81])
-    np.testing.assert_allclose(derivatives[9:12], R @ accel + rb.GRAVITY)
-    np.testing.assert_allclose(derivatives[12:15], v)
+    np.testing.assert_allclose(derivatives[V_HAT], R @ accel + rb.GRAVITY)
+    np.testing.assert_allclose(derivatives[P_HAT], v)
     # Full set: the landmark correction acts.
     full = _fixed_context(observer)
     assert observer.GetOutputPort("degraded").Eval(full)[0] == 0.0
     assert not np.allclose(
-        observer.EvalTimeDerivatives(full).CopyToVector()[12:15], v)
+        observer.EvalTimeDerivatives(full).CopyToVector()[P_HAT], v)
 
 
 def test_nan_measurement_is_rejected_as_invalid():

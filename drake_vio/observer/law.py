@@ -15,6 +15,7 @@ Only the landmarks flagged valid count: the centroid, covariance, δ and
 gains are those of the valid subset (``LandmarkGeometry``).
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -233,13 +234,30 @@ def jump_margin(R_hat, stats, geometry):
     return float(gains[q]), q
 
 
-def landmark_residual(R_hat, p_hat, stats, geometry):
-    """RMS landmark residual √(Σ k_i ‖e_i‖² / k_c), e_i = p_i − p̂ − R̂ y_i.
+def landmark_residual(R_hat, p_hat, y_S, geometry):
+    """RMS landmark residual √(Σ k_i ‖e_i‖² / k_c), e_i = p_i − p̂ − R̂ y_i,
+    computed from the residuals themselves over the valid landmarks.
 
-    Σ k_i ‖e_i‖² = 2Φ(R̂) + k_c ‖p_c − p̂ − R̂ ȳ‖² (the cross terms vanish
-    because Σ k_i (p_i − p_c) = 0 = Σ k_i (y_i − ȳ)); it is zero exactly
-    when the estimate explains the measurements.
+    It is zero exactly when the estimate explains the measurements. It is
+    not computed through Σ k_i ‖e_i‖² = 2Φ(R̂) + k_c‖p_c − p̂ − R̂ȳ‖²: that
+    identity needs R̂ᵀR̂ = I, and off SO(3) it can read 0 while the
+    estimate is far off (``residual_by_identity`` keeps it for the test
+    that shows this).
+
+    Args:
+        y_S: m×3 measurements of the landmarks ``geometry.index``, in that
+            order (the rows already selected).
     """
+    p = geometry.centroid + geometry.offsets
+    e = p - np.asarray(p_hat) - np.asarray(y_S) @ np.asarray(R_hat).T
+    total = float(np.einsum("i,ij,ij->", geometry.weights, e, e))
+    return math.sqrt(total / geometry.total_weight)
+
+
+def residual_by_identity(R_hat, p_hat, stats, geometry):
+    """The residual as it was computed before (clipped at 0): through
+    2Φ(R̂) + k_c‖p_c − p̂ − R̂ȳ‖², which equals ``landmark_residual`` only
+    for a rotation R̂. Kept for tests only."""
     k_c = geometry.total_weight
     offset = geometry.centroid - p_hat - R_hat @ (stats.s / k_c)
     total = 2.0 * attitude_cost(R_hat, stats, geometry) + k_c * (
@@ -302,79 +320,121 @@ def extrapolated_increments(gyro, accel, tau):
 # --------------------------------------------------------------------------
 # The same formulas on plain floats, for the observer's hot path (the
 # integrator calls them several times per step; numpy's per-call cost
-# dominates at 3×3). Matrices are row-major 9-tuples, vectors 3-tuples. The
-# tests check each against its numpy form above.
+# dominates at 3×3). Matrices are row-major 9-tuples, vectors 3-tuples,
+# quaternions (w, x, y, z) 4-tuples. The tests check each against its numpy
+# form above.
+#
+# The observer's state (20 numbers) keeps the attitudes as quaternions:
+# x = [q̂ (4), v̂, p̂, Δq (4), Δv, Δp], R̂ = R(q̂/|q̂|), ΔR = R(Δq/|Δq|).
+# Whatever an integrator does to q̂ within a step, the R̂ that the flow,
+# the witness, the residual and the outputs see is a rotation
+# (docs/observer.md, "The estimate lives on SO(3)").
+
+STATE_SIZE = 20
+Q_HAT, V_HAT, P_HAT = slice(0, 4), slice(4, 7), slice(7, 10)
+DELTA_Q, DELTA_V, DELTA_P = slice(10, 14), slice(14, 17), slice(17, 20)
+
+
+def rotation_floats(q):
+    """R(q/|q|) as a row-major 9-tuple (``lie.quaternion_to_rotation``)."""
+    w, x, y, z = q
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    xx, yy, zz = s * x * x, s * y * y, s * z * z
+    xy, xz, yz = s * x * y, s * x * z, s * y * z
+    wx, wy, wz = s * w * x, s * w * y, s * w * z
+    return (1.0 - yy - zz, xy - wz, xz + wy,
+            xy + wz, 1.0 - xx - zz, yz - wx,
+            xz - wy, yz + wx, 1.0 - xx - yy)
+
+
+def unpack_floats(x):
+    """(R̂, v̂, p̂, ΔR, Δv, Δp) of the state list x, as float tuples."""
+    return (rotation_floats(x[0:4]), tuple(x[4:7]), tuple(x[7:10]),
+            rotation_floats(x[10:14]), tuple(x[14:17]), tuple(x[17:20]))
+
+
+def _quaternion_rate(q, w, d):
+    """dq/dt = ½ (0, d) ⊗ q + ½ q ⊗ (0, w): the quaternion of
+    dR/dt = hat(d) R + R hat(w) (world rate d, body rate w)."""
+    q0, q1, q2, q3 = q
+    w0, w1, w2 = w
+    d0, d1, d2 = d
+    # ½ q ⊗ w
+    a0 = -0.5 * (q1 * w0 + q2 * w1 + q3 * w2)
+    a1 = 0.5 * (q0 * w0 + q2 * w2 - q3 * w1)
+    a2 = 0.5 * (q0 * w1 + q3 * w0 - q1 * w2)
+    a3 = 0.5 * (q0 * w2 + q1 * w1 - q2 * w0)
+    # ½ d ⊗ q
+    b0 = -0.5 * (d0 * q1 + d1 * q2 + d2 * q3)
+    b1 = 0.5 * (q0 * d0 + d1 * q3 - d2 * q2)
+    b2 = 0.5 * (q0 * d1 + d2 * q1 - d0 * q3)
+    b3 = 0.5 * (q0 * d2 + d0 * q2 - d1 * q1)
+    return [a0 + b0, a1 + b1, a2 + b2, a3 + b3]
+
+
+_ZERO3 = (0.0, 0.0, 0.0)
 
 
 def flow_floats(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
-    """The observer's 30 state derivatives: ``flow`` (math.md §2.3) for
-    X̂ = x[0:15] = [R̂ row-major, v̂, p̂] with the statistics (C, s) now,
-    then the IMU increments x[15:30] = [ΔR, Δv, Δp] of
-    ``predict_measurements``: dΔR/dt = ΔR hat(ω), dΔv/dt = ΔR a,
-    dΔp/dt = Δv.
+    """The observer's 20 state derivatives: ``flow`` (math.md §2.3) for
+    X̂ = (q̂, v̂, p̂) with the statistics (C, s) now, then the IMU
+    increments (Δq, Δv, Δp) of ``predict_measurements``:
+    dΔR/dt = ΔR hat(ω), dΔv/dt = ΔR a, dΔp/dt = Δv.
 
-    With Δ_R = k_R skew(M3 − R̂C) = ½k_R((R̂C)ᵀ − R̂C) (M3 is symmetric),
-    the entries δ01, δ02, δ12 above its diagonal are all it needs.
+    dR̂/dt = R̂ hat(ω) + Δ_R R̂ with Δ_R = k_R skew(M3 − R̂C)
+    = ½k_R((R̂C)ᵀ − R̂C) = hat(δ) (M3 is symmetric); the quaternion
+    follows dq̂/dt = ½ (0, δ) ⊗ q̂ + ½ q̂ ⊗ (0, ω).
     ``C`` None = IMU-only propagation (no valid landmark geometry).
 
     Returns:
-        list of 30 floats.
+        list of 20 floats.
     """
-    (r0, r1, r2, r3, r4, r5, r6, r7, r8, v0, v1, v2, p0, p1, p2,
-     d0, d1, d2, d3, d4, d5, d6, d7, d8, u0, u1, u2) = x[:27]
-    w0, w1, w2 = gyro
+    R, (v0, v1, v2), (p0, p1, p2), D, dv, _ = unpack_floats(x)
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
     a0, a1, a2 = accel
-    out = [
-        r1 * w2 - r2 * w1, r2 * w0 - r0 * w2, r0 * w1 - r1 * w0,
-        r4 * w2 - r5 * w1, r5 * w0 - r3 * w2, r3 * w1 - r4 * w0,
-        r7 * w2 - r8 * w1, r8 * w0 - r6 * w2, r6 * w1 - r7 * w0,
-        r0 * a0 + r1 * a1 + r2 * a2 + gravity[0],
-        r3 * a0 + r4 * a1 + r5 * a2 + gravity[1],
-        r6 * a0 + r7 * a1 + r8 * a2 + gravity[2],
-        v0, v1, v2,
-        d1 * w2 - d2 * w1, d2 * w0 - d0 * w2, d0 * w1 - d1 * w0,
-        d4 * w2 - d5 * w1, d5 * w0 - d3 * w2, d3 * w1 - d4 * w0,
-        d7 * w2 - d8 * w1, d8 * w0 - d6 * w2, d6 * w1 - d7 * w0,
-        d0 * a0 + d1 * a1 + d2 * a2, d3 * a0 + d4 * a1 + d5 * a2,
-        d6 * a0 + d7 * a1 + d8 * a2,
-        u0, u1, u2]
-    if C is None:
-        return out
-    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
-    h = 0.5 * k_R
-    x01 = h * ((r3 * c0 + r4 * c3 + r5 * c6) - (r0 * c1 + r1 * c4 + r2 * c7))
-    x02 = h * ((r6 * c0 + r7 * c3 + r8 * c6) - (r0 * c2 + r1 * c5 + r2 * c8))
-    x12 = h * ((r6 * c1 + r7 * c4 + r8 * c7) - (r3 * c2 + r4 * c5 + r5 * c8))
-    s0, s1, s2 = s
-    e0 = k_c * (p_c[0] - p0) - (r0 * s0 + r1 * s1 + r2 * s2)
-    e1 = k_c * (p_c[1] - p1) - (r3 * s0 + r4 * s1 + r5 * s2)
-    e2 = k_c * (p_c[2] - p2) - (r6 * s0 + r7 * s1 + r8 * s2)
-    o0, o1, o2 = p0 - p_c[0], p1 - p_c[1], p2 - p_c[2]
-    # Δ_R = [[0, δ01, δ02], [−δ01, 0, δ12], [−δ02, −δ12, 0]]
-    out[0] += x01 * r3 + x02 * r6
-    out[1] += x01 * r4 + x02 * r7
-    out[2] += x01 * r5 + x02 * r8
-    out[3] += x12 * r6 - x01 * r0
-    out[4] += x12 * r7 - x01 * r1
-    out[5] += x12 * r8 - x01 * r2
-    out[6] -= x02 * r0 + x12 * r3
-    out[7] -= x02 * r1 + x12 * r4
-    out[8] -= x02 * r2 + x12 * r5
-    out[9] += x01 * v1 + x02 * v2 + k_v2 * e0
-    out[10] += x12 * v2 - x01 * v0 + k_v2 * e1
-    out[11] += k_v2 * e2 - x02 * v0 - x12 * v1
-    out[12] += x01 * o1 + x02 * o2 + k_p * e0
-    out[13] += x12 * o2 - x01 * o0 + k_p * e1
-    out[14] += k_p * e2 - x02 * o0 - x12 * o1
-    return out
+    out_v = [r0 * a0 + r1 * a1 + r2 * a2 + gravity[0],
+             r3 * a0 + r4 * a1 + r5 * a2 + gravity[1],
+             r6 * a0 + r7 * a1 + r8 * a2 + gravity[2]]
+    out_p = [v0, v1, v2]
+    delta = _ZERO3
+    if C is not None:
+        c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
+        h = 0.5 * k_R
+        # Δ_R = [[0, x01, x02], [−x01, 0, x12], [−x02, −x12, 0]]
+        x01 = h * ((r3 * c0 + r4 * c3 + r5 * c6)
+                   - (r0 * c1 + r1 * c4 + r2 * c7))
+        x02 = h * ((r6 * c0 + r7 * c3 + r8 * c6)
+                   - (r0 * c2 + r1 * c5 + r2 * c8))
+        x12 = h * ((r6 * c1 + r7 * c4 + r8 * c7)
+                   - (r3 * c2 + r4 * c5 + r5 * c8))
+        s0, s1, s2 = s
+        e0 = k_c * (p_c[0] - p0) - (r0 * s0 + r1 * s1 + r2 * s2)
+        e1 = k_c * (p_c[1] - p1) - (r3 * s0 + r4 * s1 + r5 * s2)
+        e2 = k_c * (p_c[2] - p2) - (r6 * s0 + r7 * s1 + r8 * s2)
+        o0, o1, o2 = p0 - p_c[0], p1 - p_c[1], p2 - p_c[2]
+        out_v[0] += x01 * v1 + x02 * v2 + k_v2 * e0
+        out_v[1] += x12 * v2 - x01 * v0 + k_v2 * e1
+        out_v[2] += k_v2 * e2 - x02 * v0 - x12 * v1
+        out_p[0] += x01 * o1 + x02 * o2 + k_p * e0
+        out_p[1] += x12 * o2 - x01 * o0 + k_p * e1
+        out_p[2] += k_p * e2 - x02 * o0 - x12 * o1
+        delta = (-x12, x02, -x01)
+    d0, d1, d2, d3, d4, d5, d6, d7, d8 = D
+    return (_quaternion_rate(x[0:4], gyro, delta) + out_v + out_p
+            + _quaternion_rate(x[10:14], gyro, _ZERO3)
+            + [d0 * a0 + d1 * a1 + d2 * a2, d3 * a0 + d4 * a1 + d5 * a2,
+               d6 * a0 + d7 * a1 + d8 * a2]
+            + list(dv))
 
 
-def predict_statistics_floats(C, s, tau, x, gravity, k_c):
+def predict_statistics_floats(C, s, tau, R, v, D, dv, dp, gravity, k_c):
     """``predict_statistics`` on floats: (C(t), s(t)) from the statistics
-    at capture and the state list x (R̂, v̂ and the increments ΔR, Δv, Δp
-    at their ``flow_floats`` places)."""
-    r0, r1, r2, r3, r4, r5, r6, r7, r8, v0, v1, v2 = x[:12]
-    d0, d1, d2, d3, d4, d5, d6, d7, d8, u0, u1, u2, q0, q1, q2 = x[15:30]
+    at capture, the estimate (R̂, v̂) and the increments (ΔR, Δv, Δp)."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+    v0, v1, v2 = v
+    d0, d1, d2, d3, d4, d5, d6, d7, d8 = D
+    u0, u1, u2 = dv
+    q0, q1, q2 = dp
     c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
     # b = τΔv − Δp and c = τv̂ − ½τ²g; w = ΔRᵀ b − R̂ᵀ c.
     b0, b1, b2 = tau * u0 - q0, tau * u1 - q1, tau * u2 - q2

@@ -18,10 +18,16 @@ The jump test at t = 0 runs in the initialization event and again in the
 periodic event at t = 0 of the first step: a sensor that captures its first
 frame in its own initialization event is only visible to the latter.
 
-Every unrestricted update (initialization, each step, periodic
-re-orthonormalization, the witness) runs the same idempotent housekeeping:
-track a new frame, re-orthonormalize R̂ and ΔR when they have drifted, and
-jump while X̂ is in the jump set (each jump lowers Φ by ≥ δ, so this ends).
+The attitudes R̂ and ΔR are kept as quaternions (``law.STATE_SIZE`` = 20
+states: q̂, v̂, p̂, Δq, Δv, Δp) and read as R(q/|q|), so that every
+output, flow, witness, residual and jump test sees a rotation whatever the
+integrator does within a step (docs/observer.md, "The estimate lives on
+SO(3)").
+
+Every unrestricted update (initialization, each step, the periodic one,
+the witness) runs the same idempotent housekeeping: track a new frame,
+rescale the quaternions to unit norm, and jump while X̂ is in the jump set
+(each jump lowers Φ by ≥ δ, so this ends).
 Drake dispatches simultaneous events on the same pre-event context, so
 identical handlers cannot overwrite each other's work.
 """
@@ -42,15 +48,18 @@ from pydrake.systems.framework import (
 )
 
 from drake_vio.landmarks import validate_landmarks
-from drake_vio.lie import project_to_so3
+from drake_vio.lie import (
+    project_to_so3,
+    quaternion_exp,
+    quaternion_from_rotation,
+    quaternion_to_rotation,
+)
 from drake_vio.observer import law
 from drake_vio.validation import require_positive, require_shape
 
-_R, _V, _P = slice(0, 9), slice(9, 12), slice(12, 15)
-_DR, _DV, _DP = slice(15, 24), slice(24, 27), slice(27, 30)
-_IDENTITY = np.eye(3).ravel()
-# R̂ (and ΔR) are projected back onto SO(3) when ‖RᵀR − I‖_max exceeds this.
-_ORTHONORMALITY_TOLERANCE = 1e-12
+_Q, _V, _P = law.Q_HAT, law.V_HAT, law.P_HAT
+_DQ, _DV, _DP = law.DELTA_Q, law.DELTA_V, law.DELTA_P
+_UNIT_Q = np.array([1.0, 0.0, 0.0, 0.0])
 # With a known frame rate, a new frame is picked up this long after capture.
 _FRAME_PICKUP_S = 1e-6
 
@@ -83,7 +92,9 @@ class ObserverConfig:
         initial_rpy_deg: R̂(0) as roll-pitch-yaw in degrees.
         predict_held_measurements: move held frames to the present with
             the IMU (module docstring); False = use them as they are.
-        reorthonormalize_hz: rate of the SVD projection of R̂ onto SO(3).
+        reorthonormalize_hz: rate of the periodic housekeeping update
+            (rescales the quaternions to unit norm; R̂ is a rotation at
+            every evaluation regardless).
         frame_rate_hz: the camera's frame rate, if known: new frames are
             then picked up by a periodic update 1 µs after each capture
             instead of a per-step update (much cheaper on a 1 ms step grid).
@@ -125,9 +136,11 @@ class HybridObserver(LeafSystem):
     Output ports (state-only unless noted): ``pose`` (RigidTransform
     X̂_WS), ``estimate`` (15: [R̂ row-major, v̂, p̂]), ``mode`` (2: jump
     count, last q); depending on the inputs too: ``residual`` (1: RMS
-    landmark residual √(Σ k_i‖p_i − p̂ − R̂ y_i‖²/k_c) in metres, ∞ when
-    degraded) and ``degraded`` (1: 1 while fewer than 3 non-collinear
-    landmarks are valid).
+    landmark residual √(Σ k_i‖p_i − p̂ − R̂ y_i‖²/k_c) in metres, computed
+    from the residuals of the valid landmarks, ∞ when degraded),
+    ``degraded`` (1: 1 while fewer than 3 non-collinear landmarks are
+    valid) and ``landmark_count`` (1: landmarks the correction uses, 0
+    when degraded).
 
     Args:
         landmarks_W: n×3 known landmark positions p_i.
@@ -151,9 +164,9 @@ class HybridObserver(LeafSystem):
         self._last_witness = None
 
         x0 = np.concatenate([
-            config.initial_rotation().matrix().ravel(),
+            quaternion_from_rotation(config.initial_rotation().matrix()),
             config.initial_velocity, config.initial_position,
-            _IDENTITY, np.zeros(6)])
+            _UNIT_Q, np.zeros(6)])
         self.DeclareContinuousState(BasicVector(x0))
         self._mode = self.DeclareAbstractState(
             AbstractValue.Make(ObserverMode()))
@@ -168,7 +181,7 @@ class HybridObserver(LeafSystem):
         # (30 Hz), not with every derivative evaluation.
         self._frame_cache = self.DeclareCacheEntry(
             "landmark frame", ValueProducer(
-                allocate=lambda: AbstractValue.Make((None,) * 4),
+                allocate=lambda: AbstractValue.Make((None,) * 5),
                 calc=self._calc_frame),
             prerequisites_of_calc={self._landmarks.ticket(),
                                    self._valid.ticket()})
@@ -208,6 +221,10 @@ class HybridObserver(LeafSystem):
             "degraded", 1, self._calc_degraded,
             prerequisites_of_calc={self._valid.ticket(),
                                    self._landmarks.ticket()})
+        self.DeclareVectorOutputPort(
+            "landmark_count", 1, self._calc_landmark_count,
+            prerequisites_of_calc={self._valid.ticket(),
+                                   self._landmarks.ticket()})
 
         self.DeclareInitializationUnrestrictedUpdateEvent(self._housekeeping)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
@@ -241,17 +258,18 @@ class HybridObserver(LeafSystem):
         return self._geometries[key]
 
     def set_estimate(self, context, R_WS, v_WS, p_WS):
-        """Sets X̂ in ``context`` (its own context)."""
+        """Sets X̂ in ``context`` (its own context); R_WS is projected onto
+        SO(3) first."""
         x = context.get_mutable_continuous_state_vector()
         R = RotationMatrix(R_WS).matrix() if not isinstance(
             R_WS, np.ndarray) else project_to_so3(R_WS)
         x.SetFromVector(np.concatenate([
-            R.ravel(), v_WS, p_WS, _IDENTITY, np.zeros(6)]))
+            quaternion_from_rotation(R), v_WS, p_WS, _UNIT_Q, np.zeros(6)]))
 
     def get_estimate(self, context):
-        """(R̂, v̂, p̂) from ``context``."""
+        """(R̂, v̂, p̂) from ``context``; R̂ = R(q̂/|q̂|) is a rotation."""
         x = context.get_continuous_state_vector().CopyToVector()
-        return x[_R].reshape(3, 3), x[_V], x[_P]
+        return quaternion_to_rotation(x[_Q]), x[_V], x[_P]
 
     # ------------------------------------------------------------- helpers
 
@@ -278,7 +296,8 @@ class HybridObserver(LeafSystem):
             y, geometry)
         floats = None if geometry is None else (
             tuple(stats.C.ravel().tolist()), tuple(stats.s.tolist()))
-        value.set_value((geometry, stats, valid, floats))
+        rows = None if geometry is None else y[geometry.index]
+        value.set_value((geometry, stats, valid, floats, rows))
 
     def _frame(self, context):
         return self._frame_cache.Eval(context)
@@ -300,33 +319,42 @@ class HybridObserver(LeafSystem):
                 [tuple(R.ravel().tolist()) for R in geometry.candidates])
         return self._floats[key]
 
-    def _statistics_now(self, context, x, mode):
-        """(geometry, C, s, q) of the held frame moved to the present
-        (module docstring), C and s as float tuples (row-major C), for the
-        state list ``x``; geometry None = too few valid landmarks."""
-        geometry, stats, _, floats = self._frame(context)
-        if geometry is None:
-            return None, None, None, None
-        C, s = floats
+    def _increments_now(self, context, x, mode):
+        """(τ, ΔR, Δv, Δp) that move the held frame to the present, for
+        the state list ``x``; None when the frame needs no prediction (no
+        prediction configured, no capture time, or τ = 0)."""
         t_c = self._capture(context)
         if not self._predict or t_c is None:
-            return geometry, C, s, stats.q
+            return None
         tau = context.get_time() - t_c
         if tau == 0.0:  # a continuous sensor, or a frame taken just now
-            return geometry, C, s, stats.q
+            return None
         if t_c != mode.frame_time:  # a new frame the increments do not know
             gyro, accel = self._imu(context)
             dR, dv, dp = law.extrapolated_increments(gyro, accel, tau)
-            x = list(x)
-            x[_DR], x[_DV], x[_DP] = (dR.ravel().tolist(), dv.tolist(),
-                                      dp.tolist())
-        C, s = law.predict_statistics_floats(C, s, tau, x, self._g_floats,
-                                             geometry.total_weight)
-        return geometry, C, s, stats.q
+            return (tau, tuple(dR.ravel().tolist()), tuple(dv.tolist()),
+                    tuple(dp.tolist()))
+        _, _, _, D, dv, dp = law.unpack_floats(x)
+        return tau, D, dv, dp
 
-    @staticmethod
-    def _as_statistics(C, s, q):
-        return law.FrameStatistics(np.reshape(C, (3, 3)), np.array(s), q)
+    def _statistics_now(self, context, x, mode):
+        """(geometry, C, s, increments) of the held frame moved to the
+        present (module docstring), C and s as float tuples (row-major C),
+        for the state list ``x``; geometry None = too few valid landmarks.
+        """
+        geometry, _, _, floats, _ = self._frame(context)
+        if geometry is None:
+            return None, None, None, None
+        C, s = floats
+        increments = self._increments_now(context, x, mode)
+        if increments is None:
+            return geometry, C, s, None
+        tau, D, dv, dp = increments
+        R = law.rotation_floats(x[0:4])
+        C, s = law.predict_statistics_floats(
+            C, s, tau, R, x[4:7], D, dv, dp, self._g_floats,
+            geometry.total_weight)
+        return geometry, C, s, increments
 
     # ---------------------------------------------------------- callbacks
 
@@ -357,8 +385,8 @@ class HybridObserver(LeafSystem):
         geometry = now[0]
         if geometry is None:
             return 1.0
-        R_hat = tuple(
-            context.get_continuous_state_vector().CopyToVector()[_R]
+        R_hat = law.rotation_floats(
+            context.get_continuous_state_vector().CopyToVector()[_Q]
             .tolist())
         last = self._last_witness
         if last is not None and last[0] is now and last[1] == R_hat:
@@ -376,14 +404,19 @@ class HybridObserver(LeafSystem):
         t_c = self._capture(context)
         if self._predict and t_c is not None and t_c != frame_time:
             gyro, accel = self._imu(context)
-            dR, dv, dp = law.extrapolated_increments(
-                gyro, accel, context.get_time() - t_c)
-            x[_DR], x[_DV], x[_DP] = dR.ravel(), dv, dp
+            tau = context.get_time() - t_c
+            _, dv, dp = law.extrapolated_increments(gyro, accel, tau)
+            x[_DQ] = quaternion_exp(np.asarray(gyro) * tau)
+            x[_DV], x[_DP] = dv, dp
             frame_time = t_c
-        for part in (_R, _DR):
-            R = x[part].reshape(3, 3)
-            if np.abs(R.T @ R - np.eye(3)).max() > _ORTHONORMALITY_TOLERANCE:
-                x[part] = project_to_so3(R).ravel()
+        for part in (_Q, _DQ):
+            norm = np.linalg.norm(x[part])
+            if not norm > 0.0 or not math.isfinite(norm):
+                raise RuntimeError(
+                    f"HybridObserver: the attitude estimate became "
+                    f"{'zero' if norm == 0.0 else 'non-finite'} at t = "
+                    f"{context.get_time():.6g} s")
+            x[part] /= norm
         if self._gains.hybrid:
             new_mode = ObserverMode(jumps, last_q, frame_time)
             geometry, C, _, _ = self._statistics_now(
@@ -392,15 +425,16 @@ class HybridObserver(LeafSystem):
             for _ in range(100):
                 if geometry is None:
                     break
-                R_hat = x[_R].reshape(3, 3)
+                R_hat = quaternion_to_rotation(x[_Q])
                 margin, q = law.jump_margin_floats(
-                    tuple(x[_R].tolist()), C,
+                    tuple(R_hat.ravel().tolist()), C,
                     self._geometry_floats(geometry)[2])
                 if margin < geometry.delta:
                     break
                 R_new, v_new, p_new = law.jump(R_hat, x[_V], x[_P], q,
                                                geometry)
-                x[_R], x[_V], x[_P] = R_new.ravel(), v_new, p_new
+                x[_Q], x[_V], x[_P] = (quaternion_from_rotation(R_new),
+                                       v_new, p_new)
                 jumps, last_q = jumps + 1, q + 1
                 # The held frame's prediction uses R̂ and v̂.
                 geometry, C, _, _ = self._statistics_now(
@@ -414,24 +448,40 @@ class HybridObserver(LeafSystem):
 
     def _calc_pose(self, context, output):
         R_hat, _, p_hat = self.get_estimate(context)
-        # The housekeeping keeps R̂ orthonormal to ~1e-12 already.
         output.set_value(RigidTransform(RotationMatrix(R_hat), p_hat))
 
     def _calc_estimate(self, context, output):
-        x = context.get_continuous_state_vector().CopyToVector()
-        output.SetFromVector(x[:15])
+        R_hat, v_hat, p_hat = self.get_estimate(context)
+        output.SetFromVector(np.concatenate([R_hat.ravel(), v_hat, p_hat]))
 
     def _calc_mode(self, context, output):
         mode = context.get_abstract_state(self._mode).get_value()
         output.SetFromVector([mode.jumps, mode.last_q])
 
     def _calc_residual(self, context, output):
+        """√(Σ k_i‖p_i − p̂ − R̂ y_i‖²/k_c) over the valid landmarks, with
+        the held frame's y_i moved to the present (``law.
+        landmark_residual``: from the residuals, never clipped)."""
+        geometry, _, _, _, y = self._frame(context)
+        if geometry is None:
+            output.SetAtIndex(0, np.inf)
+            return
         x = context.get_continuous_state_vector().CopyToVector()
-        geometry, C, s, q = self._now_cache.Eval(context)
-        output.SetFromVector([np.inf if geometry is None else
-                              law.landmark_residual(
-                                  x[_R].reshape(3, 3), x[_P],
-                                  self._as_statistics(C, s, q), geometry)])
+        R_hat = quaternion_to_rotation(x[_Q])
+        mode = context.get_abstract_state(self._mode).get_value()
+        increments = self._increments_now(context, x.tolist(), mode)
+        if increments is not None:
+            tau, D, dv, dp = increments
+            y = law.predict_measurements(
+                y, tau, np.reshape(D, (3, 3)), np.array(dv), np.array(dp),
+                R_hat, x[_V], self._g)
+        output.SetAtIndex(0, law.landmark_residual(R_hat, x[_P], y,
+                                                   geometry))
 
     def _calc_degraded(self, context, output):
         output.SetFromVector([float(self._frame(context)[0] is None)])
+
+    def _calc_landmark_count(self, context, output):
+        geometry = self._frame(context)[0]
+        output.SetAtIndex(0, 0.0 if geometry is None else
+                          float(geometry.index.size))
