@@ -164,7 +164,7 @@ def run(duration=None, repeat=3):
             scenario = _scenario(name, duration)
             print(f"bench {round_ + 1}/{repeat}: {name} "
                   f"({scenario.duration:.0f} s simulated) …", file=sys.stderr)
-            handles, _, wall = simulate(scenario, progress=False)
+            handles, _, wall, _ = simulate(scenario, progress=False)
             walls[name].append(wall)
             if name == "paper" and per_call is None:
                 per_call = per_call_costs(handles)

@@ -7,6 +7,7 @@ one-line error on stderr and exit status 2, never a traceback.
 
 import argparse
 import json
+import os
 import sys
 
 
@@ -65,7 +66,30 @@ def _simulate(args):
     scenario = load_scenario(args.scenario, args.scenario_name,
                              args.scenario_text)
     _run_and_report(args, lambda meshcat: write_results(
-        scenario, args.out, meshcat), live=args.meshcat)
+        scenario, args.out, meshcat, keep_failed=args.keep_failed),
+        live=args.meshcat)
+
+
+def _sweep(args):
+    from drake_vio.report.output import check_output_dir
+    from drake_vio.sweep import load_spec, run_sweep
+
+    spec = load_spec(args.spec, samples=args.samples)
+    out = check_output_dir(args.out)
+    if out.exists() and not os.access(out, os.W_OK):
+        raise ValueError(f"--out: {out} is not writable")
+    if not os.access(out.resolve().parent, os.W_OK):
+        raise ValueError(f"--out: {out.resolve().parent} is not writable")
+    summary = run_sweep(spec, out, jobs=args.jobs, scheduler=args.scheduler)
+    low, high = summary["success_rate_wilson95"]
+    print(json.dumps({k: summary[k] for k in (
+        "samples", "succeeded", "success_rate", "success_rate_wilson95",
+        "statuses", "worst_indices", "wall_time_s", "samples_per_s",
+        "per_sample_overhead_fraction")}, indent=2))
+    print(f"success {summary['succeeded']}/{summary['samples']} "
+          f"({100 * summary['success_rate']:.1f} %, 95 % "
+          f"[{100 * low:.1f}, {100 * high:.1f}] %); table written to "
+          f"{args.out}/", file=sys.stderr)
 
 
 def _diagram(args):
@@ -137,7 +161,25 @@ def make_parser():
                      help="serve the live Meshcat view (localhost only)")
     sim.add_argument("--no-replay", action="store_true",
                      help="skip the Meshcat replay (replay.html)")
+    sim.add_argument("--keep-failed", action="store_true",
+                     help="write the partial results of a run that fails "
+                          "(it still exits non-zero)")
     sim.set_defaults(func=_simulate)
+
+    sweep = commands.add_parser(
+        "sweep", help="run the samples of a sweep spec (many closed loops) "
+                      "and write one table")
+    sweep.add_argument("spec", metavar="SPEC.yaml", help="sweep spec")
+    sweep.add_argument("--out", required=True, help="output folder")
+    sweep.add_argument("--jobs", type=_positive_int, default=None,
+                       help="worker processes (default: the number of "
+                            "cores)")
+    sweep.add_argument("--scheduler", default=None, metavar="local|ADDRESS",
+                       help="run on Dask: 'local' starts a LocalCluster, an "
+                            "address (tcp://host:8786) connects to one")
+    sweep.add_argument("--samples", type=_positive_int, default=None,
+                       help="number of samples (default: the spec's)")
+    sweep.set_defaults(func=_sweep)
 
     diagram = commands.add_parser(
         "diagram", help="render the closed-loop block diagram (Graphviz)")

@@ -81,7 +81,14 @@ def controller_config(scenario):
         hybrid=c.hybrid, variant=c.variant,
         compensate_friction=c.compensate_friction, friction=friction,
         friction_compensation_epsilon=c.friction_compensation_epsilon,
-        startup=c.startup, engage_residual_m=c.engage_residual_m)
+        startup=c.startup, engage_residual_m=c.engage_residual_m,
+        engage_dwell_s=c.engage_dwell_s,
+        engage_min_landmarks=c.engage_min_landmarks,
+        engage_blend=c.engage_blend,
+        engage_speed_fraction=c.engage_speed_fraction,
+        engage_blend_min_s=c.engage_blend_min_s,
+        fallback_lost_s=c.fallback_lost_s,
+        fallback_residual_m=c.fallback_residual_m)
 
 
 def trajectory_system(scenario):
@@ -164,18 +171,22 @@ def build_closed_loop(scenario, meshcat=None, log=True, geometry=None):
                     controller.GetInputPort("estimated_pose"))
     builder.Connect(observer.GetOutputPort("residual"),
                     controller.GetInputPort("observer_residual"))
+    builder.Connect(observer.GetOutputPort("landmark_count"),
+                    controller.GetInputPort("observer_landmark_count"))
     builder.Connect(blocks["encoders"].GetOutputPort("joint_state"),
                     controller.GetInputPort("joint_state"))
     for port in ("desired_pose", "desired_twist", "desired_twist_rate"):
         builder.Connect(trajectory.GetOutputPort(port),
                         controller.GetInputPort(port))
     torque = controller.GetOutputPort("torque")
+    blocks["control_hold"] = None
     if scenario.controller.rate_hz > 0:
         hold = builder.AddNamedSystem("control_hold", ZeroOrderHold(
             1.0 / scenario.controller.rate_hz, plant.num_actuators()))
         builder.Connect(torque, hold.get_input_port())
         builder.Connect(hold.get_output_port(),
                         plant.get_actuation_input_port())
+        blocks["control_hold"] = hold
     else:
         builder.Connect(torque, plant.get_actuation_input_port())
 
@@ -194,10 +205,27 @@ def build_closed_loop(scenario, meshcat=None, log=True, geometry=None):
                   if geometry else None)
     diagram = builder.Build()
     diagram.set_name("drake_vio_closed_loop")
-    X_WT0 = trajectory.motion(0.0)[0]
-    q0 = solve_tool_pose_ik(plant, arm, X_WT0, _IK_GUESS)
+    q0 = start_configuration(scenario, plant, arm, trajectory)
     return dict(diagram=diagram, arm=arm, q0=q0, X_ST=X_ST, logs=logs,
                 visualizer=visualizer, **blocks)
+
+
+def start_configuration(scenario, plant, arm, trajectory):
+    """q(0): the IK solution of the path's first pose plus
+    ``arm.initial_joint_offset_deg``; raises ValueError naming the field
+    when that leaves a joint's range."""
+    q0 = solve_tool_pose_ik(plant, arm, trajectory.motion(0.0)[0],
+                            _IK_GUESS)
+    q0 = q0 + np.radians(scenario.arm.initial_joint_offset_deg)
+    for i, joint in enumerate(arm.joints):
+        low, high = (joint.position_lower_limits()[0],
+                     joint.position_upper_limits()[0])
+        if not low <= q0[i] <= high:
+            raise ValueError(
+                f"arm.initial_joint_offset_deg[{i}] puts joint "
+                f"{joint.name()} at {np.degrees(q0[i]):.1f}°, outside its "
+                f"range [{np.degrees(low):.1f}°, {np.degrees(high):.1f}°]")
+    return q0
 
 
 # Elbow-up guess for the IK of the start pose (lift up, tilt down, wrist

@@ -19,6 +19,7 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from drake_vio.arm import MODELS_DIR
 from drake_vio.landmarks import DEFAULT_LANDMARKS_W, validate_landmarks
+from drake_vio.run_status import FailureConfig
 from drake_vio.sensors.encoders import EncoderConfig
 from drake_vio.sensors.imu import ImuConfig
 from drake_vio.sensors.stereo import StereoConfig
@@ -93,6 +94,23 @@ class ControllerScenario:
     friction_error: float = 0.0
     startup: str = "hold_until_observer_converged"
     engage_residual_m: float = 0.01
+    engage_dwell_s: float = 0.25
+    engage_min_landmarks: int = 3
+    engage_blend: bool = True
+    engage_speed_fraction: float = 0.6
+    engage_blend_min_s: float = 0.5
+    fallback_lost_s: float = 0.5
+    fallback_residual_m: float = 0.05
+
+
+@dataclass
+class ArmScenario:
+    """The arm's start: ``initial_joint_offset_deg`` (6 numbers) is added
+    to the IK solution of the path's first pose (zeros = start on the
+    path)."""
+
+    initial_joint_offset_deg: list[float] = field(
+        default_factory=lambda: [0.0] * 6)
 
 
 @dataclass
@@ -112,6 +130,8 @@ class Scenario:
     observer: ObserverScenario = field(default_factory=ObserverScenario)
     controller: ControllerScenario = field(
         default_factory=ControllerScenario)
+    arm: ArmScenario = field(default_factory=ArmScenario)
+    failure: FailureConfig = field(default_factory=FailureConfig)
     simulator: SimulatorConfig = field(
         default_factory=lambda: SimulatorConfig(accuracy=1e-6))
 
@@ -155,6 +175,9 @@ class Scenario:
             if value <= -1.0:
                 raise ValueError(f"controller.{name} must be > -1 (got "
                                  f"{value})")
+        require_shape("arm.initial_joint_offset_deg",
+                      self.arm.initial_joint_offset_deg, (6,))
+        self.failure.validate()
         require_positive("simulator.accuracy", self.simulator.accuracy)
         require_positive("simulator.max_step_size",
                          self.simulator.max_step_size)

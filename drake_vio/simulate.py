@@ -9,9 +9,11 @@ import time
 
 import numpy as np
 from pydrake.common import RandomGenerator
+from pydrake.math import RollPitchYaw
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_vio.diagram import build_closed_loop
+from drake_vio.lie import rotation_angle
 from drake_vio.report import figures, replay
 from drake_vio.report.measures import (
     estimated_poses,
@@ -24,12 +26,35 @@ from drake_vio.report.measures import (
 )
 from drake_vio.report.output import staged_output_dir
 from drake_vio.report.progress import progress_monitor
+from drake_vio.run_status import (
+    RunMonitor,
+    RunStatus,
+    status_of_exception,
+)
 
 
-def simulate(scenario, meshcat=None, progress=True, geometry=None):
-    """Builds and runs the closed loop (``build_closed_loop``'s
-    ``geometry``); returns (handles, data, wall)."""
-    handles = build_closed_loop(scenario, meshcat, geometry=geometry)
+class RunFailedError(RuntimeError):
+    """A run that ended with a status other than ``ok``; the message is
+    the one line the CLI prints, ``metrics`` what the run measured."""
+
+    def __init__(self, metrics):
+        super().__init__(
+            f"the run ended at t = {metrics['status_time_s']:.4g} s with "
+            f"status {metrics['status']}: {metrics['reason']}")
+        self.metrics = metrics
+
+
+def simulate(scenario, meshcat=None, progress=True, geometry=None,
+             handles=None):
+    """Builds (unless ``handles`` of a built diagram are given) and runs
+    the closed loop; returns (handles, data, wall, status).
+
+    The run ends early, cleanly, when the ``RunMonitor`` finds a failure
+    or the simulation raises; ``status`` (a ``run_status.RunStatus``)
+    says which, and ``data`` holds the logs up to then.
+    """
+    if handles is None:
+        handles = build_closed_loop(scenario, meshcat, geometry=geometry)
     diagram, plant = handles["diagram"], handles["plant"]
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
@@ -38,28 +63,44 @@ def simulate(scenario, meshcat=None, progress=True, geometry=None):
     diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
     plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
                        handles["q0"])
-    if progress:
-        simulator.set_monitor(progress_monitor(scenario.duration))
+    # The initial estimate comes from the scenario, not from the diagram's
+    # defaults, so that a diagram built for another sample can be reused.
+    o, observer = scenario.observer, handles["observer"]
+    observer.set_estimate(
+        observer.GetMyMutableContextFromRoot(context),
+        RollPitchYaw(np.radians(o.initial_rpy_deg)).ToRotationMatrix()
+        .matrix(), o.initial_velocity, o.initial_position)
+    monitor = RunMonitor(handles, scenario.failure, progress_monitor(
+        scenario.duration) if progress else None)
+    simulator.set_monitor(monitor)
     if handles["visualizer"] is not None:
         handles["visualizer"].StartRecording()
     start = time.perf_counter()
-    simulator.AdvanceTo(scenario.duration)
+    status = None
+    try:
+        simulator.AdvanceTo(scenario.duration)
+    except RuntimeError as error:
+        status = status_of_exception(error, context.get_time())
     wall = time.perf_counter() - start
+    if status is None:
+        status = monitor.status
     data = {}
     for name, log in handles["logs"].items():
         entry = log.FindLog(context)
         data[name] = (entry.sample_times().copy(), entry.data().T.copy())
     handles["simulator"] = simulator
-    return handles, data, wall
+    return handles, data, wall, status
 
 
 def series(scenario, handles, data):
     """Time series behind the metrics and figures."""
     plant, arm = handles["plant"], handles["arm"]
     t, states = data["state"]
+    n = min(len(t), len(data["estimate"][0]))  # a run that stopped early
+    t, states = t[:n], states[:n]
     X_WS = frame_poses(plant, arm.imu_frame, states)
     X_WT = frame_poses(plant, arm.tool_frame, states)
-    estimate = data["estimate"][1]
+    estimate = data["estimate"][1][:n]
     X_WS_hat = estimated_poses(estimate)
     X_WT_hat = [X.multiply(handles["X_ST"]) for X in X_WS_hat]
     trajectory = handles["trajectory"]
@@ -77,30 +118,71 @@ def series(scenario, handles, data):
                 tracking_position_m=track_pos)
 
 
-def metrics(scenario, handles, data, wall, s):
-    """metrics.json of the issue: observer, tracking over the lap, torque
-    demand and joint speed against the limits, warnings."""
+def _initial_errors(scenario, handles):
+    """(attitude [°], position [m]) of the initial estimate against the
+    true IMU pose at q(0)."""
+    plant, arm = handles["plant"], handles["arm"]
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, handles["q0"])
+    X_WS = plant.CalcRelativeTransform(context, plant.world_frame(),
+                                       arm.imu_frame)
+    o = scenario.observer
+    R_hat = RollPitchYaw(np.radians(o.initial_rpy_deg)).ToRotationMatrix()
+    angle = rotation_angle(X_WS.rotation().matrix().T @ R_hat.matrix())
+    return (float(np.degrees(angle)),
+            float(np.linalg.norm(X_WS.translation()
+                                 - np.asarray(o.initial_position))))
+
+
+def _engagement_errors(t, att, pos, mode_t, engaged):
+    """The true estimation error at each engagement (the larger of the two
+    log samples around it), as (times, attitude [°], position [m])."""
+    rises = np.flatnonzero(np.diff(engaged.astype(int)) > 0) + 1
+    times = list(mode_t[rises])
+    if engaged.size and engaged[0]:
+        times.insert(0, float(mode_t[0]))
+    out_att, out_pos = [], []
+    for te in times:
+        k = int(np.searchsorted(t, te))
+        window = slice(max(k - 1, 0), min(k + 1, len(t)))
+        out_att.append(float(np.max(att[window])) if len(t) else None)
+        out_pos.append(float(np.max(pos[window])) if len(t) else None)
+    return [float(x) for x in times], out_att, out_pos
+
+
+def metrics(scenario, handles, data, wall, s, status=None):
+    """metrics.json: status, observer, tracking over the lap (clipped to
+    the run), torque demand and joint speed against the limits, warnings.
+    """
+    status = status or RunStatus()
     t = s["t"]
     start = scenario.trajectory.start_s
-    lap = (t >= start) & (t <= start + 4 * scenario.trajectory.seconds_per_side)
+    lap_end = start + 4 * scenario.trajectory.seconds_per_side
+    end = min(lap_end, float(t[-1]) if len(t) else 0.0)
+    lap = (t >= start) & (t <= end)
     torque_t, torque = data["torque"]
     warnings, limits = limit_metrics(handles["plant"], handles["arm"],
                                      data["state"][1], torque)
     effort = np.array(limits["torque"]["effort_limit_nm"])
     saturated = np.any(np.abs(torque) > effort, axis=1)
-    limits["torque"]["saturated_fraction"] = float(saturated.mean())
+    limits["torque"]["saturated_fraction"] = (float(saturated.mean())
+                                              if saturated.size else 0.0)
     mode_t, mode = data["controller_mode"]
-    engaged = np.flatnonzero(mode[:, 3] > 0.5)
+    engaged_column = mode[:, 3] > 0.5
+    engaged = np.flatnonzero(engaged_column)
     obs_t, obs_mode = data["observer_mode"]
     ctrl_jumps = rise_times(mode_t, mode[:, 2])
     obs_jumps = rise_times(obs_t, obs_mode[:, 0])
     att, pos = s["estimation_attitude_deg"], s["estimation_position_m"]
     t_att = settle_time(t, att, 1.0)
     t_pos = settle_time(t, pos, 0.01)
-    for name, values in (("estimate", data["estimate"][1]),
-                         ("torque", torque)):
+    estimate = data["estimate"][1]
+    for name, values in (("estimate", estimate), ("torque", torque)):
         if not np.all(np.isfinite(values)):
             warnings.append(f"the {name} became NaN or infinite")
+    if status.status != "ok":
+        warnings.append(f"the run ended at t = {status.time_s:.4g} s with "
+                        f"status {status.status}: {status.reason}")
     if t_att is None or t_pos is None:
         warnings.append("the observer did not settle within 1° and 1 cm")
     if engaged.size == 0:
@@ -112,14 +194,41 @@ def metrics(scenario, handles, data, wall, s):
     if saturated.any():
         warnings.append(f"torque demand exceeded an effort limit in "
                         f"{100 * saturated.mean():.1f} % of the samples")
+    if not lap.any():
+        warnings.append(
+            f"the run ended at {end:.3g} s, before the lap window starts "
+            f"({start:.3g} s): the lap metrics are null")
+    elif end < lap_end:
+        warnings.append(
+            f"the lap window is clipped to the run: [{start:.3g}, "
+            f"{end:.3g}] s of [{start:.3g}, {lap_end:.3g}] s")
+    fallbacks = int(mode[-1, 4]) if mode.shape[1] > 4 and len(mode) else 0
+    if fallbacks:
+        warnings.append(f"the controller fell back to the joint-space hold "
+                        f"{fallbacks} time(s): the estimate stopped being "
+                        f"consistent")
+    engage_times, engage_att, engage_pos = _engagement_errors(
+        t, att, pos, mode_t[:len(t)], engaged_column[:len(t)])
+    R_rows = estimate[:, :9].reshape(-1, 3, 3)
+    finite = np.all(np.isfinite(R_rows), axis=(1, 2))
+    orthonormality = (float(np.abs(np.einsum(
+        "nji,njk->nik", R_rows[finite], R_rows[finite])
+        - np.eye(3)).max()) if finite.any() else None)
+    initial_att, initial_pos = _initial_errors(scenario, handles)
 
     def rms(x, mask=lap):
-        return float(np.sqrt(np.mean(x[mask] ** 2)))
+        return float(np.sqrt(np.mean(x[mask] ** 2))) if mask.any() else None
+
+    def peak(x, mask=lap):
+        return float(x[mask].max()) if mask.any() else None
 
     return {
+        "status": status.status,
+        "reason": status.reason,
+        "status_time_s": status.time_s,
         "scenario_duration_s": scenario.duration,
         "wall_time_s": wall,
-        "realtime_factor": scenario.duration / wall,
+        "realtime_factor": (float(t[-1]) if len(t) else 0.0) / wall,
         "warnings": warnings,
         "observer": {
             "jumps": int(obs_mode[-1, 0]),
@@ -129,20 +238,24 @@ def metrics(scenario, handles, data, wall, s):
             "rms_position_error_m": rms(pos),
             "rms_attitude_error_deg": rms(att),
             "rms_velocity_error_m_s": rms(s["estimation_velocity_m_s"]),
+            "max_orthonormality_error": orthonormality,
+            "initial_attitude_error_deg": initial_att,
+            "initial_position_error_m": initial_pos,
         },
         "tracking": {
-            "window_s": [start, start + 4 * scenario.trajectory
-                         .seconds_per_side],
+            "window_s": [start, end] if lap.any() else None,
             "rms_position_error_m": rms(s["tracking_position_m"]),
-            "max_position_error_m": float(
-                s["tracking_position_m"][lap].max()),
+            "max_position_error_m": peak(s["tracking_position_m"]),
             "rms_attitude_error_deg": rms(s["tracking_attitude_deg"]),
-            "max_attitude_error_deg": float(
-                s["tracking_attitude_deg"][lap].max()),
+            "max_attitude_error_deg": peak(s["tracking_attitude_deg"]),
             "controller_jumps": int(mode[-1, 2]),
             "controller_jump_times_s": ctrl_jumps.tolist(),
             "engaged_at_s": float(mode_t[engaged[0]]) if engaged.size
             else None,
+            "engaged_estimation_error_deg": max(engage_att, default=None),
+            "engaged_estimation_error_m": max(engage_pos, default=None),
+            "engagement_times_s": engage_times,
+            "fallbacks": fallbacks,
             "min_sigma_J": float(np.min(data["sigma_min"][1])),
         },
         **limits,
@@ -167,13 +280,22 @@ def _record_scene(meshcat, scenario, handles, s):
                    s["X_WT_hat"][::step])
 
 
-def write_results(scenario, out_dir, meshcat=None, progress=True):
+def write_results(scenario, out_dir, meshcat=None, progress=True,
+                  keep_failed=False):
     """Runs ``scenario`` and writes metrics.json, log.npz, the figures and
-    (with a Meshcat) replay.html into ``out_dir``; returns the metrics."""
+    (with a Meshcat) replay.html into ``out_dir``; returns the metrics.
+
+    Raises:
+        RunFailedError: the run did not end ``ok``; nothing is written unless
+            ``keep_failed`` (then the partial results are, and the error
+            is still raised).
+    """
     with staged_output_dir(out_dir) as stage:
-        handles, data, wall = simulate(scenario, meshcat, progress)
+        handles, data, wall, status = simulate(scenario, meshcat, progress)
         s = series(scenario, handles, data)
-        result = metrics(scenario, handles, data, wall, s)
+        result = metrics(scenario, handles, data, wall, s, status)
+        if status.status != "ok" and not keep_failed:
+            raise RunFailedError(result)
         np.savez_compressed(
             stage / "log.npz",
             **{f"{k}_t": v[0] for k, v in data.items()},
@@ -198,4 +320,6 @@ def write_results(scenario, out_dir, meshcat=None, progress=True):
             replay.write_replay(meshcat, stage / "replay.html")
         with open(stage / "metrics.json", "w") as f:
             json.dump(result, f, indent=2)
+    if status.status != "ok":
+        raise RunFailedError(result)
     return result

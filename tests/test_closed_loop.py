@@ -43,7 +43,7 @@ def test_geometry_changes_nothing_along_the_run():
     scenario = load_scenario(name="realistic", text="duration: 1.5")
     runs = []
     for geometry in (False, True):
-        handles, data, _ = simulate(scenario, progress=False,
+        handles, data, _, _ = simulate(scenario, progress=False,
                                     geometry=geometry)
         assert (handles["plant"].num_collision_geometries() > 0) == geometry
         runs.append(data["state"][1])
@@ -104,9 +104,9 @@ def test_committed_block_diagram_matches_the_code():
 
 def _run(name, text=None):
     scenario = load_scenario(name=name, text=text)
-    handles, data, wall = simulate(scenario, progress=False)
+    handles, data, wall, status = simulate(scenario, progress=False)
     s = series(scenario, handles, data)
-    return scenario, metrics(scenario, handles, data, wall, s)
+    return scenario, metrics(scenario, handles, data, wall, s, status)
 
 
 @pytest.fixture(scope="module")

@@ -292,7 +292,7 @@ def test_outputs_at_a_fixed_state():
     assert controller.GetOutputPort("sigma_min").Eval(context)[0] == \
         pytest.approx(np.linalg.svd(J, compute_uv=False)[-1], rel=1e-12)
     np.testing.assert_array_equal(
-        controller.GetOutputPort("mode").Eval(context), [theta, j, 0, 1])
+        controller.GetOutputPort("mode").Eval(context), [theta, j, 0, 1, 0])
 
 
 def _dls_torque_reference(plant, arm, x, zdot_cmd, threshold, max_damping):
@@ -435,7 +435,8 @@ class _PoseChangedAtInitialization(LeafSystem):
         return EventStatus.Succeeded()
 
 
-def _closed_loop(config, X_e0, z_d=None, residual=None, pose_at_init=None):
+def _closed_loop(config, X_e0, z_d=None, residual=None, pose_at_init=None,
+                 landmark_count=None):
     """Arm plant (= the controller's model, no friction, gravity on), true
     pose and encoder inputs; returns (simulator, controller, plant)."""
     builder = DiagramBuilder()
@@ -469,6 +470,9 @@ def _closed_loop(config, X_e0, z_d=None, residual=None, pose_at_init=None):
     if residual is not None:
         builder.Connect(builder.AddSystem(residual).get_output_port(),
                         controller.GetInputPort("observer_residual"))
+    if landmark_count is not None:
+        builder.Connect(builder.AddSystem(landmark_count).get_output_port(),
+                        controller.GetInputPort("observer_landmark_count"))
     builder.Connect(controller.GetOutputPort("torque"),
                     plant.get_actuation_input_port())
     simulator = Simulator(builder.Build())
@@ -481,15 +485,17 @@ def _closed_loop(config, X_e0, z_d=None, residual=None, pose_at_init=None):
 
 def _run(simulator, controller, duration):
     """Advances to ``duration``; returns the per-step log: t, θ, j, jumps,
-    engaged, Φ, V, attitude error, position error, τ (6)."""
+    engaged, Φ, V, attitude error, position error, τ (6), fallbacks."""
     context = controller.GetMyContextFromRoot(simulator.get_context())
     ports = [controller.GetOutputPort(name) for name in
              ("mode", "lyapunov", "tracking_error", "torque")]
     rows = []
 
     def monitor(root):
-        rows.append(np.concatenate([[root.get_time()]]
-                                   + [p.Eval(context) for p in ports]))
+        mode = ports[0].Eval(context)
+        rows.append(np.concatenate([[root.get_time()], mode[:4]]
+                                   + [p.Eval(context) for p in ports[1:]]
+                                   + [mode[4:]]))
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
@@ -662,19 +668,87 @@ def test_hold_torque_away_from_q_hold():
         rtol=1e-12)
 
 
-def test_engages_once_the_residual_drops_and_stays_engaged():
+class _Schedule(LeafSystem):
+    """A scalar output that follows ``[(t_from, value), …]`` (the last
+    entry whose t_from ≤ t)."""
+
+    def __init__(self, steps):
+        super().__init__()
+        self.DeclareVectorOutputPort(
+            "value", 1, lambda context, out: out.SetAtIndex(0, [
+                v for t0, v in steps if t0 <= context.get_time()][-1]),
+            prerequisites_of_calc={self.time_ticket()})
+
+
+def test_a_brief_dip_of_the_residual_does_not_engage():
+    """Below the threshold for 0.1 s, less than the 0.25 s dwell."""
     X_e0 = _X_e(180.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])
     config = ControllerConfig(gains=GAINS, compensate_friction=False)
     simulator, controller, _ = _closed_loop(
         config, X_e0, residual=_StepResidual(0.05, 0.001, 0.2, 0.3))
-    log = _run(simulator, controller, 0.5)
+    log = _run(simulator, controller, 0.6)
+    assert np.all(log[:, 4] == 0) and np.all(log[:, 3] == 0)
+
+
+@pytest.mark.parametrize("blend", [False, True])
+def test_engages_after_the_dwell(blend):
+    """Consistent from 0.2 s: engaged 0.25 s later. Without the transition
+    the 180° error is in the jump set and the law jumps; with it the
+    desired pose starts at the estimate (X_e = I), so no jump is needed
+    and the error stays small while the desired pose moves to the path."""
+    X_e0 = _X_e(180.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])
+    config = ControllerConfig(gains=GAINS, compensate_friction=False,
+                              engage_blend=blend)
+    simulator, controller, _ = _closed_loop(
+        config, X_e0, residual=_StepResidual(0.05, 0.001, 0.2, 10.0))
+    log = _run(simulator, controller, 0.8)
     t, jumps, engaged = log[:, 0], log[:, 3], log[:, 4]
-    assert np.all(engaged[t < 0.2] == 0) and np.all(jumps[t < 0.2] == 0)
-    assert np.all(engaged[t >= 0.25] == 1)  # also after the residual rose
+    assert np.all(engaged[t < 0.45 - 1e-9] == 0)
+    assert np.all(engaged[t >= 0.46] == 1)
     mode = controller.get_mode(
         controller.GetMyContextFromRoot(simulator.get_context()))
-    assert 0.2 <= mode.engage_time < 0.25
-    assert mode.jumps >= 1  # the 180° error is in the jump set
+    assert 0.45 <= mode.engage_time < 0.46
+    if blend:
+        assert mode.jumps == 0
+        assert mode.blend is not None and mode.blend.duration_s > 0.5
+        after = t >= 0.46
+        assert np.degrees(log[after, 7]).max() < 1.0
+    else:
+        assert mode.jumps >= 1 and mode.blend is None
+
+
+def test_falls_back_to_the_hold_and_re_engages():
+    """Residual above fallback_residual_m at 0.8 s: hold at the current q;
+    consistent again from 1.0 s: re-engaged after the dwell."""
+    X_e0 = _X_e(20.0, AXIS_111, [0.02, 0.0, 0.0])
+    config = ControllerConfig(gains=GAINS, compensate_friction=False)
+    residual = _Schedule([(0.0, 0.001), (0.8, 0.2), (1.0, 0.001)])
+    simulator, controller, plant = _closed_loop(config, X_e0,
+                                                residual=residual)
+    log = _run(simulator, controller, 1.5)
+    t, engaged, fallbacks = log[:, 0], log[:, 4], log[:, -1]
+    # A discontinuous input is seen at the start of the next step.
+    assert np.all(engaged[(t > 0.26) & (t < 0.8)] == 1)
+    assert np.all(engaged[(t > 0.85) & (t < 1.25)] == 0)
+    assert np.all(engaged[t > 1.35] == 1)
+    assert fallbacks[-1] == 1
+    mode = controller.get_mode(
+        controller.GetMyContextFromRoot(simulator.get_context()))
+    assert mode.q_hold is not None and not np.allclose(mode.q_hold, Q0)
+
+
+def test_falls_back_when_landmarks_are_lost():
+    X_e0 = _X_e(20.0, AXIS_111, [0.02, 0.0, 0.0])
+    config = ControllerConfig(gains=GAINS, compensate_friction=False,
+                              fallback_lost_s=0.3)
+    simulator, controller, _ = _closed_loop(
+        config, X_e0, residual=ConstantVectorSource([0.001]),
+        landmark_count=_Schedule([(0.0, 6.0), (0.5, 2.0)]))
+    log = _run(simulator, controller, 1.0)
+    t, engaged = log[:, 0], log[:, 4]
+    assert np.all(engaged[(t > 0.26) & (t < 0.79)] == 1)
+    assert np.all(engaged[t > 0.85] == 0)
+    assert log[-1, -1] == 1
 
 
 def test_engaged_from_the_start_without_a_residual_input():

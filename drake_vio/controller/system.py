@@ -37,12 +37,18 @@ margin = Φ(X_e, θ, j) − min_c Φ(X_e, c), triggers an
 ``UnrestrictedUpdateEvent`` reset (θ, j)⁺ = argmin_c Φ(X_e, c). Jumps are
 active only while engaged and with ``hybrid``.
 
-Start-up. Until engaged the torque is a joint-space hold at q_hold (the
-encoder q at t = 0): τ = −τ_g(q) + K_p (q_hold − q) − K_d q̇ (+ F̂(q̇)), θ
-does not flow and no jumps happen. The controller engages once
-``observer_residual`` < ``engage_residual_m`` and then stays engaged. While
-waiting, a second witness, residual − threshold, localizes the crossing
-within a step.
+Start-up (``engagement``; docs/controller.md, "Start-up"). Until engaged
+the torque is a joint-space hold at q_hold (the encoder q at t = 0, or at
+the fallback): τ = −τ_g(q) + K_p (q_hold − q) − K_d q̇ (+ F̂(q̇)), θ does
+not flow and no jumps happen. The controller engages once the estimate has
+been consistent for ``engage_dwell_s`` (``observer_residual`` <
+``engage_residual_m`` with ≥ ``engage_min_landmarks`` landmarks), then
+tracks a transition from the estimated tool pose to the path
+(``engage_blend``) that keeps the joints within a fraction of their speed
+limits. It falls back to the hold at the current q when the estimate stops
+being consistent, and re-engages by the same rule. While waiting, a second
+witness, residual − threshold, localizes the start of the dwell within a
+step.
 
 Housekeeping. The same idempotent update runs at initialization, at the
 start of every integration step, on both witnesses and as a forced event:
@@ -92,6 +98,11 @@ from drake_vio.arm import (
     friction_torque_floats,
 )
 from drake_vio.controller import law
+from drake_vio.controller.engagement import (
+    Blend,
+    blended_desired,
+    start_blend,
+)
 from drake_vio.lie import rotation_angle
 
 VARIANTS = ("corrected", "paper_literal")
@@ -126,9 +137,23 @@ class ControllerConfig:
         max_damping: λ_max of the damped least squares (reached at
             σ_min = 0), > 0.
         startup: "hold_until_observer_converged" = joint-space hold at the
-            encoder q of t = 0 until ``observer_residual`` <
-            ``engage_residual_m``; "none" = task-space law from t = 0.
+            encoder q of t = 0 until the estimate has been consistent
+            (``engagement`` module); "none" = task-space law from t = 0.
         engage_residual_m: the residual threshold [m].
+        engage_dwell_s: how long the estimate must stay consistent before
+            the controller engages [s].
+        engage_min_landmarks: landmarks the observer must use, at least
+            (3: the pose is then determined).
+        engage_blend: at engagement, move the desired pose from the
+            estimated tool pose to the path (else: track the path at once,
+            the jumps handling a large error).
+        engage_speed_fraction: the fraction of each joint's velocity limit
+            the transition is planned for, in (0, 1].
+        engage_blend_min_s: the shortest transition [s].
+        fallback_lost_s: fall back to the hold after this long with fewer
+            than ``engage_min_landmarks`` landmarks [s].
+        fallback_residual_m: fall back to the hold when the residual
+            exceeds this [m].
         hold_kp, hold_kd: per-joint hold gains [N·m/rad], [N·m·s/rad].
     """
 
@@ -142,6 +167,13 @@ class ControllerConfig:
     max_damping: float = 0.05
     startup: str = "hold_until_observer_converged"
     engage_residual_m: float = 0.01
+    engage_dwell_s: float = 0.25
+    engage_min_landmarks: int = 3
+    engage_blend: bool = True
+    engage_speed_fraction: float = 0.6
+    engage_blend_min_s: float = 0.5
+    fallback_lost_s: float = 0.5
+    fallback_residual_m: float = 0.05
     hold_kp: list[float] = field(default_factory=lambda: list(_HOLD_KP))
     hold_kd: list[float] = field(default_factory=lambda: list(_HOLD_KD))
 
@@ -156,7 +188,7 @@ class ControllerConfig:
             raise ValueError(f"{prefix}.gains must be a ControllerGains, got "
                              f"{type(self.gains).__name__}")
         self.gains.validate(f"{prefix}.gains")
-        for name in ("hybrid", "compensate_friction"):
+        for name in ("hybrid", "compensate_friction", "engage_blend"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{prefix}.{name} must be true or false, "
                                  f"got {getattr(self, name)!r}")
@@ -177,8 +209,29 @@ class ControllerConfig:
             _positive(f"{prefix}.friction_compensation_epsilon",
                       self.friction_compensation_epsilon)
         for name in ("singular_value_threshold", "max_damping",
-                     "engage_residual_m"):
+                     "engage_residual_m", "engage_speed_fraction",
+                     "engage_blend_min_s", "fallback_lost_s",
+                     "fallback_residual_m"):
             _positive(f"{prefix}.{name}", getattr(self, name))
+        if self.engage_speed_fraction > 1.0:
+            raise ValueError(f"{prefix}.engage_speed_fraction must be in "
+                             f"(0, 1], got {self.engage_speed_fraction!r}")
+        if self.fallback_residual_m <= self.engage_residual_m:
+            raise ValueError(
+                f"{prefix}.fallback_residual_m must exceed "
+                f"{prefix}.engage_residual_m, got "
+                f"{self.fallback_residual_m!r} <= "
+                f"{self.engage_residual_m!r}")
+        dwell = float(self.engage_dwell_s)
+        if not math.isfinite(dwell) or dwell < 0.0:
+            raise ValueError(f"{prefix}.engage_dwell_s must be a finite "
+                             f"number >= 0, got {self.engage_dwell_s!r}")
+        if (isinstance(self.engage_min_landmarks, bool)
+                or not isinstance(self.engage_min_landmarks, int)
+                or self.engage_min_landmarks < 3):
+            raise ValueError(f"{prefix}.engage_min_landmarks must be a "
+                             f"whole number >= 3, got "
+                             f"{self.engage_min_landmarks!r}")
         for name in ("hold_kp", "hold_kd"):
             value = getattr(self, name)
             try:
@@ -211,9 +264,15 @@ class ControllerMode:
         j: axis index of R_θ = Re(θ, e_j), 1, 2 or 3 (math.md §3.2).
         jumps: number of jumps so far.
         engaged: the task-space law is active.
-        engage_time: when it was engaged [s] (NaN = not yet).
-        q_hold: the hold configuration (encoder q at t = 0); None until
-            the first housekeeping update.
+        engage_time: when it was last engaged [s] (NaN = not yet).
+        q_hold: the hold configuration (encoder q at t = 0, or at the last
+            fallback); None until the first housekeeping update.
+        consistent_since: start of the current run of consistent
+            estimates while waiting [s] (NaN = none).
+        lost_since: since when too few landmarks are in use while engaged
+            [s] (NaN = enough).
+        fallbacks: falls back to the hold so far.
+        blend: the transition to the path (``engagement.Blend``) or None.
     """
 
     j: int = 1
@@ -221,6 +280,10 @@ class ControllerMode:
     engaged: bool = False
     engage_time: float = float("nan")
     q_hold: tuple | None = None
+    consistent_since: float = float("nan")
+    lost_since: float = float("nan")
+    fallbacks: int = 0
+    blend: Blend | None = None
 
     def __deepcopy__(self, memo):
         return self  # immutable; Drake clones abstract state often
@@ -236,14 +299,18 @@ class HybridTaskSpaceController(LeafSystem):
         ``desired_twist``: z_d (6), body twist of T_d in T_d, [ω; v];
             unconnected = 0.
         ``desired_twist_rate``: ż_d (6); unconnected = 0.
-        ``observer_residual``: (1) [m]; the controller engages once it is
-            below ``engage_residual_m``; unconnected = engaged from the
-            first housekeeping update (t = 0).
+        ``observer_residual``: (1) [m]; the controller engages once it has
+            stayed below ``engage_residual_m`` for ``engage_dwell_s``;
+            unconnected = engaged from the first housekeeping update
+            (t = 0).
+        ``observer_landmark_count``: (1) landmarks the observer uses;
+            unconnected = enough.
 
     Output ports:
         ``torque``: τ (nv) for the plant's actuation input (the arm's
             actuation matrix is the identity; checked).
-        ``mode``: [θ, j, jump count, engaged] (state only).
+        ``mode``: [θ, j, jump count, engaged, fallback count] (state
+            only).
         ``sigma_min``: smallest singular value of J_E (joint_state only).
         ``lyapunov``: [Φ, V = Φ + ½‖y‖²] (math.md §3.4; the paper's U and
             eq. 32 for "paper_literal"); NaN before engagement.
@@ -318,6 +385,8 @@ class HybridTaskSpaceController(LeafSystem):
             raise AssertionError("law.candidates changed its order")
         self._cos_sin_bar = (math.cos(self._core.theta_bar),
                              math.sin(self._core.theta_bar))
+        self._velocity_limits = [float(joint.velocity_upper_limits()[0])
+                                 for joint in arm.joints]
         self._last_jump_test = None
 
         self.DeclareContinuousState(BasicVector([0.0]))
@@ -336,17 +405,26 @@ class HybridTaskSpaceController(LeafSystem):
         self._desired_twist_rate = self.DeclareVectorInputPort(
             "desired_twist_rate", 6)
         self._residual = self.DeclareVectorInputPort("observer_residual", 1)
+        self._landmark_count = self.DeclareVectorInputPort(
+            "observer_landmark_count", 1)
 
         mode_ticket = self.abstract_state_ticket(self._mode)
         poses = {self._estimated_pose.ticket(), self._desired_pose.ticket()}
         encoders = {self._joint_state.ticket()}
         twists = {self._desired_twist.ticket(),
                   self._desired_twist_rate.ticket()}
+        self._desired_cache = self.DeclareCacheEntry(
+            "desired motion", ValueProducer(
+                allocate=lambda: AbstractValue.Make((None, None, None)),
+                calc=self._calc_desired),
+            prerequisites_of_calc=twists | {self._desired_pose.ticket(),
+                                            mode_ticket, self.time_ticket()})
+        desired = {self._desired_cache.ticket()}
         self._error_cache = self.DeclareCacheEntry(
             "tracking error X_e", ValueProducer(
                 allocate=lambda: AbstractValue.Make((None, None)),
                 calc=self._calc_error),
-            prerequisites_of_calc=poses)
+            prerequisites_of_calc=desired | {self._estimated_pose.ticket()})
         self._kinematics_cache = self.DeclareCacheEntry(
             "tool kinematics", ValueProducer(
                 allocate=lambda: AbstractValue.Make(None),
@@ -361,9 +439,10 @@ class HybridTaskSpaceController(LeafSystem):
             "jump test", ValueProducer(
                 allocate=lambda: AbstractValue.Make((None, None)),
                 calc=self._calc_jump_test),
-            prerequisites_of_calc=poses | {self.xc_ticket(), mode_ticket})
-        law_inputs = (poses | encoders | {self._desired_twist.ticket()}
-                      | {self.xc_ticket(), mode_ticket})
+            prerequisites_of_calc={self._error_cache.ticket(),
+                                   self.xc_ticket(), mode_ticket})
+        law_inputs = (poses | encoders | twists | desired
+                      | {self.xc_ticket(), mode_ticket, self.time_ticket()})
         self._command_cache = self.DeclareCacheEntry(
             "commanded twist rate", ValueProducer(
                 allocate=lambda: AbstractValue.Make((None, 0.0)),
@@ -374,7 +453,7 @@ class HybridTaskSpaceController(LeafSystem):
             "torque", nv, self._calc_torque,
             prerequisites_of_calc=law_inputs | twists)
         self.DeclareVectorOutputPort(
-            "mode", 4, self._calc_mode,
+            "mode", 5, self._calc_mode,
             prerequisites_of_calc={self.xc_ticket(), mode_ticket})
         self.DeclareVectorOutputPort(
             "sigma_min", 1, self._calc_sigma_min,
@@ -384,7 +463,7 @@ class HybridTaskSpaceController(LeafSystem):
             prerequisites_of_calc=law_inputs)
         self.DeclareVectorOutputPort(
             "tracking_error", 2, self._calc_tracking_error,
-            prerequisites_of_calc=poses)
+            prerequisites_of_calc={self._error_cache.ticket()})
 
         self.DeclareInitializationUnrestrictedUpdateEvent(self._housekeeping)
         self.DeclarePerStepUnrestrictedUpdateEvent(self._housekeeping)
@@ -465,11 +544,22 @@ class HybridTaskSpaceController(LeafSystem):
 
     # -------------------------------------------------------- cache entries
 
+    def _calc_desired(self, context, value):
+        """(X_WTd, z_d, ż_d) the law tracks: the desired motion, or the
+        transition to it after engagement (``engagement.blended_desired``).
+        """
+        mode = context.get_abstract_state(self._mode).get_value()
+        value.set_value(blended_desired(
+            mode.blend, context.get_time(),
+            self._desired_pose.Eval(context),
+            self._vector(self._desired_twist, context),
+            self._vector(self._desired_twist_rate, context)))
+
     def _calc_error(self, context, value):
         """X_e = X_WTd⁻¹ X̂_WS X_ST (math.md §3.1) as (R_e, p_e) tuples,
-        R_e row-major."""
+        R_e row-major, with X_WTd from the desired-motion cache."""
         X_WS = self._estimated_pose.Eval(context)
-        X_WTd = self._desired_pose.Eval(context)
+        X_WTd = self._desired_cache.Eval(context)[0]
         m = X_WTd.InvertAndCompose(X_WS.multiply(self._X_ST)) \
             .GetAsMatrix34().ravel().tolist()
         value.set_value(((m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9],
@@ -524,10 +614,9 @@ class HybridTaskSpaceController(LeafSystem):
         R_e, p_e = self._error_cache.Eval(context)
         z = self._kinematics_cache.Eval(context)[1]
         theta, mode = self._state(context)
+        _, z_d, zdot_d = self._desired_cache.Eval(context)
         _, zdot, thetadot = self._core.flow(
-            R_e, p_e, _ZERO6, z, theta, mode.j - 1,
-            (self._vector(self._desired_twist, context),
-             self._vector(self._desired_twist_rate, context)))
+            R_e, p_e, _ZERO6, z, theta, mode.j - 1, (z_d, zdot_d))
         value.set_value((np.array(zdot), thetadot))
 
     # ---------------------------------------------------------- callbacks
@@ -620,55 +709,131 @@ class HybridTaskSpaceController(LeafSystem):
         return self._delta - self._jump_test_cache.Eval(context)[0]
 
     def _residual_witness(self, context):
-        """residual − engage_residual_m while waiting for the observer."""
+        """While waiting for the observer: residual − engage_residual_m
+        (localizes the start of the dwell), and during the dwell also the
+        time left, max(t_since + dwell − t, residual − threshold) (so
+        that the engagement happens when the dwell ends, not at the next
+        step)."""
+        mode = self.get_mode(context)
         if (self._config.startup == "none"
-                or not self._residual.HasValue(context)
-                or self.get_mode(context).engaged):
+                or not self._residual.HasValue(context) or mode.engaged):
             return 1.0
         residual = float(self._residual.Eval(context)[0])
         if not math.isfinite(residual):
             return 1.0
-        return residual - self._config.engage_residual_m
+        value = residual - self._config.engage_residual_m
+        if not math.isnan(mode.consistent_since):
+            value = max(value, mode.consistent_since
+                        + self._config.engage_dwell_s - context.get_time())
+        return value
 
-    def _should_engage(self, context):
-        if self._config.startup == "none":
-            return True
-        if not self._residual.HasValue(context):
-            return True
-        residual = float(self._residual.Eval(context)[0])
-        return residual < self._config.engage_residual_m  # False for NaN
+    def _observer_health(self, context):
+        """(residual, enough landmarks) of the observer's inputs; an
+        unconnected residual reads 0 and an unconnected count enough."""
+        residual = (float(self._residual.Eval(context)[0])
+                    if self._residual.HasValue(context) else 0.0)
+        enough = (not self._landmark_count.HasValue(context)
+                  or self._landmark_count.Eval(context)[0]
+                  >= self._config.engage_min_landmarks)
+        return residual, enough
+
+    def _start_up(self, context, mode, q_now):
+        """The engagement rule (``engagement`` module): returns the
+        fields of the mode it changes."""
+        config = self._config
+        t = context.get_time()
+        if config.startup == "none" or not self._residual.HasValue(context):
+            if mode.engaged:
+                return {}
+            return dict(engaged=True, engage_time=t)
+        residual, enough = self._observer_health(context)
+        if not mode.engaged:
+            consistent = enough and residual < config.engage_residual_m
+            since = mode.consistent_since
+            if not consistent:
+                return ({} if math.isnan(since) else
+                        dict(consistent_since=math.nan))
+            if math.isnan(since):
+                since = t
+            if t - since < config.engage_dwell_s:
+                return dict(consistent_since=since)
+            blend = None
+            if config.engage_blend:
+                X_WT_hat = self._estimated_pose.Eval(context).multiply(
+                    self._X_ST)
+                blend = start_blend(
+                    t, self._desired_pose.Eval(context), X_WT_hat,
+                    self._kinematics_cache.Eval(context)[0],
+                    self._velocity_limits, config.engage_speed_fraction,
+                    config.engage_blend_min_s)
+            return dict(engaged=True, engage_time=t, consistent_since=since,
+                        lost_since=math.nan, blend=blend)
+        lost_since = mode.lost_since
+        if enough:
+            lost_since = math.nan
+        elif math.isnan(lost_since):
+            lost_since = t
+        lost = not math.isnan(lost_since) and (
+            t - lost_since >= config.fallback_lost_s)
+        if lost or not residual <= config.fallback_residual_m and enough:
+            if q_now is None:
+                return {}
+            return dict(engaged=False, q_hold=q_now, fallbacks=mode.fallbacks
+                        + 1, consistent_since=math.nan, lost_since=math.nan,
+                        blend=None, j=1)
+        return ({} if lost_since == mode.lost_since
+                or (math.isnan(lost_since) and math.isnan(mode.lost_since))
+                else dict(lost_since=lost_since))
 
     def _housekeeping(self, context, state):
         theta, mode = self._state(context)
-        q_hold = mode.q_hold
-        if q_hold is None:
-            # Sampled encoders report NaN until their own initialization
-            # event has run (all initialization events see the pre-event
-            # context), so q_hold is taken at the first finite reading.
-            q_now = self._joint_state.Eval(context)[:self._nq]
-            if np.all(np.isfinite(q_now)):
-                q_hold = tuple(q_now.tolist())
-        engaged, engage_time = mode.engaged, mode.engage_time
-        if not engaged and self._should_engage(context):
-            engaged, engage_time = True, context.get_time()
-        j, jumps = mode.j, mode.jumps
-        if engaged and self._hybrid:
-            # The first test is at the context's own (θ, j): cached, and
-            # shared with the witness at the start of the next step.
-            margin, best = self._jump_test_cache.Eval(context)
+        q_now = self._joint_state.Eval(context)[:self._nq]
+        # Sampled encoders report NaN until their own initialization event
+        # has run (all initialization events see the pre-event context).
+        q_now = tuple(q_now.tolist()) if np.all(np.isfinite(q_now)) else None
+        changes = self._start_up(context, mode, q_now)
+        if mode.q_hold is None and "q_hold" not in changes:
+            changes["q_hold"] = q_now
+        new_mode = replace(mode, **changes) if changes else mode
+        if mode.engaged and not new_mode.engaged:
+            theta = 0.0  # the hold; θ restarts at 0 on re-engagement
+        j, jumps = new_mode.j, new_mode.jumps
+        if new_mode.engaged and self._hybrid:
+            if new_mode is mode:
+                # The first test is at the context's own (θ, j): cached,
+                # and shared with the witness at the start of the next step.
+                margin, best = self._jump_test_cache.Eval(context)
+            else:  # engaged just now: X_e of the new transition
+                margin, best = self._margin(self._error_at(context, new_mode),
+                                            theta, j)
             for _ in range(_MAX_JUMPS_PER_UPDATE):
                 if margin < self._delta:
                     break
                 (theta, j), jumps = best, jumps + 1
                 margin, best = self._margin(
-                    self._error_cache.Eval(context), theta, j)
-        new_mode = ControllerMode(j, jumps, engaged, engage_time, q_hold)
+                    self._error_at(context, new_mode), theta, j)
+            if (j, jumps) != (new_mode.j, new_mode.jumps):
+                new_mode = replace(new_mode, j=j, jumps=jumps)
         if new_mode == mode and theta == self.get_theta(context):
             return EventStatus.DidNothing()
         state.get_mutable_continuous_state().get_mutable_vector() \
             .SetAtIndex(0, theta)
         state.get_mutable_abstract_state(self._mode).set_value(new_mode)
         return EventStatus.Succeeded()
+
+    def _error_at(self, context, mode):
+        """X_e for ``mode``'s transition (the error cache when it is the
+        context's own mode)."""
+        if mode is self.get_mode(context):
+            return self._error_cache.Eval(context)
+        X_WTd, _, _ = blended_desired(
+            mode.blend, context.get_time(), self._desired_pose.Eval(context),
+            _ZERO6, _ZERO6)
+        m = X_WTd.InvertAndCompose(self._estimated_pose.Eval(context)
+                                   .multiply(self._X_ST)) \
+            .GetAsMatrix34().ravel().tolist()
+        return ((m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]),
+                (m[3], m[7], m[11]))
 
     # ------------------------------------------------------------ outputs
 
@@ -700,7 +865,8 @@ class HybridTaskSpaceController(LeafSystem):
 
     def _calc_mode(self, context, output):
         theta, mode = self._state(context)
-        output.SetFromVector([theta, mode.j, mode.jumps, float(mode.engaged)])
+        output.SetFromVector([theta, mode.j, mode.jumps, float(mode.engaged),
+                              mode.fallbacks])
 
     def _calc_sigma_min(self, context, output):
         sigma_min = self._inverse_cache.Eval(context)[1]
@@ -718,7 +884,7 @@ class HybridTaskSpaceController(LeafSystem):
         z = self._kinematics_cache.Eval(context)[1]
         phi, V, _, _, _ = self._core.measure(
             R_e, p_e, z, theta, mode.j - 1,
-            (self._vector(self._desired_twist, context), _ZERO6))
+            (self._desired_cache.Eval(context)[1], _ZERO6))
         output.SetFromVector([phi, V])
 
     def _calc_tracking_error(self, context, output):

@@ -183,3 +183,56 @@ def closed_loop_figures(scenario, data, s, metrics, folder):
     fig.tight_layout()
     fig.savefig(folder / "torques.png", dpi=110)
     plt.close(fig)
+
+
+def _ecdf(ax, values, label):
+    values = np.sort(np.asarray([v for v in values if v is not None],
+                                dtype=float))
+    if values.size:
+        ax.step(values, np.arange(1, values.size + 1) / values.size,
+                where="post", label=label)
+
+
+def sweep_figure(rows, summary, filename):
+    """A sweep's summary.png: the ECDFs of both convergence times, the
+    initial attitude error against the attitude convergence time (failures
+    marked) and the success rate with its 95 % Wilson interval."""
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    ax = axes[0]
+    for key, label in (("observer.attitude_converged_s", "attitude < 1°"),
+                       ("observer.position_converged_s", "position < 1 cm")):
+        _ecdf(ax, [r.get(key) for r in rows], label)
+    ax.set_xlabel("convergence time [s]")
+    ax.set_ylabel("fraction of samples")
+    ax.set_ylim(0, 1.02)
+    ax.set_title("Observer convergence (ECDF; never = not counted)")
+    ax.legend(loc="lower right")
+    ax = axes[1]
+    for ok, style, label in ((True, "b.", "success"),
+                             (False, "rx", "failure")):
+        points = [(r.get("observer.initial_attitude_error_deg"),
+                   r.get("observer.attitude_converged_s"))
+                  for r in rows if bool(r["success"]) == ok]
+        points = [(a, np.nan if c is None else c) for a, c in points
+                  if a is not None]
+        if points:
+            a, c = np.array(points, dtype=float).T
+            ax.plot(a, c, style, ms=4, label=f"{label} ({len(points)})")
+    ax.set_xlabel("initial attitude error [°]")
+    ax.set_ylabel("attitude converged (1°) [s]")
+    ax.set_title("Initial error against convergence")
+    ax.legend(loc="upper left")
+    ax = axes[2]
+    rate = summary["success_rate"]
+    low, high = summary["success_rate_wilson95"]
+    ax.bar([0], [rate], color="tab:green", width=0.5)
+    ax.errorbar([0], [rate], yerr=[[rate - low], [high - rate]], color="k",
+                capsize=8)
+    ax.set_xticks([0], [f"{summary['succeeded']}/{summary['samples']}"])
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("success rate")
+    ax.set_title(f"Success {100 * rate:.1f} % (95 % Wilson "
+                 f"[{100 * low:.1f}, {100 * high:.1f}] %)")
+    fig.tight_layout()
+    fig.savefig(filename, dpi=100)
+    plt.close(fig)

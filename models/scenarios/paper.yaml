@@ -50,6 +50,11 @@ controller:
   mass_error: 0.0
   friction_error: 0.0
   startup: hold_until_observer_converged
+  # Engage once the landmark residual has stayed below 2 mm for 0.25 s.
+  # With these landmarks a residual r bounds the attitude error by
+  # r / 0.19 m per rad (docs/controller.md, "Start-up"): 2 mm -> 0.6 deg.
+  engage_residual_m: 0.002
+  engage_dwell_s: 0.25
 # The 100 Hz logging puts a step boundary every 10 ms anyway: fixed-step
 # RK2 on that grid (2 derivative evaluations per step) gives the figures of
 # error-controlled RK3 at accuracy 1e-4 (3.1 evaluations per step): tracking

@@ -1,0 +1,95 @@
+"""Start-up of the task-space law: when to engage, when to fall back, and
+the transition from where the tool is to the path (docs/controller.md,
+"Start-up").
+
+Engagement rule. The controller holds the joints until the observer's
+estimate has been *consistent* for ``dwell_s``: the landmark residual (the
+RMS of p_i − p̂ − R̂ y_i, computed from the residuals) below its threshold
+with at least ``min_landmarks`` landmarks in use, at every step of the
+dwell. After engagement it falls back to a joint-space hold at the current
+joint positions when the estimate stops being consistent: fewer landmarks
+than ``min_landmarks`` for longer than ``lost_s``, or a residual above
+``fallback_residual_m``. It re-engages by the same rule.
+
+Transition. At engagement the desired pose becomes
+
+    X_b(t) = X_d(t) · exp(c(t) ξ₀),   ξ₀ = log(X_d(t_e)⁻¹ X̂(t_e)),
+
+with c(t) = 1 − s((t − t_e)/T) and s the quintic rest-to-rest scaling, so
+X_b(t_e) = X̂(t_e) (no error at engagement) and X_b = X_d after T. Because
+exp(c ξ₀) has body velocity ċ ξ₀, its body twist and twist rate are exact:
+
+    z_b = Ad_{E⁻¹} z_d + ċ ξ₀,
+    ż_b = Ad_{E⁻¹} ż_d − ċ ad_{ξ₀}(Ad_{E⁻¹} z_d) + c̈ ξ₀,   E = exp(c ξ₀).
+
+T comes from the joint velocity limits: the joints must travel about
+Δq = J_E⁻¹ ξ₀, and the quintic's peak rate is 15/8 of the mean, so
+T = max(T_min, max_i 15/8 |Δq_i| / (f · q̇max_i)) with f the fraction of the
+limit the transition may use.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from drake_vio.lie import ad, adjoint, se3_exp, se3_log
+from drake_vio.trajectory import rest_to_rest
+
+# Peak of ds/dτ for the quintic rest-to-rest scaling s(τ).
+QUINTIC_PEAK_RATE = 15.0 / 8.0
+
+
+@dataclass(frozen=True)
+class Blend:
+    """The transition from the tool pose at engagement to the path.
+
+    Attributes:
+        start_s: engagement time t_e.
+        duration_s: T.
+        xi: ξ₀ = log(X_d(t_e)⁻¹ X̂(t_e)) as [ω; v] (6 floats).
+    """
+
+    start_s: float
+    duration_s: float
+    xi: tuple
+
+
+def start_blend(t, X_WTd, X_WT_hat, J_E, velocity_limits, fraction,
+                minimum_s):
+    """The Blend that starts at t from the estimated tool pose X_WT_hat
+    (RigidTransforms), with T from the joint velocity limits (module
+    docstring)."""
+    xi = se3_log(X_WTd.InvertAndCompose(X_WT_hat).GetAsMatrix4())
+    try:
+        dq = np.linalg.solve(J_E, xi)
+    except np.linalg.LinAlgError:
+        dq = np.linalg.lstsq(J_E, xi, rcond=None)[0]
+    travel = np.max(np.abs(dq) / np.asarray(velocity_limits, dtype=float))
+    duration = max(float(minimum_s),
+                   QUINTIC_PEAK_RATE * float(travel) / float(fraction))
+    return Blend(float(t), duration, tuple(float(x) for x in xi))
+
+
+def blended_desired(blend, t, X_WTd, z_d, zdot_d):
+    """(X_b, z_b, ż_b) at t (module docstring); the desired motion itself
+    outside the transition."""
+    if blend is None or t >= blend.start_s + blend.duration_s:
+        return X_WTd, z_d, zdot_d
+    T = blend.duration_s
+    s, ds, dds = rest_to_rest((t - blend.start_s) / T)
+    c, c_dot, c_ddot = 1.0 - s, -ds / T, -dds / (T * T)
+    xi = np.array(blend.xi)
+    E = se3_exp(c * xi)
+    Ad_inv = adjoint(np.linalg.inv(E))
+    z_in_b = Ad_inv @ np.asarray(z_d, dtype=float)
+    z_b = z_in_b + c_dot * xi
+    zdot_b = (Ad_inv @ np.asarray(zdot_d, dtype=float)
+              - c_dot * (ad(xi) @ z_in_b) + c_ddot * xi)
+    X_b = X_WTd.multiply(RigidTransform(E))
+    return X_b, tuple(z_b.tolist()), tuple(zdot_b.tolist())
+
+
+def is_finite(value):
+    return value is not None and math.isfinite(value)

@@ -1,0 +1,195 @@
+"""How a closed-loop run ends: ``ok``, or a failure with a reason and a
+time (docs/reliability.md, "How a run ends").
+
+A ``RunMonitor`` is the simulator's monitor. Every ``check_period_s`` of
+simulated time it looks at the plant state, the estimate, the landmarks in
+use and (every fifth check) the torque demand, and stops the simulation
+cleanly (``EventStatus.ReachedTermination``) when
+
+* ``diverged``: the plant state or the estimate is not finite, the
+  estimate is farther than ``max_estimate_error_m`` from the true IMU
+  position, or the engaged tool is farther than ``max_tracking_error_m``
+  from the desired pose;
+* ``lost_landmarks``: the observer has used fewer than 3 landmarks for
+  ``max_lost_landmarks_s`` in a row (also a start from which the camera
+  never sees enough of them);
+* ``saturated``: the torque demand has exceeded an effort limit for
+  ``max_saturated_s`` in a row.
+
+An exception raised inside the simulation (Drake's NaN checks, a block's
+own error) ends the run as ``diverged`` when it is about a non-finite
+value, else as ``error``; either way with its first line and the time.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import EventStatus
+
+from drake_vio.validation import require_positive
+
+STATUSES = ("ok", "diverged", "lost_landmarks", "saturated", "error")
+_NONFINITE_WORDS = ("nan", "not finite", "infinite", "non-finite")
+
+
+@dataclass
+class FailureConfig:
+    """When a run counts as failed (module docstring). Times in seconds,
+    distances in metres."""
+
+    check_period_s: float = 0.01
+    max_lost_landmarks_s: float = 2.0
+    max_saturated_s: float = 1.0
+    max_estimate_error_m: float = 10.0
+    max_tracking_error_m: float = 2.0
+
+    def validate(self, prefix="failure"):
+        for name in ("check_period_s", "max_lost_landmarks_s",
+                     "max_saturated_s", "max_estimate_error_m",
+                     "max_tracking_error_m"):
+            require_positive(f"{prefix}.{name}", getattr(self, name))
+        return self
+
+
+@dataclass
+class RunStatus:
+    """``status`` (one of STATUSES), ``reason`` (None when ok) and the
+    simulated ``time_s`` at which the run ended."""
+
+    status: str = "ok"
+    reason: str | None = None
+    time_s: float | None = None
+
+
+def status_of_exception(error, time_s):
+    """The RunStatus of an exception raised inside ``AdvanceTo``."""
+    text = str(error).strip()
+    first = text.splitlines()[0] if text else type(error).__name__
+    nonfinite = any(word in text.lower() for word in _NONFINITE_WORDS)
+    return RunStatus("diverged" if nonfinite else "error", first, time_s)
+
+
+class RunMonitor:
+    """The simulator monitor of one closed-loop run.
+
+    Args:
+        handles: ``build_closed_loop``'s handles.
+        config: FailureConfig.
+        progress: None, or a monitor to call first (progress lines).
+    """
+
+    def __init__(self, handles, config: FailureConfig, progress=None):
+        self._config = config
+        self._progress = progress
+        self._plant = handles["plant"]
+        self._arm = handles["arm"]
+        self._observer = handles["observer"]
+        self._controller = handles["controller"]
+        self._trajectory = handles["trajectory"]
+        self._torque = (handles["control_hold"].get_output_port()
+                        if handles.get("control_hold") is not None else
+                        self._controller.GetOutputPort("torque"))
+        self._X_ST = handles["X_ST"]
+        self._effort = np.array([
+            self._plant.get_joint_actuator(i).effort_limit()
+            for i in self._plant.GetJointActuatorIndices(
+                self._arm.model_instance)])
+        self._next_check = 0.0
+        self._checks = 0
+        self._lost_since = None
+        self._saturated_since = None
+        self.status = RunStatus()
+
+    def __call__(self, root):
+        if self._progress is not None:
+            self._progress(root)
+        t = root.get_time()
+        if t < self._next_check:
+            return EventStatus.Succeeded()
+        self._next_check = t + self._config.check_period_s
+        self._checks += 1
+        failure = self._check(root, t)
+        if failure is None:
+            return EventStatus.Succeeded()
+        self.status = RunStatus(failure[0], failure[1], t)
+        return EventStatus.ReachedTermination(self._controller,
+                                              f"{failure[0]}: {failure[1]}")
+
+    def _check(self, root, t):
+        config = self._config
+        plant_context = self._plant.GetMyContextFromRoot(root)
+        x = self._plant.GetPositionsAndVelocities(plant_context)
+        if not np.all(np.isfinite(x)):
+            return "diverged", "the arm's state became NaN or infinite"
+        observer_context = self._observer.GetMyContextFromRoot(root)
+        estimate = self._observer.GetOutputPort("estimate").Eval(
+            observer_context)
+        if not np.all(np.isfinite(estimate)):
+            return "diverged", "the estimate became NaN or infinite"
+        X_WS = self._plant.CalcRelativeTransform(
+            plant_context, self._plant.world_frame(), self._arm.imu_frame)
+        error = float(np.linalg.norm(X_WS.translation() - estimate[12:15]))
+        if error > config.max_estimate_error_m:
+            return "diverged", (
+                f"the position estimate is {error:.3g} m from the truth "
+                f"(more than failure.max_estimate_error_m = "
+                f"{config.max_estimate_error_m:g})")
+        count = self._observer.GetOutputPort("landmark_count").Eval(
+            observer_context)[0]
+        if count >= 3:
+            self._lost_since = None
+        else:
+            if self._lost_since is None:
+                self._lost_since = t
+            if t - self._lost_since >= config.max_lost_landmarks_s:
+                return "lost_landmarks", (
+                    f"the observer has had fewer than 3 landmarks since "
+                    f"t = {self._lost_since:.3g} s (more than "
+                    f"failure.max_lost_landmarks_s = "
+                    f"{config.max_lost_landmarks_s:g})")
+        controller_context = self._controller.GetMyContextFromRoot(root)
+        mode = self._controller.get_mode(controller_context)
+        if mode.engaged:
+            X_WTd = self._trajectory.GetOutputPort("desired_pose").Eval(
+                self._trajectory.GetMyContextFromRoot(root))
+            X_WT = self._plant.CalcRelativeTransform(
+                plant_context, self._plant.world_frame(),
+                self._arm.tool_frame)
+            distance = float(np.linalg.norm(X_WT.translation()
+                                            - X_WTd.translation()))
+            if distance > config.max_tracking_error_m:
+                return "diverged", (
+                    f"the tool is {distance:.3g} m from the desired pose "
+                    f"(more than failure.max_tracking_error_m = "
+                    f"{config.max_tracking_error_m:g})")
+        if self._checks % 5 == 1:
+            return self._check_torque(root, t)
+        return None
+
+    def _check_torque(self, root, t):
+        torque = self._torque.Eval(
+            self._torque.get_system().GetMyContextFromRoot(root))
+        if not np.all(np.isfinite(torque)):
+            return "diverged", "the torque demand became NaN or infinite"
+        demand = float(np.max(np.abs(torque) / self._effort))
+        if demand <= 1.0:
+            self._saturated_since = None
+            return None
+        if self._saturated_since is None:
+            self._saturated_since = t
+        if t - self._saturated_since >= self._config.max_saturated_s:
+            return "saturated", (
+                f"the torque demand has exceeded an effort limit since t = "
+                f"{self._saturated_since:.3g} s (now {demand:.3g}x; "
+                f"failure.max_saturated_s = "
+                f"{self._config.max_saturated_s:g})")
+        return None
+
+
+def finite_or_none(value):
+    """A float for JSON, or None when it is not finite."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
