@@ -88,7 +88,8 @@ def controller_config(scenario):
         engage_speed_fraction=c.engage_speed_fraction,
         engage_blend_min_s=c.engage_blend_min_s,
         fallback_lost_s=c.fallback_lost_s,
-        fallback_residual_m=c.fallback_residual_m)
+        fallback_residual_m=c.fallback_residual_m,
+        startup_check_hz=c.startup_check_hz)
 
 
 def trajectory_system(scenario):

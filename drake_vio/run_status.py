@@ -3,7 +3,7 @@ time (docs/reliability.md, "How a run ends").
 
 A ``RunMonitor`` is the simulator's monitor. Every ``check_period_s`` of
 simulated time it looks at the plant state, the estimate, the landmarks in
-use and (every fifth check) the torque demand, and stops the simulation
+use and the torque demand, and stops the simulation
 cleanly (``EventStatus.ReachedTermination``) when
 
 * ``diverged``: the plant state or the estimate is not finite, the
@@ -12,7 +12,8 @@ cleanly (``EventStatus.ReachedTermination``) when
   from the desired pose;
 * ``lost_landmarks``: the observer has used fewer than 3 landmarks for
   ``max_lost_landmarks_s`` in a row (also a start from which the camera
-  never sees enough of them);
+  never sees enough of them), or the estimate drifted past
+  ``max_estimate_error_m`` while it had fewer than 3 (the IMU alone);
 * ``saturated``: the torque demand has exceeded an effort limit for
   ``max_saturated_s`` in a row.
 
@@ -38,7 +39,7 @@ class FailureConfig:
     """When a run counts as failed (module docstring). Times in seconds,
     distances in metres."""
 
-    check_period_s: float = 0.01
+    check_period_s: float = 0.05
     max_lost_landmarks_s: float = 2.0
     max_saturated_s: float = 1.0
     max_estimate_error_m: float = 10.0
@@ -96,7 +97,6 @@ class RunMonitor:
             for i in self._plant.GetJointActuatorIndices(
                 self._arm.model_instance)])
         self._next_check = 0.0
-        self._checks = 0
         self._lost_since = None
         self._saturated_since = None
         self.status = RunStatus()
@@ -108,7 +108,6 @@ class RunMonitor:
         if t < self._next_check:
             return EventStatus.Succeeded()
         self._next_check = t + self._config.check_period_s
-        self._checks += 1
         failure = self._check(root, t)
         if failure is None:
             return EventStatus.Succeeded()
@@ -127,27 +126,30 @@ class RunMonitor:
             observer_context)
         if not np.all(np.isfinite(estimate)):
             return "diverged", "the estimate became NaN or infinite"
-        X_WS = self._plant.CalcRelativeTransform(
-            plant_context, self._plant.world_frame(), self._arm.imu_frame)
-        error = float(np.linalg.norm(X_WS.translation() - estimate[12:15]))
-        if error > config.max_estimate_error_m:
-            return "diverged", (
-                f"the position estimate is {error:.3g} m from the truth "
-                f"(more than failure.max_estimate_error_m = "
-                f"{config.max_estimate_error_m:g})")
         count = self._observer.GetOutputPort("landmark_count").Eval(
             observer_context)[0]
         if count >= 3:
             self._lost_since = None
-        else:
-            if self._lost_since is None:
-                self._lost_since = t
-            if t - self._lost_since >= config.max_lost_landmarks_s:
-                return "lost_landmarks", (
-                    f"the observer has had fewer than 3 landmarks since "
-                    f"t = {self._lost_since:.3g} s (more than "
-                    f"failure.max_lost_landmarks_s = "
-                    f"{config.max_lost_landmarks_s:g})")
+        elif self._lost_since is None:
+            self._lost_since = t
+        lost = (None if self._lost_since is None else
+                f"the observer has had fewer than 3 landmarks since t = "
+                f"{self._lost_since:.3g} s")
+        X_WS = self._plant.CalcRelativeTransform(
+            plant_context, self._plant.world_frame(), self._arm.imu_frame)
+        error = float(np.linalg.norm(X_WS.translation() - estimate[12:15]))
+        if error > config.max_estimate_error_m:
+            drift = (f"the position estimate is {error:.3g} m from the truth "
+                     f"(more than failure.max_estimate_error_m = "
+                     f"{config.max_estimate_error_m:g})")
+            if lost is not None:  # the cause: the IMU alone drifts
+                return "lost_landmarks", f"{lost}, and {drift}"
+            return "diverged", drift
+        if lost is not None and (t - self._lost_since
+                                 >= config.max_lost_landmarks_s):
+            return "lost_landmarks", (
+                f"{lost} (more than failure.max_lost_landmarks_s = "
+                f"{config.max_lost_landmarks_s:g})")
         controller_context = self._controller.GetMyContextFromRoot(root)
         mode = self._controller.get_mode(controller_context)
         if mode.engaged:
@@ -163,9 +165,7 @@ class RunMonitor:
                     f"the tool is {distance:.3g} m from the desired pose "
                     f"(more than failure.max_tracking_error_m = "
                     f"{config.max_tracking_error_m:g})")
-        if self._checks % 5 == 1:
-            return self._check_torque(root, t)
-        return None
+        return self._check_torque(root, t)
 
     def _check_torque(self, root, t):
         torque = self._torque.Eval(

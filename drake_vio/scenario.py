@@ -101,6 +101,7 @@ class ControllerScenario:
     engage_blend_min_s: float = 0.5
     fallback_lost_s: float = 0.5
     fallback_residual_m: float = 0.05
+    startup_check_hz: float = 100.0
 
 
 @dataclass

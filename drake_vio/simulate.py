@@ -228,7 +228,8 @@ def metrics(scenario, handles, data, wall, s, status=None):
         "status_time_s": status.time_s,
         "scenario_duration_s": scenario.duration,
         "wall_time_s": wall,
-        "realtime_factor": (float(t[-1]) if len(t) else 0.0) / wall,
+        "realtime_factor": (scenario.duration if status.time_s is None
+                            else status.time_s) / wall,
         "warnings": warnings,
         "observer": {
             "jumps": int(obs_mode[-1, 0]),

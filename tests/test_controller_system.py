@@ -702,7 +702,7 @@ def test_engages_after_the_dwell(blend):
     simulator, controller, _ = _closed_loop(
         config, X_e0, residual=_StepResidual(0.05, 0.001, 0.2, 10.0))
     log = _run(simulator, controller, 0.8)
-    t, jumps, engaged = log[:, 0], log[:, 3], log[:, 4]
+    t, engaged = log[:, 0], log[:, 4]
     assert np.all(engaged[t < 0.45 - 1e-9] == 0)
     assert np.all(engaged[t >= 0.46] == 1)
     mode = controller.get_mode(
@@ -840,7 +840,7 @@ def test_closed_form_jump_test_equals_law_jump_target(seed, k_c):
     controller.GetInputPort("desired_pose").FixValue(context, X_WTd)
     theta, j = rng.uniform(-1.0, 1.0), int(rng.integers(1, 4))
     margin, best = controller._margin(
-        controller._error_cache.Eval(context), theta, j)
+        controller._error(context), theta, j)
     expected_margin, expected_best = law.jump_target(X_e, theta, j, gains)
     assert margin == pytest.approx(expected_margin, abs=1e-9)
     assert best[0] == pytest.approx(expected_best[0])

@@ -436,3 +436,32 @@ def test_frame_statistics_are_the_defining_sums():
     np.testing.assert_allclose(stats.C, C, atol=1e-12)
     np.testing.assert_allclose(stats.s, k * y[rows].sum(axis=0), atol=1e-12)
     assert stats.q == pytest.approx(q, rel=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_residual_kernel_matches_the_reference(seed):
+    """landmark_residual_floats with held_frame_map_floats (what the
+    observer runs) equals landmark_residual on predict_measurements."""
+    rng = np.random.default_rng(seed)
+    g = _geometry()
+    R, dR = _random_rotation(rng), _random_rotation(rng)
+    p, v, dv, dp = rng.normal(size=(4, 3))
+    y = rng.normal(size=(4, 3))
+    tau = rng.uniform(0.0, 0.05)
+    expected = law.landmark_residual(
+        R, p, law.predict_measurements(y, tau, dR, dv, dp, R, v,
+                                       rb.GRAVITY), g)
+    A, b = law.held_frame_map_floats(
+        tuple(R.ravel()), tuple(p), (tau, tuple(dR.ravel()), tuple(dv),
+                                     tuple(dp)), tuple(v), tuple(rb.GRAVITY))
+    points = [tuple(q) for q in (g.centroid + g.offsets).tolist()]
+    got = law.landmark_residual_floats(A, b, points, g.weights.tolist(),
+                                       [tuple(r) for r in y.tolist()],
+                                       g.total_weight)
+    assert got == pytest.approx(expected, rel=1e-12, abs=1e-14)
+    current = law.landmark_residual_floats(
+        tuple(R.ravel()), tuple(p), points, g.weights.tolist(),
+        [tuple(r) for r in y.tolist()], g.total_weight)
+    assert current == pytest.approx(law.landmark_residual(R, p, y, g),
+                                    rel=1e-12)

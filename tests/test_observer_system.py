@@ -129,7 +129,7 @@ def test_held_30_hz_frames_are_predicted_forward():
 
 def test_rotation_estimate_stays_orthonormal():
     log, _ = _run(rodrigues(2.0, [1, 2, 3]), duration=3.0, accuracy=1e-6)
-    assert log[:, 3].max() < 1e-7  # measured 6.9e-9 at accuracy 1e-6
+    assert log[:, 3].max() < 1e-14  # R(q/|q|), any integrator
 
 
 def _fixed_context(observer, y=None, valid=None, gyro=(0, 0, 0.1),
@@ -246,3 +246,33 @@ def test_only_valid_landmarks_count():
     np.testing.assert_allclose(
         full.EvalTimeDerivatives(context).CopyToVector(),
         three.EvalTimeDerivatives(context3).CopyToVector(), atol=1e-12)
+
+
+def test_every_evaluation_sees_a_rotation_whatever_the_state():
+    """An integrator may leave |q̂| ≠ 1 within a step: the outputs, the
+    residual and the flow still use the rotation R(q̂/|q̂|) (the quaternion
+    part of the flow scales with |q̂|, everything else is unchanged)."""
+    from drake_vio.lie import orthonormality_error
+    from drake_vio.observer.law import Q_HAT
+    observer = _observer()
+    y = rb.measurements(0.2, rb.LANDMARKS_6_1) + 0.03
+    unit = _fixed_context(observer, y=y)
+    R = rodrigues(2.5, [0.2, -0.4, 1.0])
+    observer.set_estimate(unit, R, [0.1, 0.2, 0.3], [1.0, 0.5, 0.8])
+    scaled = _fixed_context(observer, y=y)
+    x = unit.get_continuous_state_vector().CopyToVector()
+    x[Q_HAT] *= 1.7
+    scaled.get_mutable_continuous_state_vector().SetFromVector(x)
+    for context in (unit, scaled):
+        estimate = observer.GetOutputPort("estimate").Eval(context)
+        assert orthonormality_error(estimate[:9].reshape(3, 3)) < 1e-14
+        np.testing.assert_allclose(estimate[:9], R.ravel(), atol=1e-14)
+    np.testing.assert_allclose(
+        observer.GetOutputPort("residual").Eval(scaled),
+        observer.GetOutputPort("residual").Eval(unit), rtol=1e-13)
+    d_unit = observer.EvalTimeDerivatives(unit).CopyToVector()
+    d_scaled = observer.EvalTimeDerivatives(scaled).CopyToVector()
+    np.testing.assert_allclose(d_scaled[Q_HAT], 1.7 * d_unit[Q_HAT],
+                               rtol=1e-12)
+    np.testing.assert_allclose(d_scaled[4:], d_unit[4:], rtol=1e-12,
+                               atol=1e-12)

@@ -28,7 +28,6 @@ T = max(T_min, max_i 15/8 |Δq_i| / (f · q̇max_i)) with f the fraction of the
 limit the transition may use.
 """
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,24 +71,42 @@ def start_blend(t, X_WTd, X_WT_hat, J_E, velocity_limits, fraction,
     return Blend(float(t), duration, tuple(float(x) for x in xi))
 
 
-def blended_desired(blend, t, X_WTd, z_d, zdot_d):
-    """(X_b, z_b, ż_b) at t (module docstring); the desired motion itself
-    outside the transition."""
-    if blend is None or t >= blend.start_s + blend.duration_s:
-        return X_WTd, z_d, zdot_d
+def _active(blend, t):
+    return blend is not None and t < blend.start_s + blend.duration_s
+
+
+def _blend_terms(blend, t):
+    """(ξ₀, E = exp(cξ₀), ċ, c̈) at t."""
     T = blend.duration_s
     s, ds, dds = rest_to_rest((t - blend.start_s) / T)
-    c, c_dot, c_ddot = 1.0 - s, -ds / T, -dds / (T * T)
     xi = np.array(blend.xi)
-    E = se3_exp(c * xi)
+    return xi, se3_exp((1.0 - s) * xi), -ds / T, -dds / (T * T)
+
+
+def blended_pose(blend, t, X_WTd):
+    """X_b = X_d exp(c ξ₀) at t (module docstring); X_d itself outside
+    the transition."""
+    if not _active(blend, t):
+        return X_WTd
+    _, E, _, _ = _blend_terms(blend, t)
+    return X_WTd.multiply(RigidTransform(E))
+
+
+def blended_twists(blend, t, z_d, zdot_d):
+    """(z_b, ż_b) at t (module docstring); (z_d, ż_d) outside the
+    transition."""
+    if not _active(blend, t):
+        return z_d, zdot_d
+    xi, E, c_dot, c_ddot = _blend_terms(blend, t)
     Ad_inv = adjoint(np.linalg.inv(E))
     z_in_b = Ad_inv @ np.asarray(z_d, dtype=float)
     z_b = z_in_b + c_dot * xi
     zdot_b = (Ad_inv @ np.asarray(zdot_d, dtype=float)
               - c_dot * (ad(xi) @ z_in_b) + c_ddot * xi)
-    X_b = X_WTd.multiply(RigidTransform(E))
-    return X_b, tuple(z_b.tolist()), tuple(zdot_b.tolist())
+    return tuple(z_b.tolist()), tuple(zdot_b.tolist())
 
 
-def is_finite(value):
-    return value is not None and math.isfinite(value)
+def blended_desired(blend, t, X_WTd, z_d, zdot_d):
+    """(X_b, z_b, ż_b) at t: ``blended_pose`` and ``blended_twists``."""
+    return (blended_pose(blend, t, X_WTd),
+            *blended_twists(blend, t, z_d, zdot_d))

@@ -46,22 +46,25 @@ been consistent for ``engage_dwell_s`` (``observer_residual`` <
 tracks a transition from the estimated tool pose to the path
 (``engage_blend``) that keeps the joints within a fraction of their speed
 limits. It falls back to the hold at the current q when the estimate stops
-being consistent, and re-engages by the same rule. While waiting, a second
-witness, residual − threshold, localizes the start of the dwell within a
-step.
+being consistent, and re-engages by the same rule. The rule is checked by
+a periodic update at ``startup_check_hz`` (100 Hz): a witness on the
+residual crossing cost ~70 integrator steps per crossing under the
+fixed-step integrators (Drake creeps up to the crossing), and a check at
+every 1 ms step cost ~10 % of a ``realistic`` run, for a precision the
+dwell does not need.
 
 Housekeeping. The same idempotent update runs at initialization, at the
-start of every integration step, on both witnesses and as a forced event:
-store q_hold, engage when the residual is below the threshold, and jump
+start of every integration step, on the jump witness and as a forced
+event: store q_hold, apply the start-up rule (engage, fall back), and jump
 while in the jump set (each jump lowers Φ by ≥ δ, so this ends). The
 per-step run is not optional: Drake computes all initialization events on
 the same pre-event context, so a jump the observer makes at t = 0 is only
 visible to the controller at the start of the first step; and a witness
 only sees sign changes during a step, so a discontinuous input (an
 observer jump, a new camera frame moving the residual) that lands the
-state in the jump set or below the residual threshold is caught only by
-the per-step check (with a delay of at most one step). Only the witness
-of the current phase is active (``DoGetWitnessFunctions``).
+state in the jump set is caught only by the per-step check (with a delay
+of at most one step). The jump witness is active only while engaged
+(``DoGetWitnessFunctions``).
 
 Cost. Kinematics (J_E, bias, z), the (damped) inverse of J_E, the error
 X_e and the commanded ż_cmd are Drake cache entries, so torque, θ̇ and the
@@ -100,7 +103,8 @@ from drake_vio.arm import (
 from drake_vio.controller import law
 from drake_vio.controller.engagement import (
     Blend,
-    blended_desired,
+    blended_pose,
+    blended_twists,
     start_blend,
 )
 from drake_vio.lie import rotation_angle
@@ -154,6 +158,8 @@ class ControllerConfig:
             than ``engage_min_landmarks`` landmarks [s].
         fallback_residual_m: fall back to the hold when the residual
             exceeds this [m].
+        startup_check_hz: rate at which the start-up rule (engage, fall
+            back) is evaluated [Hz].
         hold_kp, hold_kd: per-joint hold gains [N·m/rad], [N·m·s/rad].
     """
 
@@ -174,6 +180,7 @@ class ControllerConfig:
     engage_blend_min_s: float = 0.5
     fallback_lost_s: float = 0.5
     fallback_residual_m: float = 0.05
+    startup_check_hz: float = 100.0
     hold_kp: list[float] = field(default_factory=lambda: list(_HOLD_KP))
     hold_kd: list[float] = field(default_factory=lambda: list(_HOLD_KD))
 
@@ -211,7 +218,7 @@ class ControllerConfig:
         for name in ("singular_value_threshold", "max_damping",
                      "engage_residual_m", "engage_speed_fraction",
                      "engage_blend_min_s", "fallback_lost_s",
-                     "fallback_residual_m"):
+                     "fallback_residual_m", "startup_check_hz"):
             _positive(f"{prefix}.{name}", getattr(self, name))
         if self.engage_speed_fraction > 1.0:
             raise ValueError(f"{prefix}.engage_speed_fraction must be in "
@@ -413,18 +420,22 @@ class HybridTaskSpaceController(LeafSystem):
         encoders = {self._joint_state.ticket()}
         twists = {self._desired_twist.ticket(),
                   self._desired_twist_rate.ticket()}
-        self._desired_cache = self.DeclareCacheEntry(
-            "desired motion", ValueProducer(
-                allocate=lambda: AbstractValue.Make((None, None, None)),
-                calc=self._calc_desired),
-            prerequisites_of_calc=twists | {self._desired_pose.ticket(),
-                                            mode_ticket, self.time_ticket()})
-        desired = {self._desired_cache.ticket()}
-        self._error_cache = self.DeclareCacheEntry(
+        # X_e of the desired pose, and (only during the transition after
+        # engagement) of the blended desired pose: the first depends on the
+        # poses alone, so that it survives the per-step state copy of the
+        # housekeeping (the jump test keeps its last answer by it).
+        self._raw_error_cache = self.DeclareCacheEntry(
             "tracking error X_e", ValueProducer(
                 allocate=lambda: AbstractValue.Make((None, None)),
-                calc=self._calc_error),
-            prerequisites_of_calc=desired | {self._estimated_pose.ticket()})
+                calc=self._calc_raw_error),
+            prerequisites_of_calc=poses)
+        self._blended_error_cache = self.DeclareCacheEntry(
+            "tracking error X_e in the transition", ValueProducer(
+                allocate=lambda: AbstractValue.Make((None, None)),
+                calc=self._calc_blended_error),
+            prerequisites_of_calc=poses | {mode_ticket, self.time_ticket()})
+        errors = {self._raw_error_cache.ticket(),
+                  self._blended_error_cache.ticket()}
         self._kinematics_cache = self.DeclareCacheEntry(
             "tool kinematics", ValueProducer(
                 allocate=lambda: AbstractValue.Make(None),
@@ -439,9 +450,8 @@ class HybridTaskSpaceController(LeafSystem):
             "jump test", ValueProducer(
                 allocate=lambda: AbstractValue.Make((None, None)),
                 calc=self._calc_jump_test),
-            prerequisites_of_calc={self._error_cache.ticket(),
-                                   self.xc_ticket(), mode_ticket})
-        law_inputs = (poses | encoders | twists | desired
+            prerequisites_of_calc=errors | {self.xc_ticket(), mode_ticket})
+        law_inputs = (poses | encoders | twists
                       | {self.xc_ticket(), mode_ticket, self.time_ticket()})
         self._command_cache = self.DeclareCacheEntry(
             "commanded twist rate", ValueProducer(
@@ -463,21 +473,20 @@ class HybridTaskSpaceController(LeafSystem):
             prerequisites_of_calc=law_inputs)
         self.DeclareVectorOutputPort(
             "tracking_error", 2, self._calc_tracking_error,
-            prerequisites_of_calc={self._error_cache.ticket()})
+            prerequisites_of_calc=errors | {mode_ticket, self.time_ticket()})
 
         self.DeclareInitializationUnrestrictedUpdateEvent(self._housekeeping)
-        self.DeclarePerStepUnrestrictedUpdateEvent(self._housekeeping)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            1.0 / config.startup_check_hz, 0.0, self._housekeeping)
+        self.DeclarePerStepUnrestrictedUpdateEvent(self._step_housekeeping)
         self.DeclareForcedUnrestrictedUpdateEvent(self._housekeeping)
         reset = UnrestrictedUpdateEvent(
-            lambda context, event, state: self._housekeeping(context, state))
+            lambda context, event, state: self._step_housekeeping(context,
+                                                                  state))
         self._jump_set_witness = self.MakeWitnessFunction(
             "controller_jump_set",
             WitnessFunctionDirection.kPositiveThenNonPositive,
             self._jump_witness, reset)
-        self._engage_witness = self.MakeWitnessFunction(
-            "controller_engage",
-            WitnessFunctionDirection.kPositiveThenNonPositive,
-            self._residual_witness, reset)
 
     # ----------------------------------------------------------------- API
 
@@ -544,26 +553,39 @@ class HybridTaskSpaceController(LeafSystem):
 
     # -------------------------------------------------------- cache entries
 
-    def _calc_desired(self, context, value):
-        """(X_WTd, z_d, ż_d) the law tracks: the desired motion, or the
-        transition to it after engagement (``engagement.blended_desired``).
-        """
-        mode = context.get_abstract_state(self._mode).get_value()
-        value.set_value(blended_desired(
-            mode.blend, context.get_time(),
-            self._desired_pose.Eval(context),
-            self._vector(self._desired_twist, context),
-            self._vector(self._desired_twist_rate, context)))
-
-    def _calc_error(self, context, value):
+    def _calc_raw_error(self, context, value):
         """X_e = X_WTd⁻¹ X̂_WS X_ST (math.md §3.1) as (R_e, p_e) tuples,
-        R_e row-major, with X_WTd from the desired-motion cache."""
-        X_WS = self._estimated_pose.Eval(context)
-        X_WTd = self._desired_cache.Eval(context)[0]
+        R_e row-major."""
+        value.set_value(self._error_between(
+            self._desired_pose.Eval(context),
+            self._estimated_pose.Eval(context)))
+
+    def _calc_blended_error(self, context, value):
+        """X_e of the transition's desired pose
+        (``engagement.blended_pose``)."""
+        mode = context.get_abstract_state(self._mode).get_value()
+        value.set_value(self._error_between(
+            blended_pose(mode.blend, context.get_time(),
+                         self._desired_pose.Eval(context)),
+            self._estimated_pose.Eval(context)))
+
+    def _error(self, context, mode=None):
+        """X_e the law acts on: of the desired pose, or of the transition
+        to it while one is active."""
+        if mode is None:
+            mode = context.get_abstract_state(self._mode).get_value()
+        blend = mode.blend
+        if blend is not None and (context.get_time() < blend.start_s
+                                  + blend.duration_s):
+            return self._blended_error_cache.Eval(context)
+        return self._raw_error_cache.Eval(context)
+
+    def _error_between(self, X_WTd, X_WS):
+        """X_e = X_WTd⁻¹ X_WS X_ST as (R_e row-major, p_e) float tuples."""
         m = X_WTd.InvertAndCompose(X_WS.multiply(self._X_ST)) \
             .GetAsMatrix34().ravel().tolist()
-        value.set_value(((m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9],
-                          m[10]), (m[3], m[7], m[11])))
+        return ((m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]),
+                (m[3], m[7], m[11]))
 
     def _calc_kinematics(self, context, value):
         """(J_E, z = J_E q̇, J̇q̇ = A_bias_E − [0; ω × v]) (math.md §4)."""
@@ -611,10 +633,13 @@ class HybridTaskSpaceController(LeafSystem):
 
     def _calc_command(self, context, value):
         """(ż_cmd, θ̇) of math.md §3.4 (or the paper's eq. 37)."""
-        R_e, p_e = self._error_cache.Eval(context)
+        R_e, p_e = self._error(context)
         z = self._kinematics_cache.Eval(context)[1]
         theta, mode = self._state(context)
-        _, z_d, zdot_d = self._desired_cache.Eval(context)
+        z_d, zdot_d = blended_twists(
+            mode.blend, context.get_time(),
+            self._vector(self._desired_twist, context),
+            self._vector(self._desired_twist_rate, context))
         _, zdot, thetadot = self._core.flow(
             R_e, p_e, _ZERO6, z, theta, mode.j - 1, (z_d, zdot_d))
         value.set_value((np.array(zdot), thetadot))
@@ -638,13 +663,13 @@ class HybridTaskSpaceController(LeafSystem):
                 thetadot = self._command_cache.Eval(context)[1]
             else:
                 thetadot = self._core.theta_rate(
-                    self._error_cache.Eval(context)[0], theta, mode.j - 1)
+                    self._error(context, mode)[0], theta, mode.j - 1)
         derivatives.get_mutable_vector().SetAtIndex(0, thetadot)
 
     def DoGetWitnessFunctions(self, context):
         mode = context.get_abstract_state(self._mode).get_value()
         if not mode.engaged:
-            return [self._engage_witness]
+            return []
         return [self._jump_set_witness] if self._hybrid else []
 
     def _margin(self, error, theta, j):
@@ -691,7 +716,7 @@ class HybridTaskSpaceController(LeafSystem):
         start of every step on the state the end of the last step tested.
         """
         theta, mode = self._state(context)
-        error = self._error_cache.Eval(context)
+        error = self._error(context, mode)
         key = (error, theta, mode.j)
         last = self._last_jump_test
         if last is not None and last[0][0] is error and last[0][1:] == \
@@ -707,25 +732,6 @@ class HybridTaskSpaceController(LeafSystem):
         if not (self._hybrid and mode.engaged):
             return 1.0
         return self._delta - self._jump_test_cache.Eval(context)[0]
-
-    def _residual_witness(self, context):
-        """While waiting for the observer: residual − engage_residual_m
-        (localizes the start of the dwell), and during the dwell also the
-        time left, max(t_since + dwell − t, residual − threshold) (so
-        that the engagement happens when the dwell ends, not at the next
-        step)."""
-        mode = self.get_mode(context)
-        if (self._config.startup == "none"
-                or not self._residual.HasValue(context) or mode.engaged):
-            return 1.0
-        residual = float(self._residual.Eval(context)[0])
-        if not math.isfinite(residual):
-            return 1.0
-        value = residual - self._config.engage_residual_m
-        if not math.isnan(mode.consistent_since):
-            value = max(value, mode.consistent_since
-                        + self._config.engage_dwell_s - context.get_time())
-        return value
 
     def _observer_health(self, context):
         """(residual, enough landmarks) of the observer's inputs; an
@@ -785,15 +791,27 @@ class HybridTaskSpaceController(LeafSystem):
                 or (math.isnan(lost_since) and math.isnan(mode.lost_since))
                 else dict(lost_since=lost_since))
 
-    def _housekeeping(self, context, state):
+    def _step_housekeeping(self, context, state):
+        """The housekeeping without the start-up rule (each step, the jump
+        witness)."""
+        return self._housekeeping(context, state, start_up=False)
+
+    def _housekeeping(self, context, state, start_up=True):
+        """q_hold, the start-up rule (at ``startup_check_hz``, at
+        initialization and when forced) and the jumps."""
         theta, mode = self._state(context)
-        q_now = self._joint_state.Eval(context)[:self._nq]
-        # Sampled encoders report NaN until their own initialization event
-        # has run (all initialization events see the pre-event context).
-        q_now = tuple(q_now.tolist()) if np.all(np.isfinite(q_now)) else None
-        changes = self._start_up(context, mode, q_now)
-        if mode.q_hold is None and "q_hold" not in changes:
-            changes["q_hold"] = q_now
+        changes = {}
+        if start_up or mode.q_hold is None:
+            q_now = self._joint_state.Eval(context)[:self._nq]
+            # Sampled encoders report NaN until their own initialization
+            # event has run (all initialization events see the pre-event
+            # context).
+            q_now = (tuple(q_now.tolist()) if np.all(np.isfinite(q_now))
+                     else None)
+            if start_up:
+                changes = self._start_up(context, mode, q_now)
+            if mode.q_hold is None and "q_hold" not in changes:
+                changes["q_hold"] = q_now
         new_mode = replace(mode, **changes) if changes else mode
         if mode.engaged and not new_mode.engaged:
             theta = 0.0  # the hold; θ restarts at 0 on re-engagement
@@ -825,15 +843,10 @@ class HybridTaskSpaceController(LeafSystem):
         """X_e for ``mode``'s transition (the error cache when it is the
         context's own mode)."""
         if mode is self.get_mode(context):
-            return self._error_cache.Eval(context)
-        X_WTd, _, _ = blended_desired(
-            mode.blend, context.get_time(), self._desired_pose.Eval(context),
-            _ZERO6, _ZERO6)
-        m = X_WTd.InvertAndCompose(self._estimated_pose.Eval(context)
-                                   .multiply(self._X_ST)) \
-            .GetAsMatrix34().ravel().tolist()
-        return ((m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]),
-                (m[3], m[7], m[11]))
+            return self._error(context, mode)
+        X_WTd = blended_pose(mode.blend, context.get_time(),
+                             self._desired_pose.Eval(context))
+        return self._error_between(X_WTd, self._estimated_pose.Eval(context))
 
     # ------------------------------------------------------------ outputs
 
@@ -880,15 +893,16 @@ class HybridTaskSpaceController(LeafSystem):
         if not mode.engaged:
             output.SetFromVector([math.nan, math.nan])
             return
-        R_e, p_e = self._error_cache.Eval(context)
+        R_e, p_e = self._error(context)
         z = self._kinematics_cache.Eval(context)[1]
         phi, V, _, _, _ = self._core.measure(
             R_e, p_e, z, theta, mode.j - 1,
-            (self._desired_cache.Eval(context)[1], _ZERO6))
+            (blended_twists(mode.blend, context.get_time(), self._vector(
+                self._desired_twist, context), _ZERO6)[0], _ZERO6))
         output.SetFromVector([phi, V])
 
     def _calc_tracking_error(self, context, output):
-        R_e, p_e = self._error_cache.Eval(context)
+        R_e, p_e = self._error(context)
         output.SetFromVector([
             rotation_angle(np.reshape(R_e, (3, 3))),
             math.sqrt(p_e[0] ** 2 + p_e[1] ** 2 + p_e[2] ** 2)])

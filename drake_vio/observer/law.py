@@ -456,6 +456,45 @@ def predict_statistics_floats(C, s, tau, R, v, D, dv, dp, gravity, k_c):
              - k_c * (r2 * e0 + r5 * e1 + r8 * e2)))
 
 
+def held_frame_map_floats(R, p, increments, v, gravity):
+    """(A, b) with R̂ y_i(t) + p̂ = A y_i(t_c) + b for the held frame moved
+    to the present (``predict_measurements``):
+    A = R̂ΔRᵀ, b = p̂ + R̂ΔRᵀ(τΔv − Δp) − (τv̂ − ½τ²g); (R̂, p̂) for
+    ``increments`` None (a current frame)."""
+    if increments is None:
+        return R, p
+    tau, D, dv, dp = increments
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+    d0, d1, d2, d3, d4, d5, d6, d7, d8 = D
+    A = (r0 * d0 + r1 * d1 + r2 * d2, r0 * d3 + r1 * d4 + r2 * d5,
+         r0 * d6 + r1 * d7 + r2 * d8, r3 * d0 + r4 * d1 + r5 * d2,
+         r3 * d3 + r4 * d4 + r5 * d5, r3 * d6 + r4 * d7 + r5 * d8,
+         r6 * d0 + r7 * d1 + r8 * d2, r6 * d3 + r7 * d4 + r8 * d5,
+         r6 * d6 + r7 * d7 + r8 * d8)
+    w0, w1, w2 = (tau * dv[0] - dp[0], tau * dv[1] - dp[1],
+                  tau * dv[2] - dp[2])
+    half = 0.5 * tau * tau
+    b = [p[i] + A[3 * i] * w0 + A[3 * i + 1] * w1 + A[3 * i + 2] * w2
+         - (tau * v[i] - half * gravity[i]) for i in range(3)]
+    return A, b
+
+
+def landmark_residual_floats(A, b, points, weights, y, k_c):
+    """``landmark_residual`` on floats: √(Σ k_i‖p_i − b − A y_i‖²/k_c),
+    each residual formed and squared (A = R̂, b = p̂ for a current frame;
+    ``held_frame_map_floats`` for a held one)."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2 = b
+    total = 0.0
+    for (p0, p1, p2), k, (y0, y1, y2) in zip(points, weights, y,
+                                             strict=True):
+        e0 = p0 - b0 - (a0 * y0 + a1 * y1 + a2 * y2)
+        e1 = p1 - b1 - (a3 * y0 + a4 * y1 + a5 * y2)
+        e2 = p2 - b2 - (a6 * y0 + a7 * y1 + a8 * y2)
+        total += k * (e0 * e0 + e1 * e1 + e2 * e2)
+    return math.sqrt(total / k_c)
+
+
 def jump_margin_floats(R, C, candidates):
     """``jump_margin`` on floats: R and C row-major 9-tuples, candidates
     the three R_q as 9-tuples. Returns (margin, q*)."""

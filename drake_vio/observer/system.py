@@ -296,7 +296,8 @@ class HybridObserver(LeafSystem):
             y, geometry)
         floats = None if geometry is None else (
             tuple(stats.C.ravel().tolist()), tuple(stats.s.tolist()))
-        rows = None if geometry is None else y[geometry.index]
+        rows = None if geometry is None else [
+            tuple(row) for row in y[geometry.index].tolist()]
         value.set_value((geometry, stats, valid, floats, rows))
 
     def _frame(self, context):
@@ -334,8 +335,8 @@ class HybridObserver(LeafSystem):
             dR, dv, dp = law.extrapolated_increments(gyro, accel, tau)
             return (tau, tuple(dR.ravel().tolist()), tuple(dv.tolist()),
                     tuple(dp.tolist()))
-        _, _, _, D, dv, dp = law.unpack_floats(x)
-        return tau, D, dv, dp
+        return (tau, law.rotation_floats(x[10:14]), tuple(x[14:17]),
+                tuple(x[17:20]))
 
     def _statistics_now(self, context, x, mode):
         """(geometry, C, s, increments) of the held frame moved to the
@@ -447,8 +448,9 @@ class HybridObserver(LeafSystem):
     # ------------------------------------------------------------ outputs
 
     def _calc_pose(self, context, output):
-        R_hat, _, p_hat = self.get_estimate(context)
-        output.set_value(RigidTransform(RotationMatrix(R_hat), p_hat))
+        x = context.get_continuous_state_vector().CopyToVector()
+        R_hat = np.reshape(law.rotation_floats(x[_Q].tolist()), (3, 3))
+        output.set_value(RigidTransform(RotationMatrix(R_hat), x[_P]))
 
     def _calc_estimate(self, context, output):
         R_hat, v_hat, p_hat = self.get_estimate(context)
@@ -461,22 +463,29 @@ class HybridObserver(LeafSystem):
     def _calc_residual(self, context, output):
         """√(Σ k_i‖p_i − p̂ − R̂ y_i‖²/k_c) over the valid landmarks, with
         the held frame's y_i moved to the present (``law.
-        landmark_residual``: from the residuals, never clipped)."""
+        landmark_residual_floats``: from the residuals, never clipped)."""
         geometry, _, _, _, y = self._frame(context)
         if geometry is None:
             output.SetAtIndex(0, np.inf)
             return
-        x = context.get_continuous_state_vector().CopyToVector()
-        R_hat = quaternion_to_rotation(x[_Q])
+        x = context.get_continuous_state_vector().CopyToVector().tolist()
         mode = context.get_abstract_state(self._mode).get_value()
-        increments = self._increments_now(context, x.tolist(), mode)
-        if increments is not None:
-            tau, D, dv, dp = increments
-            y = law.predict_measurements(
-                y, tau, np.reshape(D, (3, 3)), np.array(dv), np.array(dp),
-                R_hat, x[_V], self._g)
-        output.SetAtIndex(0, law.landmark_residual(R_hat, x[_P], y,
-                                                   geometry))
+        R = law.rotation_floats(x[0:4])
+        A, b = law.held_frame_map_floats(
+            R, x[7:10], self._increments_now(context, x, mode), x[4:7],
+            self._g_floats)
+        points, weights = self._landmark_floats(geometry)
+        output.SetAtIndex(0, law.landmark_residual_floats(
+            A, b, points, weights, y, geometry.total_weight))
+
+    def _landmark_floats(self, geometry):
+        """(p_i, k_i) of ``geometry``'s landmarks as float tuples."""
+        key = ("points", id(geometry))  # geometries live as long as this
+        if key not in self._floats:
+            self._floats[key] = (
+                [tuple(p) for p in self._p_W[geometry.index].tolist()],
+                geometry.weights.tolist())
+        return self._floats[key]
 
     def _calc_degraded(self, context, output):
         output.SetFromVector([float(self._frame(context)[0] is None)])

@@ -1,0 +1,134 @@
+"""How a run ends: statuses instead of exceptions, short runs, far starts
+(the controller engaging far from the path within the limits)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from drake_vio.run_status import FailureConfig, status_of_exception
+from drake_vio.scenario import load_scenario
+from drake_vio.simulate import metrics, series, simulate
+
+# Four landmarks far outside the camera's view.
+UNSEEN = "[[9.0, 9.0, 0.0], [9.5, 9.0, 0.0], [9.0, 9.5, 0.0], [9.2, 9.2, 0.4]]"
+
+
+def _run(text, name="paper"):
+    scenario = load_scenario(name=name, text=text)
+    handles, data, wall, status = simulate(scenario, progress=False)
+    return metrics(scenario, handles, data, wall,
+                   series(scenario, handles, data), status)
+
+
+def test_a_run_shorter_than_the_lap_window_is_valid():
+    m = _run("{duration: 2.0}")
+    assert m["status"] == "ok" and m["reason"] is None
+    assert m["tracking"]["window_s"] is None
+    assert m["tracking"]["rms_position_error_m"] is None
+    assert any("before the lap window" in w for w in m["warnings"])
+    clipped = _run("{duration: 3.5}")
+    assert clipped["tracking"]["window_s"] == [3.0, 3.5]
+    assert any("clipped" in w for w in clipped["warnings"])
+
+
+def test_landmarks_never_in_view_end_with_lost_landmarks():
+    m = _run(f"{{duration: 6.0, landmarks: {UNSEEN}, "
+             f"failure: {{max_lost_landmarks_s: 1.0}}}}")
+    assert m["status"] == "lost_landmarks"
+    assert "fewer than 3 landmarks" in m["reason"]
+    assert 1.0 <= m["status_time_s"] <= 1.1
+    assert m["tracking"]["engaged_at_s"] is None  # it never engaged
+
+
+def test_a_diverging_estimate_is_a_status_not_an_exception():
+    m = _run("{duration: 3.5, observer: {k_p: 1.0e+300}}")
+    assert m["status"] == "diverged"
+    assert m["status_time_s"] < 0.5
+    assert m["reason"]
+
+
+def test_exception_statuses():
+    assert status_of_exception(RuntimeError(
+        "Detected NaN in the actuation input port"), 1.5).status == \
+        "diverged"
+    other = status_of_exception(ValueError("solver failed\nmore"), 2.0)
+    assert (other.status, other.reason, other.time_s) == (
+        "error", "solver failed", 2.0)
+
+
+def test_failure_bounds_are_validated():
+    with pytest.raises(ValueError, match="failure.max_saturated_s"):
+        FailureConfig(max_saturated_s=0.0).validate()
+    with pytest.raises(ValueError, match="failure.check_period_s"):
+        load_scenario(text="{failure: {check_period_s: -1.0}}")
+
+
+def test_an_offset_outside_a_joint_range_is_rejected():
+    with pytest.raises(ValueError,
+                       match=r"arm.initial_joint_offset_deg\[1\]"):
+        simulate(load_scenario(text=(
+            "{duration: 0.1, arm: {initial_joint_offset_deg: "
+            "[0, 120, 0, 0, 0, 0]}}")), progress=False)
+
+
+def _cli(tmp_path, *args):
+    return subprocess.run(
+        [sys.executable, "-m", "drake_vio.cli", "simulate", "--no-replay",
+         *args], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+
+
+def test_a_failed_run_exits_with_one_line_and_writes_nothing(tmp_path):
+    text = (f"{{duration: 4.0, landmarks: {UNSEEN}, "
+            f"failure: {{max_lost_landmarks_s: 0.5}}}}")
+    result = _cli(tmp_path, "--scenario-text", text, "--out", "x")
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    line = [s for s in result.stderr.splitlines() if "error" in s]
+    assert len(line) == 1 and "lost_landmarks" in line[0]
+    assert "t = 0.5" in line[0]
+    assert not (tmp_path / "x").exists()
+    assert not list(tmp_path.glob(".x.partial*"))
+    result = _cli(tmp_path, "--scenario-text", text, "--out", "x",
+                  "--keep-failed")
+    assert result.returncode == 2
+    saved = json.loads((tmp_path / "x" / "metrics.json").read_text())
+    assert saved["status"] == "lost_landmarks"
+    assert (tmp_path / "x" / "log.npz").is_file()
+    assert (tmp_path / "x" / "tracking_error.png").is_file()
+
+
+# --------------------------------------------------------------------------
+# far starts: slew within ±8°, wrist_pitch ±15°, tool_roll ±60° (the
+# joints slew, lift, tilt, wrist_roll, wrist_pitch, tool_roll). With the
+# shipped landmarks the camera sees ≥ 3 of them from these; the lap waits
+# 5 s as in models/sweeps/far_starts.yaml.
+
+FAR_STARTS = [[0.0, 0.0, 0.0, 0.0, -15.0, 60.0],
+              [0.0, 0.0, 0.0, 0.0, -15.0, -60.0],
+              [2.0, 0.0, 0.0, 0.0, -10.0, 40.0],
+              [-2.0, 0.0, 0.0, 0.0, -15.0, -60.0]]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("offset", FAR_STARTS)
+def test_a_far_start_engages_within_the_limits(offset):
+    m = _run(f"{{duration: 10.0, trajectory: {{start_s: 5.0}}, arm: "
+             f"{{initial_joint_offset_deg: {offset}}}}}")
+    assert m["status"] == "ok", m["reason"]
+    assert m["joints"]["peak_speed_fraction"] <= 1.0
+    assert m["torque"]["peak_demand_fraction"] <= 1.0
+    assert m["tracking"]["rms_position_error_m"] <= 1e-4
+    assert m["tracking"]["engaged_estimation_error_deg"] <= 1.0
+    assert m["tracking"]["controller_jumps"] == 0  # the transition's job
+
+
+def test_a_start_that_sees_no_landmark_ends_with_lost_landmarks():
+    """Slew +8°: the camera sees none of the landmarks; the IMU-only
+    estimate drifts away and the run says why."""
+    m = _run("{duration: 4.0, arm: {initial_joint_offset_deg: "
+             "[8, 0, 0, 0, 0, 0]}}")
+    assert m["status"] == "lost_landmarks"
+    assert "fewer than 3 landmarks since t = 0 s" in m["reason"]
+    assert m["status_time_s"] <= 2.05
