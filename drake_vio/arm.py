@@ -38,8 +38,12 @@ from pydrake.multibody.tree import (
 from pydrake.solvers import Solve
 from pydrake.systems.framework import LeafSystem
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
-"""The repository's ``models/`` folder (holds ``package.xml``)."""
+_PACKAGE_DIR = Path(__file__).resolve().parent
+MODELS_DIR = (_PACKAGE_DIR / "models" if (_PACKAGE_DIR / "models").is_dir()
+              else _PACKAGE_DIR.parent / "models")
+"""The models folder (holds ``package.xml``): ``drake_vio/models`` in an
+installed package (package data), the repository's ``models/`` in a
+checkout or an editable install."""
 
 PACKAGE_NAME = "drake_vio"
 MODEL_URL = f"package://{PACKAGE_NAME}/hydraulic_arm.urdf"

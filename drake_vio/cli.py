@@ -66,8 +66,8 @@ def _simulate(args):
     scenario = load_scenario(args.scenario, args.scenario_name,
                              args.scenario_text)
     _run_and_report(args, lambda meshcat: write_results(
-        scenario, args.out, meshcat, keep_failed=args.keep_failed),
-        live=args.meshcat)
+        scenario, args.out, meshcat, keep_failed=args.keep_failed,
+        replay_file=not args.no_replay), live=args.meshcat)
 
 
 def _sweep(args):
@@ -80,7 +80,14 @@ def _sweep(args):
         raise ValueError(f"--out: {out} is not writable")
     if not os.access(out.resolve().parent, os.W_OK):
         raise ValueError(f"--out: {out.resolve().parent} is not writable")
-    summary = run_sweep(spec, out, jobs=args.jobs, scheduler=args.scheduler)
+    try:
+        summary = run_sweep(spec, out, jobs=args.jobs,
+                            scheduler=args.scheduler)
+    except KeyboardInterrupt:
+        print(f"drake-vio: interrupted; the finished samples are kept in "
+              f"{out}/rows: rerun the same command to continue",
+              file=sys.stderr)
+        raise SystemExit(130) from None
     low, high = summary["success_rate_wilson95"]
     print(json.dumps({k: summary[k] for k in (
         "samples", "succeeded", "success_rate", "success_rate_wilson95",

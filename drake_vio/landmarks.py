@@ -7,7 +7,7 @@ from drake_vio.validation import require_finite
 
 # Relative size of the second principal axis below which a layout counts as
 # collinear: the observer's attitude is then unobservable about that line
-# (math.md §2.2, λ2 > 0).
+# (docs/math.md §2.2, λ2 > 0).
 _COLLINEAR_TOLERANCE = 1e-6
 
 

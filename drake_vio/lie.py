@@ -1,9 +1,9 @@
 """Lie-group helpers for SO(3), SE(3) and SE_2(3) in the paper's notation.
 
-Pure numpy. Section numbers refer to ``/work/shared/design/math.md``;
+Pure numpy. Section numbers refer to docs/math.md;
 equation numbers are the paper's (Hashemi & Mattila 2023).
 
-Conventions (math.md section 1):
+Conventions (docs/math.md section 1):
 
 * se(3) twists are ``z = [omega; v]`` (angular first, like Drake), and
   ``wedge(z) = [[hat(omega), v], [0, 0]]``.
@@ -43,7 +43,7 @@ def _matrix(A, n, name):
 
 
 def hat(y):
-    """Gamma(y) (math.md section 1): the 3x3 skew matrix with
+    """Gamma(y) (docs/math.md section 1): the 3x3 skew matrix with
     ``hat(y) @ b == cross(y, b)``."""
     y = _vector(y, 3, "y")
     return np.array([[0.0, -y[2], y[1]],
@@ -59,14 +59,14 @@ def vee3(S):
 
 
 def skew(A):
-    """skew(A) = (A - A^T)/2 (math.md section 1), any square matrix."""
+    """skew(A) = (A - A^T)/2 (docs/math.md section 1), any square matrix."""
     A = np.asarray(A, dtype=float)
     return 0.5 * (A - A.T)
 
 
 def phi(A):
     """phi(A) = vex(skew(A)) = 1/2 [A32-A23, A13-A31, A21-A12]
-    (paper eq. 2, math.md section 1)."""
+    (paper eq. 2, docs/math.md section 1)."""
     A = _matrix(A, 3, "A")
     return 0.5 * np.array([A[2, 1] - A[1, 2],
                            A[0, 2] - A[2, 0],
@@ -74,7 +74,7 @@ def phi(A):
 
 
 def phi_bar(B):
-    """phi_bar(B) = [phi(B[:3, :3]); B[:3, 3]/2] for any 4x4 B (math.md
+    """phi_bar(B) = [phi(B[:3, :3]); B[:3, 3]/2] for any 4x4 B (docs/math.md
     section 1). Note phi_bar(wedge(z)) = [omega; v/2] != z (erratum E12),
     and <B, W>_F = 2 vee(W)^T phi_bar(B) for W in se(3) (erratum E11)."""
     B = _matrix(B, 4, "B")
@@ -86,7 +86,7 @@ def phi_bar(B):
 
 
 def psi(R, p):
-    """Psi(R, p) = [[R, p], [0, 1]] in SE(3) (math.md section 1)."""
+    """Psi(R, p) = [[R, p], [0, 1]] in SE(3) (docs/math.md section 1)."""
     X = np.eye(4)
     X[:3, :3] = _matrix(R, 3, "R")
     X[:3, 3] = _vector(p, 3, "p")
@@ -94,7 +94,7 @@ def psi(R, p):
 
 
 def psi_inv(X):
-    """Psi(R, p)^-1 = Psi(R^T, -R^T p) (math.md section 1)."""
+    """Psi(R, p)^-1 = Psi(R^T, -R^T p) (docs/math.md section 1)."""
     X = _matrix(X, 4, "X")
     R, p = X[:3, :3], X[:3, 3]
     return psi(R.T, -R.T @ p)
@@ -102,7 +102,7 @@ def psi_inv(X):
 
 def psi_bar(R, v, p):
     """Psi_bar(R, v, p) = [[R, v, p], [0, 1, 0], [0, 0, 1]] in SE_2(3)
-    (math.md section 1; column 3 = v, column 4 = p)."""
+    (docs/math.md section 1; column 3 = v, column 4 = p)."""
     X = np.eye(5)
     X[:3, :3] = _matrix(R, 3, "R")
     X[:3, 3] = _vector(v, 3, "v")
@@ -111,7 +111,7 @@ def psi_bar(R, v, p):
 
 
 def psi_bar_inv(X):
-    """Psi_bar(R, v, p)^-1 = Psi_bar(R^T, -R^T v, -R^T p) (math.md
+    """Psi_bar(R, v, p)^-1 = Psi_bar(R^T, -R^T v, -R^T p) (docs/math.md
     section 1)."""
     X = _matrix(X, 5, "X")
     R = X[:3, :3]
@@ -131,7 +131,7 @@ def upsilon(B):
 
 def rodrigues(theta, axis):
     """Re(theta, u) = I + sin(theta) hat(u) + (1 - cos(theta)) hat(u)^2
-    (paper eq. 5, math.md section 1). The axis is normalised; a zero axis
+    (paper eq. 5, docs/math.md section 1). The axis is normalised; a zero axis
     raises ValueError."""
     axis = _vector(axis, 3, "axis")
     norm = np.linalg.norm(axis)
@@ -149,7 +149,7 @@ def rodrigues(theta, axis):
 
 def wedge(z):
     """z = [omega; v] -> W = [[hat(omega), v], [0, 0]] in se(3)
-    (math.md section 1, angular part first like Drake)."""
+    (docs/math.md section 1, angular part first like Drake)."""
     z = _vector(z, 6, "z")
     W = np.zeros((4, 4))
     W[:3, :3] = hat(z[:3])
@@ -158,14 +158,14 @@ def wedge(z):
 
 
 def vee(W):
-    """Inverse of ``wedge``: returns z = [omega; v] (math.md section 1)."""
+    """Inverse of ``wedge``: returns z = [omega; v] (docs/math.md section 1)."""
     W = _matrix(W, 4, "W")
     return np.concatenate([vee3(W[:3, :3]), W[:3, 3]])
 
 
 def adjoint(X):
     """Ad_X = [[R, 0], [hat(p) R, R]] for X = Psi(R, p), so that
-    vee(X W X^-1) = Ad_X vee(W) (math.md section 1, [omega; v] order)."""
+    vee(X W X^-1) = Ad_X vee(W) (docs/math.md section 1, [omega; v] order)."""
     X = _matrix(X, 4, "X")
     R, p = X[:3, :3], X[:3, 3]
     Ad = np.zeros((6, 6))
@@ -177,7 +177,7 @@ def adjoint(X):
 
 def ad(z):
     """ad_a = [[hat(omega), 0], [hat(v), hat(omega)]] for a = [omega; v],
-    so that vee([A, Y]) = ad_a vee(Y) (math.md section 1)."""
+    so that vee([A, Y]) = ad_a vee(Y) (docs/math.md section 1)."""
     z = _vector(z, 6, "z")
     out = np.zeros((6, 6))
     out[:3, :3] = hat(z[:3])
@@ -238,7 +238,7 @@ def so3_log(R):
     The angle is atan2(|phi(R)|, (tr R - 1)/2), accurate over [0, pi].
     For angles above pi/2 the axis comes from the symmetric part,
     (R + R^T)/2 - cos(t) I = (1 - cos t) u u^T, with the sign of u taken
-    from phi(R) = sin(t) u (math.md section 1), so it stays accurate near
+    from phi(R) = sin(t) u (docs/math.md section 1), so it stays accurate near
     pi where sin(t) -> 0."""
     R = _matrix(R, 3, "R")
     s_u = phi(R)
@@ -273,7 +273,7 @@ def se3_log(X):
 
 def wedge_se23(xi):
     """xi = [omega; a; b] -> [[hat(omega), a, b], [0_{2x3}, 0_{2x2}]] in
-    se_2(3) (math.md section 1 layout: column 3 pairs with v, 4 with p)."""
+    se_2(3) (docs/math.md section 1 layout: column 3 pairs with v, 4 with p)."""
     xi = _vector(xi, 9, "xi")
     W = np.zeros((5, 5))
     W[:3, :3] = hat(xi[:3])
@@ -296,7 +296,7 @@ def expm_se23(W, tol=1e-9):
 
     For c = 0 this is se_2(3) (e.g. the innovation Delta); c != 0 also
     covers the non-se_2(3) matrices of the observer's discrete update
-    (math.md sections 2.1 and 2.5: U has c = 1, G + Delta has c = -1):
+    (docs/math.md sections 2.1 and 2.5: U has c = 1, G + Delta has c = -1):
 
         exp(W) = [[R, J a, J b + c N a], [0, 1, c], [0, 0, 1]]
 
@@ -332,7 +332,7 @@ def expm_se23(W, tol=1e-9):
 
 def project_to_so3(R):
     """Nearest rotation in the Frobenius norm: U diag(1, 1, det(U V^T)) V^T
-    from the SVD R = U S V^T (re-orthonormalisation, math.md section 7)."""
+    from the SVD R = U S V^T (re-orthonormalisation, docs/math.md section 7)."""
     R = _matrix(R, 3, "R")
     U, _, Vt = np.linalg.svd(R)
     d = 1.0 if np.linalg.det(U @ Vt) >= 0.0 else -1.0

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from drake_vio.arm import MODELS_DIR
@@ -46,7 +46,7 @@ class TrajectoryScenario:
 
 @dataclass
 class ObserverScenario:
-    """The hybrid observer (math.md §2; docs/observer.md). ``k_R`` null =
+    """The hybrid observer (docs/math.md §2; docs/observer.md). ``k_R`` null =
     ḡ²."""
 
     initial_position: list[float] = field(
@@ -68,7 +68,7 @@ class ObserverScenario:
 
 @dataclass
 class ControllerScenario:
-    """The hybrid task-space controller (math.md §3–4).
+    """The hybrid task-space controller (docs/math.md §3–4).
 
     ``rate_hz`` 0 = continuous; otherwise the torque is held by a
     zero-order hold at that rate. ``friction_compensation_epsilon`` null =
@@ -306,3 +306,20 @@ def load_scenario(filename=None, name=None, text=None):
         except (RuntimeError, ValueError, TypeError) as e:
             raise ValueError(f"{source}: {str(e).splitlines()[0]}") from None
     return scenario.validate()
+
+
+def dump_scenario(scenario):
+    """The full scenario as YAML that ``load_scenario`` reads back to the
+    same scenario (Drake's ``yaml_dump_typed``, with the null optional
+    fields written out: left out, they would take their defaults)."""
+    data = yaml.safe_load(yaml_dump_typed(scenario))
+
+    def fill(obj, node):
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if value is None:
+                node[f.name] = None
+            elif dataclasses.is_dataclass(value):
+                fill(value, node.setdefault(f.name, {}))
+    fill(scenario, data)
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)

@@ -26,11 +26,13 @@ from drake_vio.report.measures import (
 )
 from drake_vio.report.output import staged_output_dir
 from drake_vio.report.progress import progress_monitor
+from drake_vio.report.provenance import provenance
 from drake_vio.run_status import (
     RunMonitor,
     RunStatus,
     status_of_exception,
 )
+from drake_vio.scenario import dump_scenario
 
 
 class RunFailedError(RuntimeError):
@@ -282,9 +284,12 @@ def _record_scene(meshcat, scenario, handles, s):
 
 
 def write_results(scenario, out_dir, meshcat=None, progress=True,
-                  keep_failed=False):
-    """Runs ``scenario`` and writes metrics.json, log.npz, the figures and
-    (with a Meshcat) replay.html into ``out_dir``; returns the metrics.
+                  keep_failed=False, replay_file=True):
+    """Runs ``scenario`` and writes metrics.json, log.npz, the figures,
+    scenario.yaml (the full scenario: ``drake-vio simulate --scenario``
+    reproduces the metrics), provenance.json and (with a Meshcat, unless
+    not ``replay_file``) replay.html into ``out_dir``, which is replaced
+    whole; returns the metrics.
 
     Raises:
         RunFailedError: the run did not end ``ok``; nothing is written unless
@@ -315,10 +320,13 @@ def write_results(scenario, out_dir, meshcat=None, progress=True,
                                  "tracking_attitude_deg",
                                  "tracking_position_m")})
         figures.closed_loop_figures(scenario, data, s, result, stage)
-        if meshcat is not None:
+        if meshcat is not None and replay_file:
             handles["states"] = data["state"][1]
             _record_scene(meshcat, scenario, handles, s)
             replay.write_replay(meshcat, stage / "replay.html")
+        (stage / "scenario.yaml").write_text(dump_scenario(scenario))
+        with open(stage / "provenance.json", "w") as f:
+            json.dump(provenance(), f, indent=2)
         with open(stage / "metrics.json", "w") as f:
             json.dump(result, f, indent=2)
     if status.status != "ok":

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from drake_vio.scenario import dump_scenario
 from drake_vio.validation import require_finite
 
 DISTRIBUTIONS = ("uniform_so3", "uniform_box", "integers", "uniform",
@@ -260,29 +261,6 @@ def sample_scenario(spec, index):
     if spec.scenario.endswith((".yaml", ".yml")):
         return load_scenario(filename=spec.scenario, text=text)
     return load_scenario(name=spec.scenario, text=text)
-
-
-def dump_scenario(scenario):
-    """The full scenario as YAML that ``load_scenario`` reads back to the
-    same scenario (Drake's ``yaml_dump_typed``, with the null optional
-    fields written out: left out, they would take their defaults)."""
-    import dataclasses
-
-    from pydrake.common.yaml import yaml_dump_typed
-
-    data = yaml.safe_load(yaml_dump_typed(scenario))
-
-    def fill(obj, node):
-        if not dataclasses.is_dataclass(obj):
-            return
-        for f in dataclasses.fields(obj):
-            value = getattr(obj, f.name)
-            if value is None:
-                node[f.name] = None
-            elif dataclasses.is_dataclass(value):
-                fill(value, node.setdefault(f.name, {}))
-    fill(scenario, data)
-    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
 
 
 # --------------------------------------------------------------------------
@@ -576,13 +554,11 @@ def run_sweep(spec, out, jobs=None, scheduler=None, progress=True,
     out = Path(out)
     jobs = jobs or os.cpu_count() or 1
     rows_dir = out / "rows"
-    rows_dir.mkdir(parents=True, exist_ok=True)
     marker = rows_dir / "spec.txt"
     digest = spec.digest()
     if marker.exists() and marker.read_text().strip() != digest:
         raise SpecError(f"--out: {out} holds rows of another sweep spec; "
                         f"choose another folder or remove {rows_dir}")
-    marker.write_text(digest + "\n")
     rows = {}
     for path in rows_dir.glob("*.json"):
         try:
@@ -600,6 +576,9 @@ def run_sweep(spec, out, jobs=None, scheduler=None, progress=True,
     failed = sum(not r["success"] for r in rows.values())
     done_now = 0
     for row in stream:
+        if not marker.exists():  # the first row: nothing is written before
+            rows_dir.mkdir(parents=True, exist_ok=True)
+            marker.write_text(digest + "\n")
         rows[row["index"]] = row
         _write_atomic(rows_dir / f"{row['index']}.json", json.dumps(row))
         failed += not row["success"]
@@ -608,6 +587,7 @@ def run_sweep(spec, out, jobs=None, scheduler=None, progress=True,
             _progress(len(rows), spec.samples, failed, started)
     wall = time.perf_counter() - started
     ordered = [rows[i] for i in range(spec.samples)]
+    out.mkdir(parents=True, exist_ok=True)
     summary = summarize(spec, ordered, wall, jobs, executor)
     summary["resumed_samples"] = spec.samples - len(todo)
     write_table(spec, ordered, out, summary)

@@ -5,6 +5,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from drake_vio.scratch import declare_scratch
 from drake_vio.validation import require_positive, require_shape
 
 _PLANES = {"xz": (0, 2), "xy": (0, 1), "yz": (1, 2)}
@@ -80,7 +81,7 @@ class SquareTrajectory(LeafSystem):
 
     Output ports (functions of time only): ``desired_pose`` (RigidTransform
     X_WTd), ``desired_twist`` (6: body twist z_d = [ω; v] of T_d expressed
-    in T_d, math.md §3.1), ``desired_twist_rate`` (6: ż_d). The orientation
+    in T_d, docs/math.md §3.1), ``desired_twist_rate`` (6: ż_d). The orientation
     is constant, so ω_d = 0, v_d = R_dᵀ ṗ_d and ż_d = [0; R_dᵀ p̈_d].
 
     Args:
@@ -113,13 +114,14 @@ class SquareTrajectory(LeafSystem):
                           (self._deltas @ self._R_T.T).tolist()]
         self._corner_list = [tuple(c) for c in self._corners.tolist()]
         self._delta_list = [tuple(d) for d in self._deltas.tolist()]
-        self._last_t, self._last = None, None
-        # One evaluation of the motion per time, shared by the outputs.
+        # One evaluation of the motion per time, shared by the outputs; the
+        # last one is kept per context (the integrator sets the same time
+        # again for the end of a step and its witnesses).
+        self._scratch = declare_scratch(self, "last motion")
         self._now = self.DeclareCacheEntry(
             "motion", ValueProducer(
                 allocate=lambda: AbstractValue.Make((None, None, None)),
-                calc=lambda c, value: value.set_value(
-                    self.motion(c.get_time()))),
+                calc=self._calc_motion),
             prerequisites_of_calc={self.time_ticket()})
         cached = {self._now.ticket()}
         self.DeclareAbstractOutputPort(
@@ -139,12 +141,16 @@ class SquareTrajectory(LeafSystem):
     def lap_s(self):
         return 4 * self._T
 
+    def _calc_motion(self, context, value):
+        scratch = self._scratch.Eval(context)
+        t = context.get_time()
+        if scratch.get("t") != t:
+            scratch["t"], scratch["motion"] = t, self.motion(t)
+        value.set_value(scratch["motion"])
+
     def motion(self, t):
         """(X_WTd, z_d, ż_d) at time t (``square_position`` on the stored
-        corners). The last result is kept: the integrator sets the same
-        time again for the end of a step and its witnesses."""
-        if t == self._last_t:
-            return self._last
+        corners)."""
         tau_lap = min(max(t - self._start, 0.0), 4 * self._T)
         k = min(int(tau_lap // self._T), 3)
         s, ds, dds = rest_to_rest((tau_lap - k * self._T) / self._T)
@@ -153,10 +159,7 @@ class SquareTrajectory(LeafSystem):
         start, (dx, dy, dz) = self._corner_list[k], self._delta_list[k]
         p = (start[0] + s * dx, start[1] + s * dy, start[2] + s * dz)
         v = self._deltas_T[k]
-        self._last_t = t
-        self._last = (RigidTransform(self._R, p),
-                      np.array([0.0, 0.0, 0.0, ds * v[0], ds * v[1],
-                                ds * v[2]]),
-                      np.array([0.0, 0.0, 0.0, dds * v[0], dds * v[1],
-                                dds * v[2]]))
-        return self._last
+        return (RigidTransform(self._R, p),
+                np.array([0.0, 0.0, 0.0, ds * v[0], ds * v[1], ds * v[2]]),
+                np.array([0.0, 0.0, 0.0, dds * v[0], dds * v[1],
+                          dds * v[2]]))

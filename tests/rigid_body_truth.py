@@ -1,6 +1,6 @@
 """A prescribed rigid-body motion with exact IMU and landmark signals.
 
-The test double for the observer: the motion of math.md §6.1's kind in
+The test double for the observer: the motion of docs/math.md §6.1's kind in
 closed form, p(t) = [cos 0.5t, sin 0.5t, 1 + 0.3 sin 0.7t] and
 R(t) = Rz(α) Ry(β) Rx(γ) with smooth angles, so that ω (body frame), the
 specific force a = Rᵀ(p̈ − g) and y_i = Rᵀ(p_i − p) are exact.
@@ -10,7 +10,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
-# math.md §6.1's landmarks (k_i = 1/4 ⇒ λ(M3) = 0.2667, 1.4856, 1.9396 m²).
+# docs/math.md §6.1's landmarks (k_i = 1/4 ⇒ λ(M3) = 0.2667, 1.4856, 1.9396 m²).
 LANDMARKS_6_1 = np.array([(2, 0, 0.2), (0, 2, 0.5), (-1.5, -1, 0),
                           (0.5, -1.5, 1.5)], dtype=float)
 

@@ -1,4 +1,4 @@
-"""Tests of drake_vio.controller.law against math.md section 3 (and errata
+"""Tests of drake_vio.controller.law against docs/math.md section 3 (and errata
 E8-E17), each checked against an independent reference: finite
 differences, the matrix form of the potential, sampled critical points,
 Lyapunov monotonicity along simulations, and section 6.2's numbers."""
@@ -16,12 +16,12 @@ from drake_vio.controller import law
 
 SETTINGS = settings(max_examples=60, deadline=None)
 
-# math.md section 6.2 set-up
+# docs/math.md section 6.2 set-up
 Z_D = np.array([0.0, 0.0, 0.4, 0.15, 0.0, 0.05])
 P_E0 = np.array([1.0, -0.5, 0.8])
 X_D0 = lie.psi(lie.rodrigues(0.3, [0.0, 1.0, 0.0]), [0.6, 0.0, 0.8])
 AXIS_111 = np.ones(3) / math.sqrt(3.0)
-AXIS_RANDOM = np.array([0.2, -0.5, 0.84])  # math.md's "random" axis
+AXIS_RANDOM = np.array([0.2, -0.5, 0.84])  # docs/math.md's "random" axis
 
 
 # --------------------------------------------------------------------------
@@ -65,13 +65,13 @@ def five_point(f, h):
 
 
 def phi_bar_ref(B):
-    """phi_bar written out from math.md section 1."""
+    """phi_bar written out from docs/math.md section 1."""
     return 0.5 * np.array([B[2, 1] - B[1, 2], B[0, 2] - B[2, 0],
                            B[1, 0] - B[0, 1], B[0, 3], B[1, 3], B[2, 3]])
 
 
 def settle_time(t, err, threshold):
-    """Last time the error is >= threshold (0 if never): math.md's
+    """Last time the error is >= threshold (0 if never): docs/math.md's
     convergence time."""
     above = np.nonzero(err >= threshold)[0]
     return float(t[above[-1]]) if len(above) else 0.0
@@ -139,7 +139,7 @@ def start(axis, angle=math.pi):
 
 
 # --------------------------------------------------------------------------
-# potential and gradient (math.md sections 3.2, 3.3)
+# potential and gradient (docs/math.md sections 3.2, 3.3)
 
 
 @SETTINGS
@@ -152,7 +152,7 @@ def test_gradient_matches_finite_differences_along_y(state):
         return law.potential(X_e @ lie.se3_exp(h * y), theta, j, gains)
 
     h = 1e-5
-    central = (f(h) - f(-h)) / (2 * h)  # math.md section 7 item 2
+    central = (f(h) - f(-h)) / (2 * h)  # docs/math.md section 7 item 2
     scale = max(np.linalg.norm(g), 1.0)  # |y| = 1
     assert abs(central - g @ y) <= 1e-6 * scale
     assert abs(five_point(f, 1e-3) - g @ y) <= 1e-9 * scale
@@ -204,7 +204,7 @@ def test_potential_zero_only_at_target():
 @SETTINGS
 @given(error_states())
 def test_gradient_at_theta_zero_is_twice_paper_eq27(state):
-    """math.md section 3.3 / erratum E10 (symmetric K_c)."""
+    """docs/math.md section 3.3 / erratum E10 (symmetric K_c)."""
     X_e, _, j, _, gains = state
     assume(lie.rotation_angle(X_e[:3, :3]) > 1e-2)
     assume(np.linalg.norm(X_e[:3, 3]) > 1e-2)
@@ -401,7 +401,7 @@ def test_gap_star_by_sampling_critical_points(k_c, worst_axis, tol):
 
 
 def test_distinct_formula_is_wrong_when_gains_repeat():
-    """math.md section 3.5's distinct-k formula (k1 + k2)(1 - cos) - s
+    """docs/math.md section 3.5's distinct-k formula (k1 + k2)(1 - cos) - s
     overestimates gap* when two (or three) k's are equal and k_s < 2 k_r;
     the actual worst critical point lowers Phi by less."""
     for k_c, axis in (([300.0, 300.0, 400.0], [1, 1, 0]),
@@ -547,9 +547,9 @@ def test_simulator_is_fourth_order_and_kinematically_consistent():
 
 
 # --------------------------------------------------------------------------
-# closed loop (math.md sections 3.4, 3.5, 6.2)
+# closed loop (docs/math.md sections 3.4, 3.5, 6.2)
 
-# math.md section 6.2, corrected hybrid, K_d = 5: (t_att, t_pos, jumps)
+# docs/math.md section 6.2, corrected hybrid, K_d = 5: (t_att, t_pos, jumps)
 REFERENCE_62 = {
     "e1": ([1.0, 0.0, 0.0], 0.86, 1.88, 3),
     "111": (AXIS_111, 1.73, 1.83, 3),
@@ -581,9 +581,9 @@ def test_hybrid_law_converges_from_180_degrees(case):
         # V is non-increasing on the flow step, then drops by >= delta
         assert r["V"][k - 1] - r["V"][k] >= r["delta"]
     assert r["delta"] == pytest.approx(2.427, abs=1e-3)
-    # V never rises on flows (math.md: <= 2e-12 per step)
+    # V never rises on flows (docs/math.md: <= 2e-12 per step)
     assert r["dV_flow"].max() <= 1e-9
-    # math.md section 6.2 numbers, roughly
+    # docs/math.md section 6.2 numbers, roughly
     assert t_att == pytest.approx(t_att_ref, abs=0.1)
     assert t_pos == pytest.approx(t_pos_ref, abs=0.1)
     assert abs(len(r["jump_times"]) - jumps_ref) <= 1
@@ -597,7 +597,7 @@ def test_damped_gain_set_converges_faster_in_position(axis):
     assert r["dV_flow"].max() <= 1e-9
     assert np.all(r["jump_drop"] >= r["delta"])
     assert r["jump_times"][0] == 0.0
-    # math.md: 1.45 / 1.42 s attitude, 0.47 / 0.52 s position, 1 jump
+    # docs/math.md: 1.45 / 1.42 s attitude, 0.47 / 0.52 s position, 1 jump
     assert settle_time(r["t"], r["att_deg"], 1.0) == pytest.approx(
         1.44, abs=0.1)
     assert settle_time(r["t"], r["pos_m"], 0.01) < 0.6
@@ -629,7 +629,7 @@ def test_smooth_law_lingers_at_180_degrees_hybrid_does_not():
 
 
 def test_monte_carlo_random_initial_errors_converge():
-    """math.md section 6.2: 30 runs, uniform attitude, p_e in [-1, 1]^3,
+    """docs/math.md section 6.2: 30 runs, uniform attitude, p_e in [-1, 1]^3,
     z(0) = 0, K_d = 5 set; all converge, V non-increasing on flows."""
     gains = law.ControllerGains.paper()
     rng = np.random.default_rng(7)
@@ -653,7 +653,7 @@ def test_monte_carlo_random_initial_errors_converge():
     (math.pi, [1.0, 0.0, 0.0], 180.0),
 ])
 def test_paper_literal_law_does_not_converge(angle, axis, att_ref):
-    """E8: from (180 deg, 1.375 m) math.md reports 177.4 deg / 1.313 m
+    """E8: from (180 deg, 1.375 m) docs/math.md reports 177.4 deg / 1.313 m
     after 10 s and from 60 deg 57.5 deg / 1.313 m; the corrected law
     converges from the same state."""
     gains = law.ControllerGains.paper()

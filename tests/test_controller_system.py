@@ -1,10 +1,10 @@
 """The HybridTaskSpaceController LeafSystem and the controller's model
-(math.md §3, §4).
+(docs/math.md §3, §4).
 
 References are independent of the code under test: the plant's own forward
 dynamics (EvalTimeDerivatives), finite differences of the tool's body
 twist, the numpy law functions and ``law.simulate_rigid_body`` (the
-closed loop ż = ż_cmd of math.md §6.2, integrated separately), an SVD
+closed loop ż = ż_cmd of docs/math.md §6.2, integrated separately), an SVD
 written here, and Drake's context-parameter API for the model errors.
 """
 
@@ -43,7 +43,7 @@ from drake_vio.lie import psi, rodrigues, se3_exp
 Q0 = np.array([0.1, 0.8, -1.0, 0.2, 1.2, 0.3])
 EFFORT = np.array([1e4, 3e4, 2e4, 3e3, 3e3, 1.5e3])  # URDF effort limits
 AXIS_111 = np.ones(3) / math.sqrt(3.0)
-AXIS_RANDOM = np.array([0.2, -0.5, 0.84])  # math.md §6.2's "random" axis
+AXIS_RANDOM = np.array([0.2, -0.5, 0.84])  # docs/math.md §6.2's "random" axis
 # Gains for this 1.2 t crane: the paper's k_c = 300 saturates the
 # actuators for errors beyond a few degrees (the plant clamps actuation at
 # the effort limits). ζ ≈ 0.99 (position) / 0.7 (attitude); δ = gap*/2.
@@ -157,7 +157,7 @@ def test_bad_model_scale_raises(kwargs, field):
 
 
 # --------------------------------------------------------------------------
-# the torque law (math.md §4)
+# the torque law (docs/math.md §4)
 
 
 def _fixed_inputs(controller, context, plant, arm, x, X_WTd, z_d, zdot_d):
@@ -245,7 +245,7 @@ def test_torque_reproduces_the_commanded_tool_acceleration(variant,
     zdot = J @ vdot + bias - omega_cross_v
     np.testing.assert_allclose(zdot, zdot_cmd, rtol=0, atol=1e-9)
     # Without the −[0; ω × v] correction the tool acceleration is off by
-    # ω × v (math.md §4).
+    # ω × v (docs/math.md §4).
     assert np.linalg.norm(J @ vdot + bias - zdot_cmd) > 1e-2
     # Independent of Drake's bias semantics: differentiate the body twist
     # along q(t) = q + v t + v̇ t²/2 by central differences.
@@ -296,7 +296,7 @@ def test_outputs_at_a_fixed_state():
 
 
 def _dls_torque_reference(plant, arm, x, zdot_cmd, threshold, max_damping):
-    """τ of math.md §4 with the damped least squares written out here."""
+    """τ of docs/math.md §4 with the damped least squares written out here."""
     context = plant.CreateDefaultContext()
     plant.SetPositionsAndVelocities(context, x)
     J = _body_twist_jacobian(plant, context, arm.tool_frame)
@@ -360,7 +360,7 @@ def test_damped_least_squares_near_the_wrist_singularity():
 
 
 def test_the_plant_clamps_actuation_at_the_effort_limits():
-    """Not in math.md §4: pydrake 1.51.1's continuous MultibodyPlant clamps
+    """Not in docs/math.md §4: pydrake 1.51.1's continuous MultibodyPlant clamps
     the actuation input at the URDF effort limits, so a torque beyond them
     is not applied and ż ≠ ż_cmd (the tests keep |τ| below the limits)."""
     plant, _ = _arm_plant()
@@ -525,7 +525,7 @@ def test_closed_loop_converges_on_the_arm(hybrid, z_d):
     assert t[np.flatnonzero(position >= 1e-3)[-1] + 1] < 1.5
     assert math.degrees(attitude[-1]) < 0.5
     assert np.all(np.abs(tau) < EFFORT)
-    # V is non-increasing on flows (math.md §3.4), up to integrator noise.
+    # V is non-increasing on flows (docs/math.md §3.4), up to integrator noise.
     flow = np.diff(jumps) == 0
     assert np.diff(V)[flow].max() <= 1e-9 * V[0]
     if not hybrid:
@@ -805,7 +805,7 @@ def test_default_config_is_valid():
 
 def test_only_the_hybrid_law_leaves_a_180_degree_error_on_the_arm():
     """From 180° about the tool z axis (an undesired critical point of the
-    smooth law, math.md §3.4) the smooth law stays; the hybrid one jumps at
+    smooth law, docs/math.md §3.4) the smooth law stays; the hybrid one jumps at
     t = 0 and leaves (its first seconds saturate the slew actuator, which
     the plant clamps at its effort limit)."""
     X_e0 = _X_e(180.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])

@@ -1,4 +1,4 @@
-"""Property tests for drake_vio.lie against math.md section 1 and against
+"""Property tests for drake_vio.lie against docs/math.md section 1 and against
 independent references (np.cross, np.linalg.inv, a power-series matrix
 exponential, quaternion-built rotations)."""
 

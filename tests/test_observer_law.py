@@ -1,4 +1,4 @@
-"""The observer's math (math.md §2) checked against closed forms."""
+"""The observer's math (docs/math.md §2) checked against closed forms."""
 
 import numpy as np
 import pytest
@@ -97,7 +97,7 @@ def test_translational_error_is_lti_with_poles_minus_3_pm_4j(R, R_hat):
 @settings(max_examples=40, deadline=None)
 @given(R_hat=rotations, seed=st.integers(0, 2**31 - 1))
 def test_statistics_form_equals_the_per_landmark_formulas(R_hat, seed):
-    """math.md §2.3 component form, written out landmark by landmark."""
+    """docs/math.md §2.3 component form, written out landmark by landmark."""
     g = _geometry()
     rng = np.random.default_rng(seed)
     v_hat, p_hat, omega, a = rng.normal(size=(4, 3))

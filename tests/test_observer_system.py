@@ -78,7 +78,7 @@ AXES = [("u1", GEOMETRY.eigenvectors[:, 0]),
 def test_from_180_degrees_one_jump_then_fast_convergence(name, axis):
     log, mode = _run(rodrigues(np.pi, axis))
     t, att, pos = log[:, 0], log[:, 1], log[:, 2]
-    # math.md §6.1: exactly one jump, at t = 0 (to the candidate about the
+    # docs/math.md §6.1: exactly one jump, at t = 0 (to the candidate about the
     # same eigenvector for the critical points).
     assert mode[0] == 1
     if name.startswith("u"):

@@ -99,6 +99,28 @@ def test_a_failed_run_exits_with_one_line_and_writes_nothing(tmp_path):
     assert (tmp_path / "x" / "tracking_error.png").is_file()
 
 
+def test_a_diverged_run_keeps_its_figures(tmp_path):
+    """--keep-failed on a run whose estimate overflows: the figures draw
+    the non-finite samples as gaps instead of failing on them."""
+    result = _cli(tmp_path, "--scenario-text",
+                  "{duration: 1.0, observer: {k_p: 1.0e+300}}", "--out",
+                  "x", "--keep-failed")
+    assert result.returncode == 2 and "diverged" in result.stderr
+    assert "Traceback" not in result.stderr
+    for name in ("metrics.json", "path_3d.png", "estimation_error.png",
+                 "tracking_error.png", "torques.png"):
+        assert (tmp_path / "x" / name).stat().st_size > 0, name
+
+
+def test_importing_leaves_the_matplotlib_backend_alone():
+    code = ("import matplotlib; matplotlib.use('svg'); "
+            "import drake_vio.simulate, drake_vio.sweep, drake_vio.cli; "
+            "print(matplotlib.get_backend())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True,
+                         text=True, timeout=120)
+    assert out.stdout.strip() == "svg", out.stderr
+
+
 # --------------------------------------------------------------------------
 # far starts: slew within ±8°, wrist_pitch ±15°, tool_roll ±60° (the
 # joints slew, lift, tilt, wrist_roll, wrist_pitch, tool_roll). With the

@@ -197,7 +197,7 @@ def test_sweep_cli_errors_are_one_line(tmp_path, extra, match):
     assert result.returncode != 0
     assert match in result.stderr
     assert "Traceback" not in result.stderr
-    assert not (out / "runs.csv").exists()
+    assert not out.exists()  # nothing, not even the rows folder
 
 
 def test_sweep_cli_rejects_a_bad_spec_and_an_unwritable_out(tmp_path):

@@ -57,7 +57,6 @@ def test_motion_matches_square_position_in_another_plane(t):
     p, v, a = square_position(t - 1.0, (1.0, 2.0, 0.5), 0.3, 2.0, "xy")
     R = RollPitchYaw(np.radians([10.0, -20.0, 30.0])).ToRotationMatrix()
     X, z, zdot = traj.motion(t)
-    assert traj.motion(t)[0] is X  # the last motion is kept
     np.testing.assert_allclose(X.translation(), p, atol=1e-12)
     np.testing.assert_allclose(X.rotation().matrix(), R.matrix())
     np.testing.assert_allclose(z, np.r_[0, 0, 0, R.matrix().T @ v],

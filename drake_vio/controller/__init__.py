@@ -1,1 +1,1 @@
-"""Hybrid task-space controller on SE(3) (math.md section 3)."""
+"""Hybrid task-space controller on SE(3) (docs/math.md section 3)."""

@@ -1,9 +1,9 @@
 """Hybrid task-space control law on SE(3), pure numpy (no Drake).
 
-Section numbers refer to ``/work/shared/design/math.md``; equation numbers
+Section numbers refer to docs/math.md; equation numbers
 are the paper's (Hashemi & Mattila 2023, ``\\label{eqN}``).
 
-Conventions (math.md section 1):
+Conventions (docs/math.md section 1):
 
 * twists are ``z = [omega; v]`` (angular first), ``wedge``/``vee`` and
   ``Ad``/``ad`` as in ``drake_vio.lie``;
@@ -11,18 +11,18 @@ Conventions (math.md section 1):
   end-effector body twist, ``z_d`` the desired body twist (section 3.1);
 * the hybrid state is ``h = (theta, j)`` with ``theta`` a real angle and
   ``j`` in {1, 2, 3} the index of the rotation axis ``e_j`` (1-based, as
-  in math.md); ``R_theta = Re(theta, e_j)``, ``X_theta = Psi(R_theta, 0)``.
+  in docs/math.md); ``R_theta = Re(theta, e_j)``, ``X_theta = Psi(R_theta, 0)``.
 
 Two laws are implemented:
 
-* the corrected law of math.md sections 3.2-3.5 (constant positive
+* the corrected law of docs/math.md sections 3.2-3.5 (constant positive
   definite ``K_c = diag(k_c)``, auxiliary angle ``theta`` that flows,
   finite candidate set, ``0 < delta < gap*``);
 * the paper's literal law (``paper_literal_*``, eqs. 26-29 and 37), kept
   only to reproduce errata E8-E10 and E14; it does not converge.
 
 ``simulate_rigid_body`` integrates the fully actuated rigid body
-``zdot = zdot_cmd`` in closed loop with either law (math.md section 6.2).
+``zdot = zdot_cmd`` in closed loop with either law (docs/math.md section 6.2).
 """
 
 import math
@@ -53,7 +53,7 @@ _VARIANTS = ("corrected", "paper_literal")
 
 @dataclass
 class ControllerGains:
-    """Gains of the hybrid controller (math.md sections 3.2, 3.5, 3.6).
+    """Gains of the hybrid controller (docs/math.md sections 3.2, 3.5, 3.6).
 
     Attributes:
         k_c: The four diagonal entries of ``K_c = diag(k_c1..k_c4)``;
@@ -165,7 +165,7 @@ def _finite_scalar(name, value):
 
 def gap_star(gains: ControllerGains) -> float:
     """Worst-case decrease ``gap*`` of Phi offered by the best candidate at
-    the undesired critical points (math.md section 3.5); a valid jump
+    the undesired critical points (docs/math.md section 3.5); a valid jump
     threshold needs ``0 < delta < gap*``.
 
     With ``c = 1 - cos(theta_bar)``, ``s = gamma theta_bar^2 / 2`` and
@@ -176,7 +176,7 @@ def gap_star(gains: ControllerGains) -> float:
       (section 3.5; worst axis (1,1,1)/sqrt(3));
     * distinct (critical points Re(pi, e_i)):
       ``gap* = (k1 + k2) c - s`` (section 3.5; worst point Re(pi, e_3));
-    * exactly two equal, ``k_r`` twice and ``k_s`` once (not in math.md;
+    * exactly two equal, ``k_r`` twice and ``k_s`` once (not in docs/math.md;
       derived here, critical set Re(pi, e_s) plus the circle of
       Re(pi, u), u in the plane of the repeated eigenvalue):
       ``gap* = min(2 k_r, k_s) c - s``.
@@ -202,7 +202,7 @@ def gap_star(gains: ControllerGains) -> float:
 
 
 # --------------------------------------------------------------------------
-# corrected law (math.md sections 3.1-3.5)
+# corrected law (docs/math.md sections 3.1-3.5)
 
 
 def _axis(j):
@@ -212,7 +212,7 @@ def _axis(j):
 
 
 def rotation_theta(theta, j) -> np.ndarray:
-    """R_theta = Re(theta, e_j) (math.md section 3.2, j in {1, 2, 3}):
+    """R_theta = Re(theta, e_j) (docs/math.md section 3.2, j in {1, 2, 3}):
     I + sin(theta) hat(e_j) + (1 - cos(theta)) hat(e_j)^2, with the two
     constant matrices precomputed (this is on the integrator's hot path)."""
     _axis(j)
@@ -229,7 +229,7 @@ def _split(X_e):
 
 def potential(X_e, theta, j, gains: ControllerGains) -> float:
     """Phi(X_e, theta, j) = tr(K1 (I - R_e R_theta)) + k4 |p_e|^2 / 2
-    + gamma theta^2 / 2 (math.md section 3.2; equals
+    + gamma theta^2 / 2 (docs/math.md section 3.2; equals
     tr((I - X_e X_theta) K_c (I - X_e X_theta)^T) / 2 + gamma theta^2 / 2)."""
     R_e, p_e = _split(X_e)
     K1 = gains.K1
@@ -239,7 +239,7 @@ def potential(X_e, theta, j, gains: ControllerGains) -> float:
 
 
 def gradient(X_e, theta, j, gains: ControllerGains) -> np.ndarray:
-    """g = [2 phi(R_theta K1 R_e); k4 R_e^T p_e] (math.md section 3.3), so
+    """g = [2 phi(R_theta K1 R_e); k4 R_e^T p_e] (docs/math.md section 3.3), so
     that dPhi/dt = g^T y at constant theta when dX_e/dt = X_e wedge(y).
     At theta = 0 this is 2 phi_bar((I - X_e^-1) K_c) (erratum E10: twice
     the paper's eq. 27)."""
@@ -250,7 +250,7 @@ def gradient(X_e, theta, j, gains: ControllerGains) -> np.ndarray:
 
 
 def dpotential_dtheta(X_e, theta, j, gains: ControllerGains) -> float:
-    """dPhi/dtheta = 2 e_j^T phi(K1 R_e R_theta) + gamma theta (math.md
+    """dPhi/dtheta = 2 e_j^T phi(K1 R_e R_theta) + gamma theta (docs/math.md
     section 3.3)."""
     R_e, _ = _split(X_e)
     M = gains.K1 @ R_e @ rotation_theta(theta, j)
@@ -259,7 +259,7 @@ def dpotential_dtheta(X_e, theta, j, gains: ControllerGains) -> float:
 
 def candidates(gains: ControllerGains) -> list[tuple[float, int]]:
     """The 7 jump candidates {(0, .)} U {(+-theta_bar, j): j = 1, 2, 3}
-    (math.md section 3.5). theta = 0 is listed once, as (0.0, 1): Phi does
+    (docs/math.md section 3.5). theta = 0 is listed once, as (0.0, 1): Phi does
     not depend on j there."""
     theta_bar = float(gains.theta_bar)
     out = [(0.0, 1)]
@@ -269,7 +269,7 @@ def candidates(gains: ControllerGains) -> list[tuple[float, int]]:
 
 
 def jump_target(X_e, theta, j, gains: ControllerGains):
-    """Jump test of math.md section 3.5 (paper eq. 29 with a finite Xi).
+    """Jump test of docs/math.md section 3.5 (paper eq. 29 with a finite Xi).
 
     Returns:
         ``(margin, (theta_plus, j_plus))`` with ``margin = Phi(X_e, theta,
@@ -290,12 +290,12 @@ def jump_target(X_e, theta, j, gains: ControllerGains):
 
 
 def in_jump_set(X_e, theta, j, gains: ControllerGains) -> bool:
-    """True on D': Phi - min_c Phi(c) >= delta (math.md section 3.5)."""
+    """True on D': Phi - min_c Phi(c) >= delta (docs/math.md section 3.5)."""
     return jump_target(X_e, theta, j, gains)[0] >= gains.delta_value
 
 
 def twist_error(X_e, z, z_d):
-    """(a, y) with a = Ad_{X_e^-1} z_d and y = z - a (math.md section 3.1);
+    """(a, y) with a = Ad_{X_e^-1} z_d and y = z - a (docs/math.md section 3.1);
     dX_e/dt = X_e wedge(y)."""
     a = adjoint(psi_inv(X_e)) @ np.asarray(z_d, dtype=float)
     return a, np.asarray(z, dtype=float) - a
@@ -304,7 +304,7 @@ def twist_error(X_e, z, z_d):
 def commanded_twist_rate(X_e, z, z_d, zdot_d, theta, j,
                          gains: ControllerGains,
                          feedforward: bool = True) -> np.ndarray:
-    """zdot_cmd = Ad_{X_e^-1} zdot_d + ad_a y - g - K_d y (math.md section
+    """zdot_cmd = Ad_{X_e^-1} zdot_d + ad_a y - g - K_d y (docs/math.md section
     3.4), which makes ydot = -g - K_d y (section 3.1, erratum E13).
     ``feedforward=False`` drops the first two terms (the law then has no
     Lyapunov guarantee for nonzero z_d)."""
@@ -318,12 +318,12 @@ def commanded_twist_rate(X_e, z, z_d, zdot_d, theta, j,
 
 
 def theta_rate(X_e, theta, j, gains: ControllerGains) -> float:
-    """thetadot = -k_theta dPhi/dtheta on flows (math.md section 3.4)."""
+    """thetadot = -k_theta dPhi/dtheta on flows (docs/math.md section 3.4)."""
     return -gains.k_theta * dpotential_dtheta(X_e, theta, j, gains)
 
 
 def lyapunov(X_e, z, z_d, theta, j, gains: ControllerGains) -> float:
-    """V = Phi + |y|^2 / 2 (math.md section 3.4): dV/dt = -K_d |y|^2
+    """V = Phi + |y|^2 / 2 (docs/math.md section 3.4): dV/dt = -K_d |y|^2
     - k_theta (dPhi/dtheta)^2 on flows, V drops by >= delta at jumps."""
     _, y = twist_error(X_e, z, z_d)
     return potential(X_e, theta, j, gains) + 0.5 * float(y @ y)
@@ -348,7 +348,7 @@ def lyapunov(X_e, z, z_d, theta, j, gains: ControllerGains) -> float:
 #   exact (U is a + b cos(theta_h) + c sin(theta_h) on each axis). delta
 #   is not given in the paper; gains.delta_value is used.
 # * the initial h is not given; simulate_rigid_body uses theta_h = 0,
-#   j_h = 1 by default (math.md section 3.5's initialisation), which
+#   j_h = 1 by default (docs/math.md section 3.5's initialisation), which
 #   gives K_c = 0.
 # Consequences (tested): the translational part of eq. 27 is zero for every
 # h (4th column of K_c is 0), so position is never corrected; for
@@ -434,7 +434,7 @@ def paper_literal_lyapunov(X_e, z, z_d, theta_h, j_h,
 
 
 # --------------------------------------------------------------------------
-# rigid-body closed-loop simulator (math.md section 6.2)
+# rigid-body closed-loop simulator (docs/math.md section 6.2)
 #
 # The closed loop only depends on X_e: dX_e/dt = X_e wedge(y) holds for any
 # z_d(t) (section 3.1). X_e is advanced by Runge-Kutta-Munthe-Kaas of
@@ -638,7 +638,7 @@ class _Core:
         return (_dexpinv(xi, y) if any(xi) else y), zdot, thetadot
 
     def theta_rate(self, Re, theta, j):
-        """θ̇ = −k_θ (2 φ(K1 R_e R_θ)_j + γθ) alone (math.md §3.4; the
+        """θ̇ = −k_θ (2 φ(K1 R_e R_θ)_j + γθ) alone (docs/math.md §3.4; the
         corrected law), j 0-based."""
         Rt = _rot_axis(theta, j)
         k = self.k
@@ -711,7 +711,7 @@ def _axpy(x, k, h):
 def simulate_rigid_body(X_e0, z0, z_d_fn, zdot_d_fn, gains: ControllerGains,
                         duration, dt=1e-3, hybrid=True, variant="corrected",
                         *, theta0=0.0, j0=1, feedforward=True, X_d0=None):
-    """Closed loop of a fully actuated rigid body, zdot = zdot_cmd (math.md
+    """Closed loop of a fully actuated rigid body, zdot = zdot_cmd (docs/math.md
     section 6.2).
 
     Args:
@@ -725,7 +725,7 @@ def simulate_rigid_body(X_e0, z0, z_d_fn, zdot_d_fn, gains: ControllerGains,
         dt: Step [s]: RK4 (Munthe-Kaas on X_e, exact exponential update).
         hybrid: With False no jumps happen and theta is held at theta0
             (the smooth law of section 6.2 for theta0 = 0).
-        variant: "corrected" (math.md section 3) or "paper_literal"
+        variant: "corrected" (docs/math.md section 3) or "paper_literal"
             (paper eqs. 26-29, 37; h held on flows, Xi continuum).
         theta0, j0: Initial hybrid state (theta_h, j_h for the paper).
         feedforward: Corrected law only: keep Ad zdot_d + ad_a y.

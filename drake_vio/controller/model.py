@@ -1,4 +1,4 @@
-"""The controller's own model of the arm (math.md §4), with model errors.
+"""The controller's own model of the arm (docs/math.md §4), with model errors.
 
 The task-space controller computes τ = M v̇_des + C(q, q̇) q̇ − τ_g(q) on a
 MultibodyPlant of its own: a continuous plant that holds only the arm. The
@@ -36,7 +36,7 @@ def make_controller_plant(mass_scale: float = 1.0,
                           inertia_scale: float | None = None
                           ) -> tuple[MultibodyPlant, Arm]:
     """Builds the controller's model: a finalized continuous plant of the
-    arm alone (math.md §4).
+    arm alone (docs/math.md §4).
 
     Args:
         mass_scale: Factor on every link's mass (e.g. 1.05 for the

@@ -1,4 +1,4 @@
-"""The HybridTaskSpaceController block: math.md §3 and §4 as a LeafSystem.
+"""The HybridTaskSpaceController block: docs/math.md §3 and §4 as a LeafSystem.
 
 The tool frame T tracks a desired pose X_WTd(t). The controller sees the
 tool through the observer's estimate of the IMU frame S,
@@ -6,12 +6,12 @@ X̂_WT = X̂_WS·X_ST, and the arm through its encoders (q, q̇) and its own
 model of the arm (``model.make_controller_plant``, possibly with model
 errors).
 
-Flows. θ is continuous state, θ̇ = −k_θ ∂Φ/∂θ (math.md §3.4) in
-``DoCalcTimeDerivatives``. The torque (math.md §4) is
+Flows. θ is continuous state, θ̇ = −k_θ ∂Φ/∂θ (docs/math.md §3.4) in
+``DoCalcTimeDerivatives``. The torque (docs/math.md §4) is
 
     X_e = X_WTd⁻¹ X̂_WT,  z = J_E q̇,
     J_E = CalcJacobianSpatialVelocity(kV, T, 0, W, T)   (body twist [ω; v])
-    ż_cmd = Ad_{X_e⁻¹} ż_d + ad_a y − g(X_e, θ, j) − K_d y   (math.md §3.4)
+    ż_cmd = Ad_{X_e⁻¹} ż_d + ad_a y − g(X_e, θ, j) − K_d y   (docs/math.md §3.4)
     J̇q̇ = A_bias_E − [0; ω × v]
     v̇_des = J_E⁻¹ (ż_cmd − J̇q̇)    (damped least squares near singularities)
     τ = M v̇_des + C(q, q̇) q̇ − τ_g(q) + F̂(q̇)
@@ -19,7 +19,7 @@ Flows. θ is continuous state, θ̇ = −k_θ ∂Φ/∂θ (math.md §3.4) in
 computed as one ``CalcInverseDynamics`` with the gravity force element.
 The ``−[0; ω × v]`` converts Drake's bias of the spatial acceleration
 (the world-frame derivative, re-expressed in T) into the bias of the body
-twist's own derivative (math.md §4, erratum E15).
+twist's own derivative (docs/math.md §4, erratum E15).
 
 Damped least squares. With σ_min the smallest singular value of J_E and
 ε = ``singular_value_threshold``, v̇_des = Σ_i v_i σ_i/(σ_i² + λ²) u_iᵀ b
@@ -32,7 +32,7 @@ epsilon`` (default 0.05 rad/s against the plant's 0.02): noisy encoder
 velocities that cross zero would otherwise make the compensation chatter
 by ±F_C (up to 1.3 kN·m on lift and tilt).
 
-Jumps (math.md §3.5). A witness function on the jump set, δ − margin with
+Jumps (docs/math.md §3.5). A witness function on the jump set, δ − margin with
 margin = Φ(X_e, θ, j) − min_c Φ(X_e, c), triggers an
 ``UnrestrictedUpdateEvent`` reset (θ, j)⁺ = argmin_c Φ(X_e, c). Jumps are
 active only while engaged and with ``hybrid``.
@@ -108,6 +108,7 @@ from drake_vio.controller.engagement import (
     start_blend,
 )
 from drake_vio.lie import rotation_angle
+from drake_vio.scratch import declare_scratch
 
 VARIANTS = ("corrected", "paper_literal")
 STARTUPS = ("hold_until_observer_converged", "none")
@@ -125,9 +126,9 @@ class ControllerConfig:
     """Everything the controller needs besides its model and X_ST.
 
     Attributes:
-        gains: law.ControllerGains (math.md §3.2-3.6).
+        gains: law.ControllerGains (docs/math.md §3.2-3.6).
         hybrid: False = the smooth law: θ ≡ 0, no jumps.
-        variant: "corrected" (math.md §3) or "paper_literal" (paper eqs.
+        variant: "corrected" (docs/math.md §3) or "paper_literal" (paper eqs.
             26-29, 37; kept to reproduce erratum E8: it does not converge).
         compensate_friction: add F̂(q̇) to the torque.
         friction: the friction model used for compensation (may differ
@@ -268,7 +269,7 @@ class ControllerMode:
     """The controller's discrete variables (abstract state).
 
     Attributes:
-        j: axis index of R_θ = Re(θ, e_j), 1, 2 or 3 (math.md §3.2).
+        j: axis index of R_θ = Re(θ, e_j), 1, 2 or 3 (docs/math.md §3.2).
         jumps: number of jumps so far.
         engaged: the task-space law is active.
         engage_time: when it was last engaged [s] (NaN = not yet).
@@ -297,7 +298,7 @@ class ControllerMode:
 
 
 class HybridTaskSpaceController(LeafSystem):
-    """Hybrid task-space controller of the tool frame T (math.md §3, §4).
+    """Hybrid task-space controller of the tool frame T (docs/math.md §3, §4).
 
     Input ports:
         ``estimated_pose``: RigidTransform X̂_WS (the observer's ``pose``).
@@ -319,7 +320,7 @@ class HybridTaskSpaceController(LeafSystem):
         ``mode``: [θ, j, jump count, engaged, fallback count] (state
             only).
         ``sigma_min``: smallest singular value of J_E (joint_state only).
-        ``lyapunov``: [Φ, V = Φ + ½‖y‖²] (math.md §3.4; the paper's U and
+        ``lyapunov``: [Φ, V = Φ + ½‖y‖²] (docs/math.md §3.4; the paper's U and
             eq. 32 for "paper_literal"); NaN before engagement.
         ``tracking_error``: [attitude error of X_e [rad], position error
             [m]] (the estimated and desired poses only).
@@ -355,9 +356,11 @@ class HybridTaskSpaceController(LeafSystem):
         self._hybrid = config.hybrid
         self._nq = nq
         self._plant = plant
-        self._plant_context = plant.CreateDefaultContext()
-        self._plant_x = None
-        self._forces = MultibodyForces(plant)
+        # Per context: the controller plant's context (and the encoder
+        # state it holds), its force scratch and the last jump test.
+        self._scratch = declare_scratch(self, "controller scratch", lambda: {
+            "plant_context": plant.CreateDefaultContext(), "plant_x": None,
+            "forces": MultibodyForces(plant), "last_jump_test": None})
         self._W = plant.world_frame()
         self._T = arm.tool_frame
         self._X_ST = RigidTransform(X_ST)
@@ -394,7 +397,6 @@ class HybridTaskSpaceController(LeafSystem):
                              math.sin(self._core.theta_bar))
         self._velocity_limits = [float(joint.velocity_upper_limits()[0])
                                  for joint in arm.joints]
-        self._last_jump_test = None
 
         self.DeclareContinuousState(BasicVector([0.0]))
         engaged = config.startup == "none"
@@ -496,7 +498,7 @@ class HybridTaskSpaceController(LeafSystem):
 
     @property
     def delta(self) -> float:
-        """The jump threshold δ (math.md §3.5)."""
+        """The jump threshold δ (docs/math.md §3.5)."""
         return self._delta
 
     def get_mode(self, context) -> ControllerMode:
@@ -522,18 +524,21 @@ class HybridTaskSpaceController(LeafSystem):
 
     # ------------------------------------------------------------- helpers
 
-    def _sync_plant(self, x):
-        """Puts the encoder state into the controller plant's context
-        (only when it changed: that keeps Drake's kinematics cache)."""
+    def _sync_plant(self, context, x):
+        """The controller plant's context of ``context``, holding the
+        encoder state x (set only when it changed: that keeps Drake's
+        kinematics cache)."""
+        scratch = self._scratch.Eval(context)
         key = x.tobytes()
-        if key != self._plant_x:
+        if key != scratch["plant_x"]:
             if not math.isfinite(x.sum()):  # any NaN or ±inf
                 raise RuntimeError(
                     "HybridTaskSpaceController: the joint_state input is not "
                     "finite (a sampled encoder before its first sample, or "
                     "a diverged simulation)")
-            self._plant.SetPositionsAndVelocities(self._plant_context, x)
-            self._plant_x = key
+            self._plant.SetPositionsAndVelocities(scratch["plant_context"], x)
+            scratch["plant_x"] = key
+        return scratch["plant_context"]
 
     @staticmethod
     def _vector(port, context):
@@ -554,7 +559,7 @@ class HybridTaskSpaceController(LeafSystem):
     # -------------------------------------------------------- cache entries
 
     def _calc_raw_error(self, context, value):
-        """X_e = X_WTd⁻¹ X̂_WS X_ST (math.md §3.1) as (R_e, p_e) tuples,
+        """X_e = X_WTd⁻¹ X̂_WS X_ST (docs/math.md §3.1) as (R_e, p_e) tuples,
         R_e row-major."""
         value.set_value(self._error_between(
             self._desired_pose.Eval(context),
@@ -588,15 +593,15 @@ class HybridTaskSpaceController(LeafSystem):
                 (m[3], m[7], m[11]))
 
     def _calc_kinematics(self, context, value):
-        """(J_E, z = J_E q̇, J̇q̇ = A_bias_E − [0; ω × v]) (math.md §4)."""
+        """(J_E, z = J_E q̇, J̇q̇ = A_bias_E − [0; ω × v]) (docs/math.md §4)."""
         x = self._joint_state.Eval(context)
-        self._sync_plant(x)
+        plant_context = self._sync_plant(context, x)
         J = self._plant.CalcJacobianSpatialVelocity(
-            self._plant_context, JacobianWrtVariable.kV, self._T,
+            plant_context, JacobianWrtVariable.kV, self._T,
             self._origin, self._W, self._T)
         z = (J @ x[self._nq:]).tolist()
         bias = self._plant.CalcBiasSpatialAcceleration(
-            self._plant_context, JacobianWrtVariable.kV, self._T,
+            plant_context, JacobianWrtVariable.kV, self._T,
             self._origin, self._W, self._T).get_coeffs()
         w0, w1, w2, v0, v1, v2 = z
         bias[3] -= w1 * v2 - w2 * v1
@@ -632,7 +637,7 @@ class HybridTaskSpaceController(LeafSystem):
                 if ratio < 1.0 else 0.0)
 
     def _calc_command(self, context, value):
-        """(ż_cmd, θ̇) of math.md §3.4 (or the paper's eq. 37)."""
+        """(ż_cmd, θ̇) of docs/math.md §3.4 (or the paper's eq. 37)."""
         R_e, p_e = self._error(context)
         z = self._kinematics_cache.Eval(context)[1]
         theta, mode = self._state(context)
@@ -647,7 +652,7 @@ class HybridTaskSpaceController(LeafSystem):
     # ---------------------------------------------------------- callbacks
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        """θ̇ = −k_θ ∂Φ/∂θ while engaged (math.md §3.4), else 0.
+        """θ̇ = −k_θ ∂Φ/∂θ while engaged (docs/math.md §3.4), else 0.
 
         θ̇ depends on X_e and (θ, j) only. When the torque has just been
         computed at this context, the command cache holds θ̇ already;
@@ -673,7 +678,7 @@ class HybridTaskSpaceController(LeafSystem):
         return [self._jump_set_witness] if self._hybrid else []
 
     def _margin(self, error, theta, j):
-        """(margin, best (θ, j 1-based)) of the jump test (math.md §3.5) at
+        """(margin, best (θ, j 1-based)) of the jump test (docs/math.md §3.5) at
         the error ``error`` = (R_e, p_e) of the error cache and the given
         (θ, j)."""
         R_e, p_e = error
@@ -681,7 +686,7 @@ class HybridTaskSpaceController(LeafSystem):
             _, _, margin, best, _ = self._core.measure(
                 R_e, p_e, _ZERO6, theta, j - 1, (_ZERO6, _ZERO6))
             return margin, (best[0], best[1] + 1)
-        # Φ(θ, j) = Σk − tr(K1 R_e R_θ) + ½k4‖p_e‖² + ½γθ² (math.md §3.2),
+        # Φ(θ, j) = Σk − tr(K1 R_e R_θ) + ½k4‖p_e‖² + ½γθ² (docs/math.md §3.2),
         # and about axis j, tr(K1 R_e R_θ) = A_j + B_j cos θ + C_j sin θ;
         # the ½k4‖p_e‖² terms cancel in the margin.
         k0, k1, k2 = self._core.k
@@ -718,13 +723,14 @@ class HybridTaskSpaceController(LeafSystem):
         theta, mode = self._state(context)
         error = self._error(context, mode)
         key = (error, theta, mode.j)
-        last = self._last_jump_test
+        scratch = self._scratch.Eval(context)
+        last = scratch["last_jump_test"]
         if last is not None and last[0][0] is error and last[0][1:] == \
                 key[1:]:
             value.set_value(last[1])
             return
         result = self._margin(error, theta, mode.j)
-        self._last_jump_test = (key, result)
+        scratch["last_jump_test"] = (key, result)
         value.set_value(result)
 
     def _jump_witness(self, context):
@@ -855,23 +861,22 @@ class HybridTaskSpaceController(LeafSystem):
         v = x[self._nq:]
         mode = context.get_abstract_state(self._mode).get_value()
         if not mode.engaged:
-            output.SetFromVector(self._hold_torque(x, mode))
+            output.SetFromVector(self._hold_torque(context, x, mode))
             return
         zdot_cmd, _ = self._command_cache.Eval(context)
         jdot_qdot = self._kinematics_cache.Eval(context)[2]
         vdot = self._inverse_cache.Eval(context)[0] @ (zdot_cmd - jdot_qdot)
-        self._sync_plant(x)
-        self._plant.CalcForceElementsContribution(
-            self._plant_context, self._forces)
-        tau = self._plant.CalcInverseDynamics(
-            self._plant_context, vdot, self._forces)
+        plant_context = self._sync_plant(context, x)
+        forces = self._scratch.Eval(context)["forces"]
+        self._plant.CalcForceElementsContribution(plant_context, forces)
+        tau = self._plant.CalcInverseDynamics(plant_context, vdot, forces)
         output.SetFromVector(tau + self._friction_compensation(v))
 
-    def _hold_torque(self, x, mode):
+    def _hold_torque(self, context, x, mode):
         """τ = −τ_g(q) + K_p (q_hold − q) − K_d q̇ (+ F̂(q̇))."""
         q, v = x[:self._nq], x[self._nq:]
-        self._sync_plant(x)
-        tau = -self._plant.CalcGravityGeneralizedForces(self._plant_context)
+        tau = -self._plant.CalcGravityGeneralizedForces(
+            self._sync_plant(context, x))
         if mode.q_hold is not None:
             tau += self._hold_kp * (np.asarray(mode.q_hold) - q)
         return tau - self._hold_kd * v + self._friction_compensation(v)

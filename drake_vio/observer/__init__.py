@@ -1,1 +1,1 @@
-"""The HybridObserver block (math.md §2)."""
+"""The HybridObserver block (docs/math.md §2)."""

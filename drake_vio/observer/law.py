@@ -1,6 +1,6 @@
 """The hybrid visual-inertial observer on SE_2(3) as pure functions.
 
-Implements math.md §2 (= Wang & Tayebi's HINO with constant gains), not the
+Implements docs/math.md §2 (= Wang & Tayebi's HINO with constant gains), not the
 paper's literal eqs. 16 and 20 (errata E1–E7 in docs/errata.md):
 
 * flow (§2.3): with e_i = p_i − p̂ − R̂ y_i, ē = Σ k_i e_i and
@@ -23,7 +23,7 @@ import numpy as np
 from drake_vio.lie import hat, project_to_so3, rodrigues, skew, so3_exp
 
 # Two eigenvalues of M3 closer than this (relative) count as equal in the δ
-# rule of the authors' code (math.md §2.4).
+# rule of the authors' code (docs/math.md §2.4).
 _EQUAL_EIGENVALUES = 1e-9
 # Below this second principal moment (relative to the largest, or 1 m²) the
 # valid landmarks count as collinear: attitude unobservable, no correction.
@@ -32,7 +32,7 @@ _COLLINEAR = 1e-9
 
 @dataclass
 class ObserverGains:
-    """Gains of math.md §2.2 (paper values by default).
+    """Gains of docs/math.md §2.2 (paper values by default).
 
     Attributes:
         k_R: attitude gain; None = ḡ² (the paper's value).
@@ -84,7 +84,7 @@ class ObserverGains:
 
 @dataclass(frozen=True)
 class LandmarkGeometry:
-    """Constants of math.md §2.2 for one subset of valid landmarks.
+    """Constants of docs/math.md §2.2 for one subset of valid landmarks.
 
     Attributes:
         index: indices of the landmarks used.
@@ -116,7 +116,7 @@ class LandmarkGeometry:
 
 
 def delta_bound(eigenvalues, jump_angle):
-    """(1 − cos θ)·Δ_M, the largest admissible δ (math.md §2.4, E6).
+    """(1 − cos θ)·Δ_M, the largest admissible δ (docs/math.md §2.4, E6).
 
     Δ_M = λ1 + λ2 for distinct eigenvalues; the authors' code uses 2λ/3 if
     all three are equal and min(2λ2, tr M3 − 2λ2) if two are equal.
@@ -162,7 +162,7 @@ def landmark_geometry(landmarks_W, valid, gains):
 class FrameStatistics:
     """What the flow and the jump test need of one set of measurements.
 
-    With o_i = p_i − p_c (Σ k_i o_i = 0), all of math.md §2.3–§2.4 is a
+    With o_i = p_i − p_c (Σ k_i o_i = 0), all of docs/math.md §2.3–§2.4 is a
     function of three sums over the valid landmarks:
 
     Attributes:
@@ -189,7 +189,7 @@ def frame_statistics(y_S, geometry):
 
 
 def flow(R_hat, v_hat, p_hat, gyro, accel, stats, geometry, gains, gravity):
-    """dX̂/dt of math.md §2.3; IMU-only propagation if ``geometry`` is None.
+    """dX̂/dt of docs/math.md §2.3; IMU-only propagation if ``geometry`` is None.
 
     In terms of the frame statistics, A1 = Σ k_i e_i o_iᵀ = M3 − R̂ C and
     ē = Σ k_i e_i = k_c (p_c − p̂) − R̂ s, so that
@@ -216,7 +216,7 @@ def flow(R_hat, v_hat, p_hat, gyro, accel, stats, geometry, gains, gravity):
 
 
 def attitude_cost(R_hat, stats, geometry):
-    """Φ(R̂) = ½ Σ k_i ‖(p_i − p_c) − R̂ (y_i − ȳ)‖² (math.md §2.4)
+    """Φ(R̂) = ½ Σ k_i ‖(p_i − p_c) − R̂ (y_i − ȳ)‖² (docs/math.md §2.4)
     = ½ (tr M3 + q) − tr(R̂ C)."""
     return 0.5 * (np.trace(geometry.M3) + stats.q) - float(
         np.sum(R_hat * stats.C.T))
@@ -266,7 +266,7 @@ def residual_by_identity(R_hat, p_hat, stats, geometry):
 
 
 def jump(R_hat, v_hat, p_hat, q, geometry):
-    """X̂⁺ = X_q⁻¹ X̂ with X_q = Ψ̄(R_q, 0, (I − R_q) p_c) (math.md §2.4):
+    """X̂⁺ = X_q⁻¹ X̂ with X_q = Ψ̄(R_q, 0, (I − R_q) p_c) (docs/math.md §2.4):
     rotation about the landmark centroid; the translational error is
     unchanged."""
     R_q = geometry.candidates[q]
@@ -376,7 +376,7 @@ _ZERO3 = (0.0, 0.0, 0.0)
 
 
 def flow_floats(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
-    """The observer's 20 state derivatives: ``flow`` (math.md §2.3) for
+    """The observer's 20 state derivatives: ``flow`` (docs/math.md §2.3) for
     X̂ = (q̂, v̂, p̂) with the statistics (C, s) now, then the IMU
     increments (Δq, Δv, Δp) of ``predict_measurements``:
     dΔR/dt = ΔR hat(ω), dΔv/dt = ΔR a, dΔp/dt = Δv.

@@ -1,4 +1,4 @@
-"""The HybridObserver block: math.md §2 as a Drake LeafSystem.
+"""The HybridObserver block: docs/math.md §2 as a Drake LeafSystem.
 
 Flows in ``DoCalcTimeDerivatives``; jumps through a witness function on the
 jump set with an ``UnrestrictedUpdateEvent`` reset X̂⁺ = X_q⁻¹X̂; the
@@ -55,6 +55,7 @@ from drake_vio.lie import (
     quaternion_to_rotation,
 )
 from drake_vio.observer import law
+from drake_vio.scratch import declare_scratch
 from drake_vio.validation import require_positive, require_shape
 
 _Q, _V, _P = law.Q_HAT, law.V_HAT, law.P_HAT
@@ -87,7 +88,7 @@ class ObserverConfig:
     """Everything the observer needs besides the landmarks.
 
     Attributes:
-        gains: ObserverGains (math.md §2.2).
+        gains: ObserverGains (docs/math.md §2.2).
         initial_position, initial_velocity: p̂(0), v̂(0) in world.
         initial_rpy_deg: R̂(0) as roll-pitch-yaw in degrees.
         predict_held_measurements: move held frames to the present with
@@ -127,7 +128,7 @@ class ObserverConfig:
 
 
 class HybridObserver(LeafSystem):
-    """Hybrid visual-inertial observer of the IMU frame S (math.md §2).
+    """Hybrid visual-inertial observer of the IMU frame S (docs/math.md §2).
 
     Input ports: ``gyro`` (3), ``accel`` (3), ``landmarks`` (3n, y_i in S),
     ``landmark_valid`` (n), ``capture_time`` (1, optional: unconnected =
@@ -161,7 +162,8 @@ class HybridObserver(LeafSystem):
         self._geometries = {}
         self._floats = {}
         self._g_floats = tuple(self._g.tolist())
-        self._last_witness = None
+        # Per context: the witness's last answer.
+        self._scratch = declare_scratch(self, "observer scratch")
 
         x0 = np.concatenate([
             quaternion_from_rotation(config.initial_rotation().matrix()),
@@ -360,7 +362,7 @@ class HybridObserver(LeafSystem):
     # ---------------------------------------------------------- callbacks
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        """math.md §2.3 and the IMU increments (``law.flow_floats``)."""
+        """docs/math.md §2.3 and the IMU increments (``law.flow_floats``)."""
         x = context.get_continuous_state_vector().CopyToVector().tolist()
         gyro, accel = self._imu(context)
         geometry, C, s, _ = self._now_cache.Eval(context)
@@ -376,7 +378,7 @@ class HybridObserver(LeafSystem):
         return [self._witness]
 
     def _jump_witness(self, context):
-        """δ − margin (math.md §2.4). The last answer is kept with the
+        """δ − margin (docs/math.md §2.4). The last answer is kept with the
         statistics and R̂ it came from: the witness is evaluated at the end
         of a step and again, on the same state, at the start of the next.
         """
@@ -389,13 +391,14 @@ class HybridObserver(LeafSystem):
         R_hat = law.rotation_floats(
             context.get_continuous_state_vector().CopyToVector()[_Q]
             .tolist())
-        last = self._last_witness
+        scratch = self._scratch.Eval(context)
+        last = scratch.get("last_witness")
         if last is not None and last[0] is now and last[1] == R_hat:
             return last[2]
         margin, _ = law.jump_margin_floats(
             R_hat, now[1], self._geometry_floats(geometry)[2])
         value = geometry.delta - margin
-        self._last_witness = (now, R_hat, value)
+        scratch["last_witness"] = (now, R_hat, value)
         return value
 
     def _housekeeping(self, context, state):

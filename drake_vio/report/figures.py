@@ -1,12 +1,20 @@
-"""Figures (matplotlib, headless Agg backend), each with units and legend."""
+"""Figures, each with units and legend.
 
-import matplotlib
+Drawn on ``matplotlib.figure.Figure`` objects (Agg canvas) so that
+importing this module leaves the user's pyplot backend alone. Non-finite
+samples (a run that diverged) are drawn as gaps, not as axis limits.
+"""
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+from matplotlib.figure import Figure
 
 _AXES = ("x", "y", "z")
+
+
+def _gaps(values):
+    """``values`` as floats with every non-finite sample NaN (a gap)."""
+    values = np.asarray(values, dtype=float)
+    return np.where(np.isfinite(values), values, np.nan)
 
 
 def sensors_figure(data, config, filename):
@@ -16,7 +24,8 @@ def sensors_figure(data, config, filename):
         data: name → (times, values) as logged by the sensors demo.
         config: the demo's config (stereo parameters for the model line).
     """
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8))
+    fig = Figure(figsize=(12, 8))
+    axes = fig.subplots(2, 2)
     for ax, port, unit in ((axes[0, 0], "gyro", "rad/s"),
                            (axes[0, 1], "accel", "m/s²")):
         t, y = data[port]
@@ -61,19 +70,19 @@ def sensors_figure(data, config, filename):
     ax.legend(fontsize="small", markerscale=4)
     fig.tight_layout()
     fig.savefig(filename, dpi=110)
-    plt.close(fig)
 
 
 def estimation_figure(t, attitude_deg, position_m, velocity_m_s, jump_times,
                       filename):
     """The observer's estimation errors (paper Fig. 4), log scale, with the
     jumps marked."""
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    fig = Figure(figsize=(9, 8))
+    axes = fig.subplots(3, 1, sharex=True)
     rows = ((attitude_deg, "attitude error [°]", 1.0, "1°"),
             (position_m, "position error [m]", 0.01, "1 cm"),
             (velocity_m_s, "velocity error [m/s]", None, None))
     for ax, (error, label, threshold, name) in zip(axes, rows, strict=True):
-        ax.semilogy(t, np.maximum(error, 1e-12), lw=1.0, label="error")
+        ax.semilogy(t, np.maximum(_gaps(error), 1e-12), lw=1.0, label="error")
         if threshold is not None:
             ax.axhline(threshold, color="k", ls=":", lw=0.8,
                        label=f"{name} threshold")
@@ -86,12 +95,12 @@ def estimation_figure(t, attitude_deg, position_m, velocity_m_s, jump_times,
     axes[-1].set_xlabel("time [s]")
     fig.tight_layout()
     fig.savefig(filename, dpi=110)
-    plt.close(fig)
 
 
 def contrast_figure(t, hybrid_deg, flow_deg, filename):
     """Attitude error from the 180° saddle: hybrid against flow-only."""
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    fig = Figure(figsize=(12, 4))
+    axes = fig.subplots(1, 2)
     for ax, log in zip(axes, (False, True), strict=True):
         ax.plot(t, hybrid_deg, label="hybrid (jumps)")
         ax.plot(t, flow_deg, label="flow only")
@@ -105,18 +114,17 @@ def contrast_figure(t, hybrid_deg, flow_deg, filename):
     axes[1].set_title("same, log scale")
     fig.tight_layout()
     fig.savefig(filename, dpi=110)
-    plt.close(fig)
 
 
 def closed_loop_figures(scenario, data, s, metrics, folder):
     """The paper's Figs. 3–6 for one closed-loop run, as PNG files."""
     t = s["t"]
     start = scenario.trajectory.start_s
-    desired = np.array([X.translation() for X in s["X_WT_desired"]])
-    actual = np.array([X.translation() for X in s["X_WT"]])
-    estimated = np.array([X.translation() for X in s["X_WT_hat"]])
+    desired = _gaps([X.translation() for X in s["X_WT_desired"]])
+    actual = _gaps([X.translation() for X in s["X_WT"]])
+    estimated = _gaps([X.translation() for X in s["X_WT_hat"]])
 
-    fig = plt.figure(figsize=(8, 7))
+    fig = Figure(figsize=(8, 7))
     ax = fig.add_subplot(projection="3d")
     ax.plot(*desired.T, "g-", lw=2, label="desired")
     ax.plot(*estimated.T, "b--", lw=1, label="estimated (observer)")
@@ -124,8 +132,12 @@ def closed_loop_figures(scenario, data, s, metrics, folder):
     ax.scatter(*estimated[0], color="b", marker="o", label="estimate at t=0")
     # Equal scales on the three axes, so the square looks square.
     points = np.vstack([desired, actual, estimated])
+    points = points[np.all(np.isfinite(points), axis=1)
+                    & np.all(np.abs(points) < 1e3, axis=1)]
+    if not len(points):
+        points = desired[np.all(np.isfinite(desired), axis=1)]
     middle = 0.5 * (points.max(axis=0) + points.min(axis=0))
-    half = 0.5 * (points.max(axis=0) - points.min(axis=0)).max()
+    half = max(0.5 * (points.max(axis=0) - points.min(axis=0)).max(), 0.1)
     for set_limits, m in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim),
                              middle, strict=True):
         set_limits(m - half, m + half)
@@ -137,7 +149,6 @@ def closed_loop_figures(scenario, data, s, metrics, folder):
     ax.legend()
     fig.tight_layout()
     fig.savefig(folder / "path_3d.png", dpi=110)
-    plt.close(fig)
 
     estimation_figure(t, s["estimation_attitude_deg"],
                       s["estimation_position_m"],
@@ -145,12 +156,14 @@ def closed_loop_figures(scenario, data, s, metrics, folder):
                       metrics["observer"]["jump_times_s"],
                       folder / "estimation_error.png")
 
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig = Figure(figsize=(9, 6))
+    axes = fig.subplots(2, 1, sharex=True)
     for ax, key, label in ((axes[0], "tracking_position_m",
                             "position error [m]"),
                            (axes[1], "tracking_attitude_deg",
                             "attitude error [°]")):
-        ax.semilogy(t, np.maximum(s[key], 1e-12), lw=1, label="‖X_d⁻¹X‖")
+        ax.semilogy(t, np.maximum(_gaps(s[key]), 1e-12), lw=1,
+                    label="‖X_d⁻¹X‖")
         ax.axvline(start, color="k", ls=":", lw=0.8, label="lap starts")
         engaged = metrics["tracking"]["engaged_at_s"]
         if engaged is not None:
@@ -165,13 +178,14 @@ def closed_loop_figures(scenario, data, s, metrics, folder):
     axes[1].set_xlabel("time [s]")
     fig.tight_layout()
     fig.savefig(folder / "tracking_error.png", dpi=110)
-    plt.close(fig)
 
     torque_t, torque = data["torque"]
     limits = metrics["torque"]["effort_limit_nm"]
-    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    fig = Figure(figsize=(11, 8))
+    axes = fig.subplots(3, 2, sharex=True)
     for i, ax in enumerate(axes.T.ravel()):
-        ax.plot(torque_t, torque[:, i] / 1e3, lw=1, label="demanded τ")
+        ax.plot(torque_t, _gaps(torque[:, i]) / 1e3, lw=1,
+                label="demanded τ")
         ax.axhline(limits[i] / 1e3, color="r", ls=":", lw=0.8,
                    label="effort limit")
         ax.axhline(-limits[i] / 1e3, color="r", ls=":", lw=0.8)
@@ -182,7 +196,6 @@ def closed_loop_figures(scenario, data, s, metrics, folder):
     fig.suptitle("Joint torques (paper Fig. 6)")
     fig.tight_layout()
     fig.savefig(folder / "torques.png", dpi=110)
-    plt.close(fig)
 
 
 def _ecdf(ax, values, label):
@@ -197,7 +210,8 @@ def sweep_figure(rows, summary, filename):
     """A sweep's summary.png: the ECDFs of both convergence times, the
     initial attitude error against the attitude convergence time (failures
     marked) and the success rate with its 95 % Wilson interval."""
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    fig = Figure(figsize=(15, 4.5))
+    axes = fig.subplots(1, 3)
     ax = axes[0]
     for key, label in (("observer.attitude_converged_s", "attitude < 1°"),
                        ("observer.position_converged_s", "position < 1 cm")):
@@ -235,4 +249,3 @@ def sweep_figure(rows, summary, filename):
                  f"[{100 * low:.1f}, {100 * high:.1f}] %)")
     fig.tight_layout()
     fig.savefig(filename, dpi=100)
-    plt.close(fig)

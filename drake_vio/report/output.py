@@ -23,12 +23,13 @@ def check_output_dir(out, name="--out"):
 
 @contextlib.contextmanager
 def staged_output_dir(out, name="--out"):
-    """Yields a scratch folder beside ``out``; on success its files replace
-    those of the same name in ``out``, on failure it is removed, so a failed
-    run leaves nothing half-written behind."""
+    """Yields a scratch folder beside ``out``; on success it replaces
+    ``out`` whole (an older run's files do not survive), on failure it is
+    removed, so a failed run leaves nothing half-written behind."""
     out = check_output_dir(out, name)
+    parent = out.resolve().parent
     stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-",
-                                  dir=out.resolve().parent))
+                                  dir=parent))
     umask = os.umask(0)
     os.umask(umask)
     stage.chmod(0o777 & ~umask)  # mkdtemp makes it private
@@ -40,9 +41,18 @@ def staged_output_dir(out, name="--out"):
     if not out.exists():
         os.replace(stage, out)
         return
-    for item in stage.iterdir():
-        target = out / item.name
-        if target.is_dir():
-            shutil.rmtree(target)
-        os.replace(item, target)
-    stage.rmdir()
+    # Two renames in one folder: the old run is moved aside, the new one
+    # moved in, and only then is the old one deleted.
+    old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
+    try:
+        os.replace(out, old / "run")
+        try:
+            os.replace(stage, out)
+        except OSError:
+            os.replace(old / "run", out)  # put the old run back
+            raise
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        shutil.rmtree(old, ignore_errors=True)
+        raise
+    shutil.rmtree(old, ignore_errors=True)

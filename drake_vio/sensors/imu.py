@@ -1,7 +1,7 @@
 """The IMU block: Drake's Gyroscope and Accelerometer plus a noise model.
 
 The IMU frame S is rigidly attached to a body B of the plant. Its outputs
-follow the paper's measurement model (eq. 8; math.md §2.1):
+follow the paper's measurement model (eq. 8; docs/math.md §2.1):
 
 * ``gyro``  = ω_WS expressed in S (rad/s),
 * ``accel`` = specific force R_WSᵀ(a_WS_W − g_W) (m/s², "up-positive" at rest).

@@ -4,7 +4,7 @@ A rectified stereo pair looks along +z of the left camera frame C (Drake's
 camera convention: +x right, +y down); the right camera sits at +b·x_C. Each
 frame the sensor projects every known landmark p_i into both pinhole cameras,
 keeps those in front of the camera and inside both images, adds pixel noise,
-triangulates, and outputs the paper's measurement (eq. 12; math.md §2.1)
+triangulates, and outputs the paper's measurement (eq. 12; docs/math.md §2.1)
 
     y_i = R_WSᵀ (p_i − p_WS)          (expressed in the IMU frame S).
 

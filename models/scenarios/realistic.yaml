@@ -1,4 +1,4 @@
-# Realistic sensors and a controller with model errors (issue 4): 30 Hz
+# Realistic sensors and a controller with model errors: 30 Hz
 # stereo with pixel noise, datasheet IMU noise and bias walk, encoder noise,
 # a controller model 5 % heavier with 5 % more friction, 1 kHz control.
 # Gains differ from the paper's where noise demands it:

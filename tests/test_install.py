@@ -1,0 +1,42 @@
+"""A non-editable install carries its models: pip install . into a fresh
+virtual environment, then drake-vio simulate from another folder."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_a_plain_install_finds_its_models(tmp_path):
+    venv = tmp_path / "venv"
+    # The venv sees the installed dependencies (drake, numpy, …); the
+    # project itself is installed into it from a copy of the source.
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages",
+                    str(venv)], check=True, timeout=300)
+    python = venv / "bin" / "python"
+    subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps",
+                    "--no-build-isolation", str(REPO)], check=True,
+                   timeout=600, capture_output=True)
+    where = subprocess.run(
+        [str(python), "-c", "import drake_vio.arm as a; print(a.__file__); "
+         "print(a.MODELS_DIR)"], check=True, capture_output=True, text=True,
+        cwd=tmp_path, timeout=120).stdout.split()
+    assert all(str(venv) in w for w in where), where
+    run = tmp_path / "elsewhere"
+    run.mkdir()
+    result = subprocess.run(
+        [str(venv / "bin" / "drake-vio"), "simulate", "--no-replay", "--out",
+         "X", "--scenario-text", "{duration: 0.3}"], cwd=run,
+        capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert (run / "X" / "metrics.json").is_file()
+    result = subprocess.run(
+        [str(venv / "bin" / "drake-vio"), "simulate", "--no-replay", "--out",
+         "Y", "--scenario-name", "realistic", "--scenario-text",
+         "{duration: 0.2}"], cwd=run, capture_output=True, text=True,
+        timeout=600)
+    assert result.returncode == 0, result.stderr
