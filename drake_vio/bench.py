@@ -31,9 +31,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 
 from drake_vio.arm import add_hydraulic_arm
-from drake_vio.demos.rig import joint_path
 from drake_vio.scenario import load_scenario
 from drake_vio.simulate import simulate
+from drake_vio.trajectory import square_joint_path
 
 
 def cpp_loop_realtime_factor(scenario, duration):
@@ -43,7 +43,7 @@ def cpp_loop_realtime_factor(scenario, duration):
     arm = add_hydraulic_arm(plant)
     plant.Finalize()
     t = scenario.trajectory
-    path = joint_path(plant, arm, t.seconds_per_side, t.start_s)
+    path = square_joint_path(plant, arm, t.seconds_per_side, t.start_s)
     nq = plant.num_positions()
     controller = builder.AddSystem(InverseDynamicsController(
         plant, kp=np.full(nq, 400.0), ki=np.zeros(nq), kd=np.full(nq, 40.0),

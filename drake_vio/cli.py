@@ -100,7 +100,7 @@ def _sweep(args):
 
 
 def _diagram(args):
-    from drake_vio.report.block_diagram import write_block_diagram
+    from drake_vio.block_diagram import write_block_diagram
     write_block_diagram(args.out)
     print(f"block diagram written to {args.out}", file=sys.stderr)
 

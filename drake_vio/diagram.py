@@ -33,7 +33,6 @@ from drake_vio.controller.system import (
 )
 from drake_vio.observer.law import ObserverGains
 from drake_vio.observer.system import HybridObserver, ObserverConfig
-from drake_vio.report.replay import add_visualizer
 from drake_vio.sensors.encoders import add_encoders
 from drake_vio.sensors.imu import add_imu
 from drake_vio.sensors.stereo import add_stereo_landmark_sensor
@@ -99,11 +98,15 @@ def trajectory_system(scenario):
                             start_s=t.start_s, rpy_deg=t.rpy_deg)
 
 
-def build_closed_loop(scenario, meshcat=None, log=True, geometry=None):
+def build_closed_loop(scenario, visualize=None, log=True, geometry=None):
     """Builds the closed-loop diagram of ``scenario``.
 
+    ``visualize``: None, or ``visualize(builder, scene_graph)`` that adds a
+    visualizer and returns it (the run that wants one passes it; this
+    module knows nothing about drawing).
+
     SceneGraph (and the arm's geometry) is there to draw the arm: with
-    ``geometry`` (default: when there is a ``meshcat``). Without it the
+    ``geometry`` (default: when there is ``visualize``). Without it the
     plant has no geometry, which changes nothing along the scenarios (the
     arm touches nothing: no other body, no self-collision on the square,
     tests/test_arm.py) but saves the continuous plant's contact queries at
@@ -120,14 +123,14 @@ def build_closed_loop(scenario, meshcat=None, log=True, geometry=None):
     scenario.validate()
     builder = DiagramBuilder()
     if geometry is None:
-        geometry = meshcat is not None
+        geometry = visualize is not None
     if geometry:
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder,
                                                          time_step=0.0)
         plant.set_name("plant")
         scene_graph.set_name("scene_graph")
-    elif meshcat is not None:
-        raise ValueError("build_closed_loop: a Meshcat needs geometry")
+    elif visualize is not None:
+        raise ValueError("build_closed_loop: a visualizer needs geometry")
     else:
         plant = builder.AddNamedSystem("plant", MultibodyPlant(0.0))
         scene_graph = None
@@ -202,8 +205,8 @@ def build_closed_loop(scenario, meshcat=None, log=True, geometry=None):
                 ("controller_mode", controller.GetOutputPort("mode")),
                 ("sigma_min", controller.GetOutputPort("sigma_min"))):
             logs[name] = LogVectorOutput(port, builder, period)
-    visualizer = (add_visualizer(builder, scene_graph, meshcat)
-                  if geometry else None)
+    visualizer = (visualize(builder, scene_graph)
+                  if visualize is not None else None)
     diagram = builder.Build()
     diagram.set_name("drake_vio_closed_loop")
     q0 = start_configuration(scenario, plant, arm, trajectory)

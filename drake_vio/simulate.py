@@ -56,7 +56,10 @@ def simulate(scenario, meshcat=None, progress=True, geometry=None,
     says which, and ``data`` holds the logs up to then.
     """
     if handles is None:
-        handles = build_closed_loop(scenario, meshcat, geometry=geometry)
+        visualize = None if meshcat is None else (
+            lambda builder, scene_graph: replay.add_visualizer(
+                builder, scene_graph, meshcat))
+        handles = build_closed_loop(scenario, visualize, geometry=geometry)
     diagram, plant = handles["diagram"], handles["plant"]
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)

@@ -4,7 +4,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.trajectories import PiecewisePolynomial
 
+from drake_vio.arm import solve_tool_pose_ik
 from drake_vio.scratch import declare_scratch
 from drake_vio.validation import require_positive, require_shape
 
@@ -163,3 +165,28 @@ class SquareTrajectory(LeafSystem):
                 np.array([0.0, 0.0, 0.0, ds * v[0], ds * v[1], ds * v[2]]),
                 np.array([0.0, 0.0, 0.0, dds * v[0], dds * v[1],
                           dds * v[2]]))
+
+
+def square_joint_path(plant, arm, seconds_per_side, hold_s,
+                      samples_per_side=10):
+    """Joint path that keeps the tool on the square, pointing down.
+
+    Inverse kinematics at ``samples_per_side`` points per side (the
+    rest-to-rest time scaling of ``square_position``), joined by a cubic
+    spline with zero end velocities; the arm rests at the first corner for
+    ``hold_s`` before and after the lap.
+    """
+    T, h = seconds_per_side, hold_s
+    lap_times = np.linspace(0.0, 4 * T, 4 * samples_per_side + 1)
+    q = np.zeros(plant.num_positions())
+    knots = []
+    for t in lap_times:
+        p_WT = square_position(t, seconds_per_side=T)[0]
+        q = solve_tool_pose_ik(plant, arm, RigidTransform(R_W_TOOL_DOWN, p_WT),
+                               q)
+        knots.append(q)
+    times = np.concatenate([[0.0], h + lap_times, [2 * h + 4 * T]])
+    knots = np.array([knots[0], *knots, knots[-1]]).T
+    zero = np.zeros(plant.num_positions())
+    return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+        times, knots, zero, zero)

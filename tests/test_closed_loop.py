@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from drake_vio import cli
-from drake_vio.diagram import BLOCKS, build_closed_loop
-from drake_vio.report.block_diagram import (
+from drake_vio.block_diagram import (
     DIAGRAM_DIR,
     closed_loop_dot,
     dot_digest,
     svg_digest,
 )
+from drake_vio.diagram import BLOCKS, build_closed_loop
 from drake_vio.scenario import load_scenario
 from drake_vio.simulate import metrics, series, simulate
 

@@ -13,19 +13,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common import RandomGenerator
-from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.primitives import Adder, Gain, TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
 
-from drake_vio.arm import Friction, add_hydraulic_arm, solve_tool_pose_ik
+from drake_vio.arm import Friction, add_hydraulic_arm
 from drake_vio.landmarks import DEFAULT_LANDMARKS_W
 from drake_vio.report.progress import progress_monitor
 from drake_vio.sensors.imu import ImuConfig, add_imu
 from drake_vio.sensors.stereo import StereoConfig, add_stereo_landmark_sensor
-from drake_vio.trajectory import R_W_TOOL_DOWN, square_position
+from drake_vio.trajectory import square_joint_path
 
 
 @dataclass
@@ -53,30 +51,6 @@ class RigConfig:
         return 4 * self.seconds_per_side + 2 * self.hold_s
 
 
-def joint_path(plant, arm, seconds_per_side, hold_s, samples_per_side=10):
-    """Joint path that keeps the tool on the square, pointing down.
-
-    Inverse kinematics at ``samples_per_side`` points per side (the
-    rest-to-rest time scaling of ``square_position``), joined by a cubic
-    spline with zero end velocities; the arm rests at the first corner for
-    ``hold_s`` before and after the lap.
-    """
-    T, h = seconds_per_side, hold_s
-    lap_times = np.linspace(0.0, 4 * T, 4 * samples_per_side + 1)
-    q = np.zeros(plant.num_positions())
-    knots = []
-    for t in lap_times:
-        p_WT = square_position(t, seconds_per_side=T)[0]
-        q = solve_tool_pose_ik(plant, arm, RigidTransform(R_W_TOOL_DOWN, p_WT),
-                               q)
-        knots.append(q)
-    times = np.concatenate([[0.0], h + lap_times, [2 * h + 4 * T]])
-    knots = np.array([knots[0], *knots, knots[-1]]).T
-    zero = np.zeros(plant.num_positions())
-    return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-        times, knots, zero, zero)
-
-
 def add_arm_on_joint_path(builder, seconds_per_side, hold_s):
     """Adds plant, scene graph, friction and the joint-space tracking
     controller; returns the handles (``plant``, ``scene_graph``, ``arm``,
@@ -84,7 +58,7 @@ def add_arm_on_joint_path(builder, seconds_per_side, hold_s):
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     arm = add_hydraulic_arm(plant)
     plant.Finalize()
-    path = joint_path(plant, arm, seconds_per_side, hold_s)
+    path = square_joint_path(plant, arm, seconds_per_side, hold_s)
     state = plant.get_state_output_port(arm.model_instance)
 
     friction = builder.AddNamedSystem(

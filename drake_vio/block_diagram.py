@@ -18,7 +18,7 @@ from pathlib import Path
 from drake_vio.diagram import build_closed_loop
 from drake_vio.scenario import load_scenario
 
-DIAGRAM_DIR = Path(__file__).resolve().parents[2] / "diagrams"
+DIAGRAM_DIR = Path(__file__).resolve().parents[1] / "diagrams"
 _MARK = "drake-vio-dot-sha256:"
 
 
