@@ -186,6 +186,7 @@ def test_nan_encoders_are_a_clear_error(realistic_handles):
 
 
 def test_simulate_writes_results(tmp_path):
+    """The files, and metrics that agree with the log they come from."""
     out = tmp_path / "short"
     status = cli.main(["simulate", "--scenario-text",
                        "duration: 4.0\ntrajectory: {start_s: 1.5, "
@@ -194,30 +195,26 @@ def test_simulate_writes_results(tmp_path):
     names = {p.name for p in out.iterdir()}
     assert names == {"metrics.json", "log.npz", "path_3d.png",
                      "estimation_error.png", "tracking_error.png",
-                     "torques.png", "replay.html"}
+                     "torques.png", "replay.html", "scenario.yaml",
+                     "provenance.json"}
     result = json.loads((out / "metrics.json").read_text())
-    for key in ("realtime_factor",):
-        assert key in result
-    for key in ("jumps", "attitude_converged_s", "position_converged_s",
-                "rms_position_error_m", "rms_attitude_error_deg"):
-        assert key in result["observer"]
-    for key in ("rms_position_error_m", "max_position_error_m",
-                "rms_attitude_error_deg", "controller_jumps"):
-        assert key in result["tracking"]
-    for key in ("peak_abs_nm", "effort_limit_nm", "saturated_fraction",
-                "peak_demand_fraction"):
-        assert key in result["torque"]
-    assert "peak_speed_fraction" in result["joints"]
     log = np.load(out / "log.npz")
-    for key in ("true_tool_position", "estimated_tool_position",
-                "desired_tool_position", "state", "torque",
-                "controller_mode", "observer_mode"):
-        assert key in log
-    for name in ("true", "estimated", "desired"):
-        poses = log[f"{name}_tool_pose"]
-        assert poses.shape == (len(log["state_t"]), 4, 4)
-        np.testing.assert_allclose(poses[:, :3, 3],
-                                   log[f"{name}_tool_position"])
+    t = log["state_t"]
+    start, end = result["tracking"]["window_s"]
+    assert (start, end) == (1.5, 4.0)  # the lap clipped to the run
+    lap = (t >= start) & (t <= end)
+    for key in ("position_m", "attitude_deg"):
+        series = log[f"tracking_{key}"][lap]
+        name = key.split("_")[0]
+        assert result["tracking"][f"rms_{name}_error_{key.split('_')[1]}"] \
+            == pytest.approx(np.sqrt(np.mean(series**2)), rel=1e-12)
+        assert result["tracking"][f"max_{name}_error_{key.split('_')[1]}"] \
+            == pytest.approx(series.max(), rel=1e-12)
+    assert result["observer"]["jumps"] == log["observer_mode"][-1, 0]
+    np.testing.assert_allclose(result["torque"]["peak_abs_nm"],
+                               np.abs(log["torque"]).max(axis=0))
+    assert result["status"] == "ok"
+    assert result["observer"]["max_orthonormality_error"] < 1e-12
 
 
 def test_friction_compensation_does_not_chatter_on_noisy_velocities():
