@@ -13,10 +13,11 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.mark.slow
 def test_a_plain_install_finds_its_models(tmp_path):
     venv = tmp_path / "venv"
-    # The venv sees the installed dependencies (drake, numpy, …); the
-    # project itself is installed into it from a copy of the source.
+    # The venv sees the installed dependencies (drake, numpy, pip and
+    # setuptools, …: nothing is downloaded); the project itself is
+    # installed into it, not editable.
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages",
-                    str(venv)], check=True, timeout=300)
+                    "--without-pip", str(venv)], check=True, timeout=300)
     python = venv / "bin" / "python"
     subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps",
                     "--no-build-isolation", str(REPO)], check=True,

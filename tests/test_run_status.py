@@ -49,6 +49,16 @@ def test_a_diverging_estimate_is_a_status_not_an_exception():
     assert m["reason"]
 
 
+def test_effort_limits_exceeded_for_long_end_saturated():
+    """The task-space law from t = 0 on the paper's initial estimate
+    (90° and 0.65 m off) demands far more than the effort limits."""
+    m = _run("{duration: 3.0, controller: {startup: none}, "
+             "failure: {max_saturated_s: 0.2}}")
+    assert m["status"] == "saturated", m["reason"]
+    assert "effort limit" in m["reason"]
+    assert m["status_time_s"] < 1.0
+
+
 def test_exception_statuses():
     assert status_of_exception(RuntimeError(
         "Detected NaN in the actuation input port"), 1.5).status == \

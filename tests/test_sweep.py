@@ -256,13 +256,17 @@ def test_the_estimate_stays_a_rotation_from_random_starts_realistic(
 
 @pytest.mark.slow
 def test_rk2_at_10_ms_from_170_degrees(tmp_path):
-    """From 170° about a random axis the logged R̂ stays a rotation under
-    RK2 at 10 ms in both scenarios."""
-    for name in ("paper", "realistic"):
+    """From 170° the logged R̂ stays a rotation under each scenario's own
+    integrator (paper: RK2 on 10 ms; realistic: semi-explicit Euler on
+    1 ms) and under RK2 at 10 ms (bounded to 1 ms by realistic's 1 kHz
+    hold)."""
+    rk2 = ("simulator: {integration_scheme: runge_kutta2, "
+           "max_step_size: 0.01, use_error_control: false}, ")
+    for name, integrator in (("paper", ""), ("realistic", ""),
+                             ("realistic", rk2)):
         scenario = load_scenario(name=name, text=(
-            "{duration: 1.0, observer: {initial_rpy_deg: [170.0, 0, 0]}, "
-            "simulator: {integration_scheme: runge_kutta2, "
-            "max_step_size: 0.01, use_error_control: false}}"))
+            "{duration: 1.0, " + integrator
+            + "observer: {initial_rpy_deg: [170.0, 0, 0]}}"))
         handles, data, wall, status = simulate(scenario, progress=False)
         m = metrics(scenario, handles, data, wall,
                     series(scenario, handles, data), status)
