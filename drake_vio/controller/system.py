@@ -477,14 +477,17 @@ class HybridTaskSpaceController(LeafSystem):
             "tracking_error", 2, self._calc_tracking_error,
             prerequisites_of_calc=errors | {mode_ticket, self.time_ticket()})
 
+        # Every update runs the same housekeeping (Drake dispatches
+        # simultaneous events on the same pre-event context, so they must
+        # agree); the periodic one puts a step boundary on each check time.
+        self._check_hz = float(config.startup_check_hz)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._housekeeping)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
-            1.0 / config.startup_check_hz, 0.0, self._housekeeping)
-        self.DeclarePerStepUnrestrictedUpdateEvent(self._step_housekeeping)
+            1.0 / self._check_hz, 0.0, self._housekeeping)
+        self.DeclarePerStepUnrestrictedUpdateEvent(self._housekeeping)
         self.DeclareForcedUnrestrictedUpdateEvent(self._housekeeping)
         reset = UnrestrictedUpdateEvent(
-            lambda context, event, state: self._step_housekeeping(context,
-                                                                  state))
+            lambda context, event, state: self._housekeeping(context, state))
         self._jump_set_witness = self.MakeWitnessFunction(
             "controller_jump_set",
             WitnessFunctionDirection.kPositiveThenNonPositive,
@@ -797,15 +800,16 @@ class HybridTaskSpaceController(LeafSystem):
                 or (math.isnan(lost_since) and math.isnan(mode.lost_since))
                 else dict(lost_since=lost_since))
 
-    def _step_housekeeping(self, context, state):
-        """The housekeeping without the start-up rule (each step, the jump
-        witness)."""
-        return self._housekeeping(context, state, start_up=False)
+    def _on_check_time(self, t):
+        """t is a multiple of 1/``startup_check_hz`` (to rounding)."""
+        ticks = t * self._check_hz
+        return abs(ticks - round(ticks)) <= 1e-9 * max(1.0, ticks)
 
-    def _housekeeping(self, context, state, start_up=True):
-        """q_hold, the start-up rule (at ``startup_check_hz``, at
-        initialization and when forced) and the jumps."""
+    def _housekeeping(self, context, state):
+        """q_hold, the start-up rule (on the check times of
+        ``startup_check_hz``) and the jumps."""
         theta, mode = self._state(context)
+        start_up = self._on_check_time(context.get_time())
         changes = {}
         if start_up or mode.q_hold is None:
             q_now = self._joint_state.Eval(context)[:self._nq]
