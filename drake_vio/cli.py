@@ -8,6 +8,7 @@ one-line error on stderr and exit status 2, never a traceback.
 import argparse
 import json
 import os
+import signal
 import sys
 
 
@@ -64,7 +65,7 @@ def _simulate(args):
     from drake_vio.simulate import write_results
 
     scenario = load_scenario(args.scenario, args.scenario_name,
-                             args.scenario_text)
+                             args.scenario_text, allow_long=args.long)
     _run_and_report(args, lambda meshcat: write_results(
         scenario, args.out, meshcat, keep_failed=args.keep_failed,
         replay_file=not args.no_replay), live=args.meshcat)
@@ -124,6 +125,27 @@ def _positive(convert, noun):
     return parse
 
 
+def _seed(text):
+    """An argparse type: a whole number in [0, 2^32) (Drake's
+    RandomGenerator)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a whole number, got {text!r}") from None
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(
+            f"must be in [0, 2^32), got {text}")
+    return value
+
+
+def _finite_positive(text):
+    value = _positive_float(text)
+    if value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+    return value
+
+
 _positive_float = _positive(float, "a number")
 _positive_int = _positive(int, "a whole number")
 
@@ -133,9 +155,10 @@ def _demo_parser(commands, name, default_out, help_text):
     demo = commands.add_parser(name, help=help_text)
     demo.add_argument("--out", default=default_out,
                       help="output folder (default: %(default)s)")
-    demo.add_argument("--seed", type=int, default=0,
-                      help="seed of the sensor noise (default: %(default)s)")
-    demo.add_argument("--seconds-per-side", type=_positive_float,
+    demo.add_argument("--seed", type=_seed, default=0,
+                      help="seed of the sensor noise, a whole number in "
+                           "[0, 2^32) (default: %(default)s)")
+    demo.add_argument("--seconds-per-side", type=_finite_positive,
                       default=None, help="time per side of the square [s]")
     demo.add_argument("--no-replay", action="store_true",
                       help="skip the Meshcat replay (replay.html)")
@@ -168,6 +191,8 @@ def make_parser():
                      help="serve the live Meshcat view (localhost only)")
     sim.add_argument("--no-replay", action="store_true",
                      help="skip the Meshcat replay (replay.html)")
+    sim.add_argument("--long", action="store_true",
+                     help="allow a duration over 1 h")
     sim.add_argument("--keep-failed", action="store_true",
                      help="write the partial results of a run that fails "
                           "(it still exits non-zero)")
@@ -224,9 +249,28 @@ def make_parser():
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP: unwinds like Ctrl-C, so that every staging
+    folder is removed on the way out."""
+
+    def __init__(self, signum):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _terminate(signum, frame):
+    raise Terminated(signum)
+
+
 def main(argv=None):
     parser = make_parser()
     args = parser.parse_args(argv)
+    handlers = {}
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        try:
+            handlers[signum] = signal.signal(signum, _terminate)
+        except ValueError:  # not the main thread (an embedding program)
+            pass
     try:
         args.func(args)
     except (ValueError, OSError, RuntimeError) as e:
@@ -237,6 +281,17 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("drake-vio: interrupted; nothing written", file=sys.stderr)
         return 130
+    except Terminated as e:
+        print(f"drake-vio: stopped by {e}; nothing written", file=sys.stderr)
+        return 128 + e.signum
+    except Exception as e:  # Drake's own errors, or any other: one line
+        text = str(e).strip()
+        print(f"drake-vio: error: {type(e).__name__}: "
+              f"{text.splitlines()[0] if text else ''}", file=sys.stderr)
+        return 2
+    finally:
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
     return 0
 
 

@@ -37,6 +37,7 @@ from drake_vio.sensors.encoders import add_encoders
 from drake_vio.sensors.imu import add_imu
 from drake_vio.sensors.stereo import add_stereo_landmark_sensor
 from drake_vio.trajectory import SquareTrajectory
+from drake_vio.validation import ScenarioError
 
 # Blocks of the block diagram, by name ("scene_graph" only with geometry, see
 # build_closed_loop).
@@ -99,6 +100,17 @@ def trajectory_system(scenario):
 
 
 def build_closed_loop(scenario, visualize=None, log=True, geometry=None):
+    """``_build_closed_loop`` (below), with every rejected value raised as
+    a ``ScenarioError`` naming its field."""
+    try:
+        return _build_closed_loop(scenario, visualize, log, geometry)
+    except ScenarioError:
+        raise
+    except ValueError as e:
+        raise ScenarioError(str(e).strip().splitlines()[0]) from None
+
+
+def _build_closed_loop(scenario, visualize, log, geometry):
     """Builds the closed-loop diagram of ``scenario``.
 
     ``visualize``: None, or ``visualize(builder, scene_graph)`` that adds a
@@ -201,6 +213,7 @@ def build_closed_loop(scenario, visualize=None, log=True, geometry=None):
                 ("state", state),
                 ("estimate", observer.GetOutputPort("estimate")),
                 ("observer_mode", observer.GetOutputPort("mode")),
+                ("landmark_count", observer.GetOutputPort("landmark_count")),
                 ("torque", torque),
                 ("controller_mode", controller.GetOutputPort("mode")),
                 ("sigma_min", controller.GetOutputPort("sigma_min"))):

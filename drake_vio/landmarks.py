@@ -19,6 +19,14 @@ def validate_landmarks(p_W, name="landmarks"):
             fewer than 3 landmarks, an entry is not finite, a row is not
             [x, y, z], or all landmarks lie on one line.
     """
+    if isinstance(p_W, (list, tuple)) and any(
+            not isinstance(row, (list, tuple, np.ndarray)) or len(row) != 3
+            for row in p_W):
+        bad = next(i for i, row in enumerate(p_W)
+                   if not isinstance(row, (list, tuple, np.ndarray))
+                   or len(row) != 3)
+        raise ValueError(f"{name}[{bad}] must be a point [x, y, z] (got "
+                         f"{p_W[bad]!r})")
     array = require_finite(name, p_W)
     if array.ndim != 2 or array.shape[1] != 3:
         raise ValueError(
@@ -28,6 +36,11 @@ def validate_landmarks(p_W, name="landmarks"):
         raise ValueError(
             f"{name} needs at least 3 non-collinear points (got "
             f"{array.shape[0]})")
+    for i in range(1, array.shape[0]):
+        same = np.flatnonzero(np.all(array[:i] == array[i], axis=1))
+        if same.size:
+            raise ValueError(f"{name}[{i}] repeats {name}[{same[0]}] "
+                             f"({array[i].tolist()}); remove one")
     centered = array - array.mean(axis=0)
     sigma = np.linalg.svd(centered, compute_uv=False)
     if sigma[1] <= _COLLINEAR_TOLERANCE * max(1.0, sigma[0]):

@@ -24,12 +24,17 @@ from drake_vio.sensors.encoders import EncoderConfig
 from drake_vio.sensors.imu import ImuConfig
 from drake_vio.sensors.stereo import StereoConfig
 from drake_vio.validation import (
+    ScenarioError,
     require_nonnegative,
     require_positive,
     require_shape,
 )
 
 SCENARIO_DIR = MODELS_DIR / "scenarios"
+# Bounds that keep a run from hanging (docs/reliability.md).
+MAX_RATE_HZ = 10_000.0
+MIN_PERIOD_S = 1e-4
+MAX_DURATION_S = 3600.0
 
 
 @dataclass
@@ -89,11 +94,11 @@ class ControllerScenario:
     delta: typing.Optional[float] = None
     rate_hz: float = 0.0
     compensate_friction: bool = True
-    friction_compensation_epsilon: typing.Optional[float] = 0.05
+    friction_compensation_epsilon: typing.Optional[float] = None
     mass_error: float = 0.0
     friction_error: float = 0.0
     startup: str = "hold_until_observer_converged"
-    engage_residual_m: float = 0.01
+    engage_residual_m: float = 0.002
     engage_dwell_s: float = 0.25
     engage_min_landmarks: int = 3
     engage_blend: bool = True
@@ -125,21 +130,57 @@ class Scenario:
         default_factory=lambda: DEFAULT_LANDMARKS_W.tolist())
     trajectory: TrajectoryScenario = field(
         default_factory=TrajectoryScenario)
-    imu: ImuConfig = field(default_factory=ImuConfig)
-    stereo: StereoConfig = field(default_factory=StereoConfig)
-    encoders: EncoderConfig = field(default_factory=EncoderConfig)
+    # The defaults are the paper scenario's (models/scenarios/paper.yaml):
+    # ideal, continuous sensors, so that a file with only a few fields is
+    # a consistent scenario.
+    imu: ImuConfig = field(default_factory=lambda: ImuConfig(ideal=True))
+    stereo: StereoConfig = field(
+        default_factory=lambda: StereoConfig(ideal=True, rate_hz=0.0))
+    encoders: EncoderConfig = field(
+        default_factory=lambda: EncoderConfig(ideal=True))
     observer: ObserverScenario = field(default_factory=ObserverScenario)
     controller: ControllerScenario = field(
         default_factory=ControllerScenario)
     arm: ArmScenario = field(default_factory=ArmScenario)
     failure: FailureConfig = field(default_factory=FailureConfig)
     simulator: SimulatorConfig = field(
-        default_factory=lambda: SimulatorConfig(accuracy=1e-6))
+        default_factory=lambda: SimulatorConfig(
+            integration_scheme="runge_kutta2", max_step_size=0.01,
+            use_error_control=False, accuracy=1e-4))
 
-    def validate(self):
-        """Raises ValueError naming the first bad field."""
+    def validate(self, allow_long=False):
+        """Raises ValueError naming the first bad field (docs/reliability.md
+        lists the bounds)."""
         require_positive("duration", self.duration)
+        if self.duration > MAX_DURATION_S and not allow_long:
+            raise ValueError(
+                f"duration must be <= {MAX_DURATION_S:g} s (got "
+                f"{self.duration:g}); pass --long for a longer run")
+        if (isinstance(self.seed, bool) or not isinstance(self.seed, int)
+                or not 0 <= self.seed < 2**32):
+            raise ValueError(f"seed must be a whole number in [0, 2^32) "
+                             f"(Drake's RandomGenerator), got {self.seed!r}")
         require_positive("log_period_s", self.log_period_s)
+        if self.log_period_s < MIN_PERIOD_S:
+            raise ValueError(f"log_period_s must be >= {MIN_PERIOD_S:g} s "
+                             f"(got {self.log_period_s:g})")
+        for name, rate in (("imu.rate_hz", self.imu.rate_hz),
+                           ("stereo.rate_hz", self.stereo.rate_hz),
+                           ("encoders.rate_hz", self.encoders.rate_hz),
+                           ("controller.rate_hz", self.controller.rate_hz),
+                           ("controller.startup_check_hz",
+                            self.controller.startup_check_hz)):
+            if isinstance(rate, (int, float)) and rate > MAX_RATE_HZ:
+                raise ValueError(f"{name} must be <= {MAX_RATE_HZ:g} Hz (got "
+                                 f"{rate:g})")
+        if self.simulator.start_time != 0.0:
+            raise ValueError(f"simulator.start_time must be 0 (runs start "
+                             f"at t = 0; got {self.simulator.start_time:g})")
+        if not self.encoders.ideal and not self.controller.rate_hz > 0:
+            raise ValueError(
+                "encoders.ideal: false (sampled encoders) needs a sampled "
+                "controller: set controller.rate_hz > 0 (e.g. the encoders' "
+                "rate) or encoders: {ideal: true}")
         validate_landmarks(self.landmarks)
         t = self.trajectory
         require_shape("trajectory.center", t.center, (3,))
@@ -203,8 +244,8 @@ def check_fields(data, kind=Scenario, path=""):
     if data is None:
         return
     if not isinstance(data, dict):
-        raise ValueError(f"{path or 'scenario'} must be a mapping of "
-                         f"fields (got {type(data).__name__})")
+        raise ValueError(f"{path.rstrip('.') or 'scenario'} must be a "
+                         f"mapping of fields (got {type(data).__name__})")
     fields = _schema_fields(kind)
     for key, value in data.items():
         name = f"{path}{key}"
@@ -224,6 +265,9 @@ def _check_value(value, kind, name):
             return
         kind = next(k for k in typing.get_args(kind) if k is not type(None))
         origin = typing.get_origin(kind)
+    elif value is None:
+        raise ValueError(f"scenario field '{name}' must not be null; give a "
+                         f"value or leave the field out")
     if _is_dataclass_type(kind):
         check_fields(value, kind, name + ".")
     elif origin is list:
@@ -239,8 +283,11 @@ def _check_value(value, kind, name):
                              f"(got {value!r})")
     elif kind in (float, int):
         if isinstance(value, str):  # YAML 1.1 reads 1e-6 as text
+            if kind is int:
+                raise ValueError(f"scenario field '{name}' must be a whole "
+                                 f"number, digits only (got {value!r})")
             try:
-                value = float(value) if kind is float else int(value)
+                value = float(value)
             except ValueError:
                 pass
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -254,35 +301,70 @@ def _check_value(value, kind, name):
                          f"{value!r})")
 
 
-def _parse(text, source):
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A SafeLoader that rejects a key given twice in one mapping (plain
+    YAML keeps the last one silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise ValueError(
+                    f"the key '{key}' is given twice (line "
+                    f"{key_node.start_mark.line + 1}); keep one")
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def load_yaml(text, source):
+    """``text`` parsed as YAML (duplicate keys rejected); ValueError with
+    one line naming ``source`` otherwise."""
     try:
-        data = yaml.safe_load(text)
+        return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506
+    except ValueError as e:
+        raise ValueError(f"{source}: {e}") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise ValueError(f"{source} is not valid YAML{where}: "
                          f"{getattr(e, 'problem', e)}") from None
+
+
+def _parse(text, source):
+    data = load_yaml(text, source)
     check_fields(data)
     return data
 
 
 def scenario_file(name):
-    """The built-in scenario file of ``name`` (paper, realistic, …)."""
+    """The built-in scenario file of ``name`` (paper, realistic, …): only
+    the names listed in models/scenarios/."""
+    known = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
     path = SCENARIO_DIR / f"{name}.yaml"
-    if not path.is_file():
-        known = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+    if name not in known:
         raise ValueError(f"--scenario-name: no built-in scenario {name!r}; "
                          f"choose one of {', '.join(known)}")
     return path
 
 
-def load_scenario(filename=None, name=None, text=None):
+def load_scenario(filename=None, name=None, text=None, allow_long=False):
     """Loads the defaults, then ``filename`` (or the built-in scenario
-    ``name``; ``paper`` if neither), then ``text`` merged over it.
+    ``name``; ``paper`` if neither), then ``text`` merged over it
+    (``allow_long``: a duration over the 1 h bound is allowed).
 
     Raises:
         ValueError: one line naming the file, field or value at fault.
     """
+    try:
+        return _load_scenario(filename, name, text, allow_long)
+    except ScenarioError:
+        raise
+    except ValueError as e:
+        raise ScenarioError(str(e).strip().splitlines()[0]) from None
+
+
+def _load_scenario(filename, name, text, allow_long):
     if filename is not None and name is not None:
         raise ValueError("give either --scenario or --scenario-name, not "
                          "both")
@@ -293,6 +375,11 @@ def load_scenario(filename=None, name=None, text=None):
     except OSError as e:
         raise ValueError(f"--scenario: cannot read {path}: "
                          f"{e.strerror}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"--scenario: {path} is not a text (UTF-8) YAML "
+                         f"file") from None
+    if "\x00" in content:
+        raise ValueError(f"--scenario: {path} is not a text YAML file")
     scenario = Scenario()
     for source, data in ((str(path), content),
                          ("--scenario-text", text)):
@@ -305,7 +392,7 @@ def load_scenario(filename=None, name=None, text=None):
                                        defaults=scenario)
         except (RuntimeError, ValueError, TypeError) as e:
             raise ValueError(f"{source}: {str(e).splitlines()[0]}") from None
-    return scenario.validate()
+    return scenario.validate(allow_long=allow_long)
 
 
 def dump_scenario(scenario):

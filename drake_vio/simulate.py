@@ -139,6 +139,21 @@ def _initial_errors(scenario, handles):
                                  - np.asarray(o.initial_position))))
 
 
+def _spans(t, flags):
+    """[[start, end], …] of the runs of True in ``flags`` at the log times
+    ``t`` (end: the first sample after the run, or the last sample)."""
+    spans, start = [], None
+    for k, flag in enumerate(flags):
+        if flag and start is None:
+            start = float(t[k])
+        elif not flag and start is not None:
+            spans.append([start, float(t[k])])
+            start = None
+    if start is not None:
+        spans.append([start, float(t[-1])])
+    return spans
+
+
 def _engagement_errors(t, att, pos, mode_t, engaged):
     """The true estimation error at each engagement (the larger of the two
     log samples around it), as (times, attitude [°], position [m])."""
@@ -207,6 +222,14 @@ def metrics(scenario, handles, data, wall, s, status=None):
         warnings.append(
             f"the lap window is clipped to the run: [{start:.3g}, "
             f"{end:.3g}] s of [{start:.3g}, {lap_end:.3g}] s")
+    count_t, count = data["landmark_count"]
+    lost_spans = _spans(count_t, count[:, 0] < 3)
+    if lost_spans:
+        total = sum(b - a for a, b in lost_spans)
+        warnings.append(
+            f"the observer had fewer than 3 landmarks in view for "
+            f"{total:.3g} s in {len(lost_spans)} span(s), from "
+            f"{lost_spans[0][0]:.3g} s (IMU only then)")
     fallbacks = int(mode[-1, 4]) if mode.shape[1] > 4 and len(mode) else 0
     if fallbacks:
         warnings.append(f"the controller fell back to the joint-space hold "
@@ -247,6 +270,8 @@ def metrics(scenario, handles, data, wall, s, status=None):
             "max_orthonormality_error": orthonormality,
             "initial_attitude_error_deg": initial_att,
             "initial_position_error_m": initial_pos,
+            "min_landmarks_in_use": int(count.min()) if len(count) else None,
+            "lost_landmark_spans_s": lost_spans,
         },
         "tracking": {
             "window_s": [start, end] if lap.any() else None,

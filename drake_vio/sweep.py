@@ -90,11 +90,11 @@ def load_spec(path, samples=None):
     except (OSError, UnicodeDecodeError) as e:
         raise SpecError(f"{path}: cannot read the sweep spec: "
                         f"{getattr(e, 'strerror', None) or e}") from None
+    from drake_vio.scenario import load_yaml
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise SpecError(f"{path} is not valid YAML: "
-                        f"{getattr(e, 'problem', e)}") from None
+        data = load_yaml(text, str(path))
+    except ValueError as e:
+        raise SpecError(str(e)) from None
     return parse_spec(data, str(path), samples, base=path.parent)
 
 

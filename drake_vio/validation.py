@@ -7,6 +7,12 @@ says what would fix it, so the command-line front end can print it as is.
 import numpy as np
 
 
+class ScenarioError(ValueError):
+    """A bad scenario (or sweep) field: one line that names the field as
+    the user writes it, and the fix. Everything ``load_scenario`` and
+    ``build_closed_loop`` reject is one of these."""
+
+
 def require_finite(name, value):
     """Returns ``value`` as a float array, or raises if any entry is not
     finite."""

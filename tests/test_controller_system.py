@@ -772,7 +772,7 @@ def _bad_friction():
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    (dict(gains=law.ControllerGains(k_d=-1.0)), "controller.gains.k_d"),
+    (dict(gains=law.ControllerGains(k_d=-1.0)), "controller.k_d"),
     (dict(hybrid="yes"), "controller.hybrid"),
     (dict(variant="literal"), "controller.variant"),
     (dict(compensate_friction=1), "controller.compensate_friction"),

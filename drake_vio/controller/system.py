@@ -195,7 +195,8 @@ class ControllerConfig:
         if not isinstance(self.gains, law.ControllerGains):
             raise ValueError(f"{prefix}.gains must be a ControllerGains, got "
                              f"{type(self.gains).__name__}")
-        self.gains.validate(f"{prefix}.gains")
+        # The gains are written flat in the scenario (controller.k_d).
+        self.gains.validate(prefix)
         for name in ("hybrid", "compensate_friction", "engage_blend"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{prefix}.{name} must be true or false, "

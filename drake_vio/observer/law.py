@@ -69,6 +69,10 @@ class ObserverGains:
             require_positive(f"{prefix}.k_R", self.k_R)
         for name in ("k_v2", "k_p", "landmark_weight"):
             require_positive(f"{prefix}.{name}", getattr(self, name))
+        # k_v1 has no effect (erratum E4), so zero is allowed; the paper's
+        # calK needs it non-negative.
+        from drake_vio.validation import require_nonnegative
+        require_nonnegative(f"{prefix}.k_v1", self.k_v1)
         angle = require_positive(f"{prefix}.jump_angle", self.jump_angle)
         if angle > np.pi:
             raise ValueError(

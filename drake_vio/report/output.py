@@ -8,10 +8,23 @@ from pathlib import Path
 
 
 def check_output_dir(out, name="--out"):
-    """Returns ``out`` as a Path, or raises ValueError if its parent folder
-    does not exist or it is a file."""
+    """Returns ``out`` as a Path, or raises ValueError if it is empty, the
+    root, the working directory itself, a symlink, a file, or its parent
+    folder does not exist (a results folder is replaced whole)."""
+    if str(out).strip() == "":
+        raise ValueError(f"{name}: give a folder name (got an empty one)")
     out = Path(out)
-    parent = out.resolve().parent
+    if out.is_symlink():
+        raise ValueError(f"{name}: {out} is a symbolic link; name the "
+                         f"folder itself")
+    resolved = out.resolve()
+    if resolved == Path(resolved.anchor):
+        raise ValueError(f"{name}: {out} is the root folder; choose a "
+                         f"folder of its own")
+    if resolved == Path.cwd().resolve():
+        raise ValueError(f"{name}: {out} is the working directory itself; "
+                         f"choose a folder inside it")
+    parent = resolved.parent
     if not parent.is_dir():
         raise ValueError(
             f"{name}: the parent folder {parent} does not exist; create it "
@@ -39,7 +52,12 @@ def staged_output_dir(out, name="--out"):
         shutil.rmtree(stage, ignore_errors=True)
         raise
     if not out.exists():
-        os.replace(stage, out)
+        try:
+            os.replace(stage, out)
+        except OSError as e:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise OSError(f"{name}: could not move the results into {out} "
+                          f"({e.strerror}); nothing was written") from None
         return
     # Two renames in one folder: the old run is moved aside, the new one
     # moved in, and only then is the old one deleted.
@@ -51,6 +69,11 @@ def staged_output_dir(out, name="--out"):
         except OSError:
             os.replace(old / "run", out)  # put the old run back
             raise
+    except OSError as e:
+        shutil.rmtree(stage, ignore_errors=True)
+        shutil.rmtree(old, ignore_errors=True)
+        raise OSError(f"{name}: could not move the results into {out} "
+                      f"({e.strerror}); nothing was written") from None
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         shutil.rmtree(old, ignore_errors=True)
