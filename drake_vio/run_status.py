@@ -10,7 +10,9 @@ cleanly (``EventStatus.ReachedTermination``) when
   estimate is farther than ``max_estimate_error_m`` from the true IMU
   position, or the engaged tool is farther than ``max_tracking_error_m``
   from the desired pose;
-* ``lost_landmarks``: the observer has used fewer than 3 landmarks for
+* ``lost_landmarks`` (besides the start check in ``simulate``: fewer than
+  3 landmarks in view from the start pose): the observer has used fewer
+  than 3 landmarks for
   ``max_lost_landmarks_s`` in a row (also a start from which the camera
   never sees enough of them), or the estimate drifted past
   ``max_estimate_error_m`` while it had fewer than 3 (the IMU alone);

@@ -33,6 +33,7 @@ from drake_vio.run_status import (
     status_of_exception,
 )
 from drake_vio.scenario import dump_scenario
+from drake_vio.sensors.stereo import visible
 
 
 class RunFailedError(RuntimeError):
@@ -82,10 +83,20 @@ def simulate(scenario, meshcat=None, progress=True, geometry=None,
         handles["visualizer"].StartRecording()
     start = time.perf_counter()
     status = None
-    try:
-        simulator.AdvanceTo(scenario.duration)
-    except RuntimeError as error:
-        status = status_of_exception(error, context.get_time())
+    seen = visible_landmarks(scenario, handles)
+    if sum(seen) < 3:  # rejected up front: nothing to run on
+        hidden = [i for i, v in enumerate(seen) if not v]
+        status = RunStatus(
+            "lost_landmarks",
+            f"from the start pose the camera sees {sum(seen)} of the "
+            f"{len(seen)} landmarks (fewer than 3): landmarks {hidden} are "
+            f"out of view", 0.0)
+        simulator.Initialize()
+    else:
+        try:
+            simulator.AdvanceTo(scenario.duration)
+        except RuntimeError as error:
+            status = status_of_exception(error, context.get_time())
     wall = time.perf_counter() - start
     if status is None:
         status = monitor.status
@@ -95,6 +106,18 @@ def simulate(scenario, meshcat=None, progress=True, geometry=None,
         data[name] = (entry.sample_times().copy(), entry.data().T.copy())
     handles["simulator"] = simulator
     return handles, data, wall, status
+
+
+def visible_landmarks(scenario, handles):
+    """Which landmarks the camera sees from the start pose q(0) (the
+    stereo sensor's own visibility test on the exact geometry)."""
+    plant, arm = handles["plant"], handles["arm"]
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, handles["q0"])
+    X_CW = plant.CalcRelativeTransform(context, arm.camera_frame,
+                                       plant.world_frame())
+    p_C = X_CW.multiply(np.asarray(scenario.landmarks, dtype=float).T).T
+    return visible(p_C.tolist(), scenario.stereo)
 
 
 def series(scenario, handles, data):
@@ -224,6 +247,11 @@ def metrics(scenario, handles, data, wall, s, status=None):
             f"{end:.3g}] s of [{start:.3g}, {lap_end:.3g}] s")
     count_t, count = data["landmark_count"]
     lost_spans = _spans(count_t, count[:, 0] < 3)
+    seen = visible_landmarks(scenario, handles)
+    if not all(seen):
+        warnings.append(
+            f"landmarks {[i for i, v in enumerate(seen) if not v]} are out "
+            f"of the camera's view at the start pose")
     if lost_spans:
         total = sum(b - a for a, b in lost_spans)
         warnings.append(

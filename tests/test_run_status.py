@@ -34,11 +34,12 @@ def test_a_run_shorter_than_the_lap_window_is_valid():
 
 
 def test_landmarks_never_in_view_end_with_lost_landmarks():
-    m = _run(f"{{duration: 6.0, landmarks: {UNSEEN}, "
-             f"failure: {{max_lost_landmarks_s: 1.0}}}}")
+    """Rejected up front: the run ends at t = 0 and names the landmarks."""
+    m = _run(f"{{duration: 6.0, landmarks: {UNSEEN}}}")
     assert m["status"] == "lost_landmarks"
-    assert "fewer than 3 landmarks" in m["reason"]
-    assert 1.0 <= m["status_time_s"] <= 1.1
+    assert "sees 0 of the 4 landmarks" in m["reason"]
+    assert "landmarks [0, 1, 2, 3] are out of view" in m["reason"]
+    assert m["status_time_s"] == 0.0
     assert m["tracking"]["engaged_at_s"] is None  # it never engaged
 
 
@@ -90,14 +91,13 @@ def _cli(tmp_path, *args):
 
 
 def test_a_failed_run_exits_with_one_line_and_writes_nothing(tmp_path):
-    text = (f"{{duration: 4.0, landmarks: {UNSEEN}, "
-            f"failure: {{max_lost_landmarks_s: 0.5}}}}")
+    text = f"{{duration: 4.0, landmarks: {UNSEEN}}}"
     result = _cli(tmp_path, "--scenario-text", text, "--out", "x")
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     line = [s for s in result.stderr.splitlines() if "error" in s]
     assert len(line) == 1 and "lost_landmarks" in line[0]
-    assert "t = 0.5" in line[0]
+    assert "t = 0 s" in line[0] and "out of view" in line[0]
     assert not (tmp_path / "x").exists()
     assert not list(tmp_path.glob(".x.partial*"))
     result = _cli(tmp_path, "--scenario-text", text, "--out", "x",
@@ -157,10 +157,10 @@ def test_a_far_start_engages_within_the_limits(offset):
 
 
 def test_a_start_that_sees_no_landmark_ends_with_lost_landmarks():
-    """Slew +8°: the camera sees none of the landmarks; the IMU-only
-    estimate drifts away and the run says why."""
+    """Slew +8°: the camera sees 2 of the 6 landmarks; the run is not
+    started and says why."""
     m = _run("{duration: 4.0, arm: {initial_joint_offset_deg: "
              "[8, 0, 0, 0, 0, 0]}}")
     assert m["status"] == "lost_landmarks"
-    assert "fewer than 3 landmarks since t = 0 s" in m["reason"]
-    assert m["status_time_s"] <= 2.05
+    assert "sees 2 of the 6 landmarks (fewer than 3)" in m["reason"]
+    assert m["status_time_s"] == 0.0
