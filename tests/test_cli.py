@@ -18,6 +18,7 @@ def _replay_commands(html):
     return [base64.b64decode(p) for p in payloads]
 
 
+@pytest.mark.slow
 def test_sensors_demo_writes_its_results(tmp_path, capsys):
     out = tmp_path / "sensors"
     status = cli.main(["sensors-demo", "--out", str(out),
@@ -53,6 +54,7 @@ def test_missing_output_parent_is_one_line_error(tmp_path, capsys):
     assert not (tmp_path / "no").exists()
 
 
+@pytest.mark.slow
 def test_failed_run_leaves_nothing_behind(tmp_path, capsys, monkeypatch):
     def broken(*args, **kwargs):
         raise RuntimeError("figure failed")
@@ -67,6 +69,7 @@ def test_failed_run_leaves_nothing_behind(tmp_path, capsys, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_too_fast_a_lap_is_reported(tmp_path, capsys):
     status = cli.main(["sensors-demo", "--out", str(tmp_path / "fast"),
                        "--no-replay", "--seconds-per-side", "0.3"])
@@ -89,6 +92,7 @@ def test_bad_number_is_rejected_by_the_parser(capsys, argv, message):
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_observer_demo_writes_figures_and_replay(tmp_path):
     out = tmp_path / "observer"
     status = cli.main(["observer-demo", "--out", str(out),

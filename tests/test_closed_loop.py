@@ -36,6 +36,7 @@ def test_every_block_is_present_by_name(realistic_handles):
     assert bare["plant"].num_collision_geometries() == 0
 
 
+@pytest.mark.slow
 def test_geometry_changes_nothing_along_the_run():
     """SceneGraph is there to draw the arm: with it (collision geometry
     and contact queries included) the closed loop computes the same
@@ -114,6 +115,7 @@ def paper():
     return _run("paper")
 
 
+@pytest.mark.slow
 def test_paper_scenario_tracks_the_square(paper):
     _, m = paper
     assert m["warnings"] == []
@@ -124,6 +126,7 @@ def test_paper_scenario_tracks_the_square(paper):
     assert m["joints"]["peak_speed_fraction"] <= 1
 
 
+@pytest.mark.slow
 def test_paper_scenario_observer_converges_within_3_s(paper):
     _, m = paper
     assert m["observer"]["attitude_converged_s"] <= 3.0
@@ -136,6 +139,7 @@ def realistic():
     return _run("realistic")
 
 
+@pytest.mark.slow
 def test_realistic_scenario(realistic):
     scenario, m = realistic
     assert m["warnings"] == []
@@ -185,6 +189,7 @@ def test_nan_encoders_are_a_clear_error(realistic_handles):
             controller.GetMyContextFromRoot(context))
 
 
+@pytest.mark.slow
 def test_simulate_writes_results(tmp_path):
     """The files, and metrics that agree with the log they come from."""
     out = tmp_path / "short"
@@ -218,20 +223,35 @@ def test_simulate_writes_results(tmp_path):
 
 
 def test_friction_compensation_does_not_chatter_on_noisy_velocities():
-    """Realistic encoder velocity noise (1e-3 rad/s) around zero: the
-    compensation's tanh (the realistic scenario's ε_c = 0.02 rad/s) moves
-    the torque by ~F_C σ_v/ε_c, a few % of F_C, where a sign-like model
-    would flip it by ±F_C."""
-    from drake_vio.arm import FrictionParams, friction_torque
+    """Realistic encoder velocity noise (1e-3 rad/s) around zero, through
+    the controller the realistic scenario builds (its hold torque, whose
+    friction compensation is the float form the controller runs): the
+    compensation moves the torque by ~F_C σ_v/ε_c, a few % of F_C, where a
+    sign-like model (ε → 0) would flip it by ±F_C."""
+    from drake_vio.diagram import build_closed_loop
     scenario = load_scenario(name="realistic")
     sigma_v = scenario.encoders.velocity_noise_rad_s
-    epsilon = scenario.controller.friction_compensation_epsilon
-    rng = np.random.default_rng(0)
-    v = rng.normal(0.0, sigma_v, size=(5000, 6))
-    coulomb = np.array([500.0, 1300.0, 1300.0, 50.0, 50.0, 20.0])
-    smooth = friction_torque(v, FrictionParams(
-        coulomb=coulomb.tolist(), viscous=[0.0] * 6, epsilon=epsilon))
-    sign_like = friction_torque(v, FrictionParams(
-        coulomb=coulomb.tolist(), viscous=[0.0] * 6, epsilon=1e-6))
-    assert np.all(np.std(smooth, axis=0) < 0.1 * coulomb)
-    assert np.all(np.std(sign_like, axis=0) > 0.9 * coulomb)
+    spreads = {}
+    for epsilon in (scenario.controller.friction_compensation_epsilon,
+                    1e-6):
+        scenario.controller.friction_compensation_epsilon = epsilon
+        handles = build_closed_loop(scenario, log=False)
+        controller, q0 = handles["controller"], handles["q0"]
+        context = controller.CreateDefaultContext()
+        controller.GetInputPort("observer_residual").FixValue(context, [1.0])
+        joint_state = controller.GetInputPort("joint_state")
+        joint_state.FixValue(context, np.r_[q0, np.zeros(6)])
+        controller.ExecuteInitializationEvents(context)  # q_hold = q0
+        torque = controller.GetOutputPort("torque")
+        at_rest = torque.Eval(context).copy()
+        kd = np.array(controller.config.hold_kd)
+        rng = np.random.default_rng(0)
+        samples = []
+        for v in rng.normal(0.0, sigma_v, size=(400, 6)):
+            joint_state.FixValue(context, np.r_[q0, v])
+            samples.append(torque.Eval(context) - at_rest + kd * v)
+        spreads[epsilon] = np.std(samples, axis=0)
+    coulomb = np.array(controller.config.friction.coulomb)
+    smooth, sign_like = spreads.values()
+    assert np.all(smooth < 0.1 * coulomb)
+    assert np.all(sign_like > 0.9 * coulomb)

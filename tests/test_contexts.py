@@ -34,6 +34,7 @@ def _logs(handles, simulator):
             for name, log in handles["logs"].items()}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper", "realistic"])
 def test_two_interleaved_contexts_equal_two_separate_runs(name):
     scenario = load_scenario(name=name, text="{duration: 1.6}")

@@ -281,6 +281,7 @@ def test_paper_gradient_has_no_position_part_and_is_not_a_gradient():
         assert abs(fd - 2.0 * b @ y) > 1e-3 * abs(fd)
 
 
+@pytest.mark.slow
 def test_paper_jump_target_matches_dense_grid():
     gains = law.ControllerGains(k_c=[200.0, 300.0, 450.0, 300.0])
     rng = np.random.default_rng(3)
@@ -371,6 +372,7 @@ def test_gap_star_equal_gains_by_sampling(gamma):
     ([300.0, 300.0, 700.0], [0, 0, 1], 1e-9),  # two equal, k_s > 2 k_r
     ([300.0, 300.0, 300.0], [1, 1, 1], 0.3),   # all equal (a sphere)
 ])
+@pytest.mark.slow
 def test_gap_star_by_sampling_critical_points(k_c, worst_axis, tol):
     """Critical points found by Gauss-Newton from 2000 random pi-rotation
     axes; the closed form is the minimum decrease over them (exactly when
@@ -557,6 +559,7 @@ REFERENCE_62 = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(REFERENCE_62))
 def test_hybrid_law_converges_from_180_degrees(case):
     axis, t_att_ref, t_pos_ref, jumps_ref = REFERENCE_62[case]
@@ -603,6 +606,7 @@ def test_damped_gain_set_converges_faster_in_position(axis):
     assert settle_time(r["t"], r["pos_m"], 0.01) < 0.6
 
 
+@pytest.mark.slow
 def test_smooth_law_lingers_at_180_degrees_hybrid_does_not():
     gains = law.ControllerGains.paper()
     dt = 1e-3
@@ -628,6 +632,7 @@ def test_smooth_law_lingers_at_180_degrees_hybrid_does_not():
     assert np.sum(hybrid["att_deg"] > 179.0) * dt <= 0.05
 
 
+@pytest.mark.slow
 def test_monte_carlo_random_initial_errors_converge():
     """docs/math.md section 6.2: 30 runs, uniform attitude, p_e in [-1, 1]^3,
     z(0) = 0, K_d = 5 set; all converge, V non-increasing on flows."""
@@ -652,6 +657,7 @@ def test_monte_carlo_random_initial_errors_converge():
     (math.pi / 3, AXIS_111, 57.5),
     (math.pi, [1.0, 0.0, 0.0], 180.0),
 ])
+@pytest.mark.slow
 def test_paper_literal_law_does_not_converge(angle, axis, att_ref):
     """E8: from (180 deg, 1.375 m) docs/math.md reports 177.4 deg / 1.313 m
     after 10 s and from 60 deg 57.5 deg / 1.313 m; the corrected law

@@ -513,6 +513,7 @@ def _X_e(angle_deg, axis, p):
     (False, np.zeros(6)),
     (True, np.array([0.0, 0.0, 0.05, 0.02, 0.0, 0.0])),
 ], ids=["hybrid", "smooth", "hybrid-moving"])
+@pytest.mark.slow
 def test_closed_loop_converges_on_the_arm(hybrid, z_d):
     X_e0 = _X_e(15.0, AXIS_111, [0.03, -0.02, 0.01])
     config = ControllerConfig(gains=GAINS, hybrid=hybrid, startup="none",
@@ -539,6 +540,7 @@ def test_closed_loop_converges_on_the_arm(hybrid, z_d):
     assert jumps[-1] == len(reference["jump_times"])
 
 
+@pytest.mark.slow
 def test_paper_literal_law_does_not_converge_where_the_corrected_does():
     """Erratum E8: K_c = k_c (I − X_h) has no position term and vanishes at
     θ_h = 0; from 60° and 5 cm the paper's law only damps the motion."""
@@ -690,6 +692,7 @@ def test_a_brief_dip_of_the_residual_does_not_engage():
     assert np.all(log[:, 4] == 0) and np.all(log[:, 3] == 0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("blend", [False, True])
 def test_engages_after_the_dwell(blend):
     """Consistent from 0.2 s: engaged 0.25 s later. Without the transition
@@ -717,6 +720,7 @@ def test_engages_after_the_dwell(blend):
         assert mode.jumps >= 1 and mode.blend is None
 
 
+@pytest.mark.slow
 def test_falls_back_to_the_hold_and_re_engages():
     """Residual above fallback_residual_m at 0.8 s: hold at the current q;
     consistent again from 1.0 s: re-engaged after the dwell."""
@@ -737,6 +741,7 @@ def test_falls_back_to_the_hold_and_re_engages():
     assert mode.q_hold is not None and not np.allclose(mode.q_hold, Q0)
 
 
+@pytest.mark.slow
 def test_falls_back_when_landmarks_are_lost():
     X_e0 = _X_e(20.0, AXIS_111, [0.02, 0.0, 0.0])
     config = ControllerConfig(gains=GAINS, compensate_friction=False,
@@ -803,6 +808,7 @@ def test_default_config_is_valid():
     assert config.startup == "hold_until_observer_converged"
 
 
+@pytest.mark.slow
 def test_only_the_hybrid_law_leaves_a_180_degree_error_on_the_arm():
     """From 180° about the tool z axis (an undesired critical point of the
     smooth law, docs/math.md §3.4) the smooth law stays; the hybrid one jumps at

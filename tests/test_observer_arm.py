@@ -17,6 +17,7 @@ def run():
     return config, handles, data, metrics
 
 
+@pytest.mark.slow
 def test_realistic_rms_error_on_the_square(run):
     _, _, _, metrics = run
     observer = metrics["observer"]
@@ -28,6 +29,7 @@ def test_realistic_rms_error_on_the_square(run):
     assert observer["attitude_converged_s"] < 3.0
 
 
+@pytest.mark.slow
 def test_no_spurious_jump_with_noise(run):
     _, _, _, metrics = run
     assert metrics["observer"]["jumps_after_attitude_below_5_deg"] == 0

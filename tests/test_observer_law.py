@@ -280,6 +280,7 @@ def _simulate_law(R_hat, v_hat, p_hat, duration, dt, table, gains=GAINS):
     return np.array(log), jumps
 
 
+@pytest.mark.slow
 def test_monte_carlo_200_random_initial_errors_all_converge():
     """Uniform attitude, position within ±3 m, velocity within ±2 m/s."""
     rng = np.random.default_rng(2026)

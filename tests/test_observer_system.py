@@ -74,6 +74,7 @@ AXES = [("u1", GEOMETRY.eigenvectors[:, 0]),
         ("random b", np.array([-0.9, 0.1, 0.4]))]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, axis", AXES)
 def test_from_180_degrees_one_jump_then_fast_convergence(name, axis):
     log, mode = _run(rodrigues(np.pi, axis))
@@ -88,6 +89,7 @@ def test_from_180_degrees_one_jump_then_fast_convergence(name, axis):
     assert _settle_time(t, pos, 0.01) < 3.0
 
 
+@pytest.mark.slow
 def test_from_the_papers_initial_estimate():
     """p̂(0) = [3.6, 0, 1.0] m, R̂(0) = I, v̂(0) = 0 (R(0) = I here)."""
     log, mode = _run(np.eye(3), p_hat=np.array([3.6, 0.0, 1.0]))
@@ -98,6 +100,7 @@ def test_from_the_papers_initial_estimate():
     assert log[-1, 1] < 0.01
 
 
+@pytest.mark.slow
 def test_flow_only_is_held_on_the_180_degree_set():
     """The π-sphere is invariant under the flow: flow-only leaves only
     through round-off, while the hybrid observer jumps off at once."""
@@ -113,6 +116,7 @@ def test_flow_only_is_held_on_the_180_degree_set():
         hybrid[:, 0], hybrid[:, 1], 1.0)
 
 
+@pytest.mark.slow
 def test_held_30_hz_frames_are_predicted_forward():
     R_err = rodrigues(np.pi, [0.3, -0.8, 0.52])
     with_prediction, mode = _run(R_err, frame_rate_hz=30.0)
@@ -127,6 +131,7 @@ def test_held_30_hz_frames_are_predicted_forward():
     assert held[late_held, 2].max() > 10 * with_prediction[late, 2].max()
 
 
+@pytest.mark.slow
 def test_rotation_estimate_stays_orthonormal():
     log, _ = _run(rodrigues(2.0, [1, 2, 3]), duration=3.0, accuracy=1e-6)
     assert log[:, 3].max() < 1e-14  # R(q/|q|), any integrator

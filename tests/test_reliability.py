@@ -8,6 +8,8 @@ import time
 
 import pytest
 
+from drake_vio import cli
+
 CASES = [
     (["--scenario-name", "realistic", "--scenario-text",
       "{controller: {rate_hz: 0}}"], "needs a sampled controller"),
@@ -43,18 +45,37 @@ def _simulate(cwd, *args):
 
 
 @pytest.mark.parametrize("args, message", CASES)
-def test_bad_input_is_one_line(tmp_path, args, message):
+def test_bad_input_is_one_line(tmp_path, monkeypatch, capsys, args,
+                               message):
+    """In process (cli.main), fast; the same cases through a subprocess in
+    test_bad_input_exits_2_without_a_traceback."""
+    if "--out" not in args:
+        args = [*args, "--out", "X"]
+    monkeypatch.chdir(tmp_path)
+    status = cli.main(["simulate", "--no-replay", *args])
+    err = capsys.readouterr().err
+    assert status == 2
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("drake-vio: error: ")
+    assert message in lines[0]
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("args, message", CASES[:3] + CASES[-3:])
+def test_bad_input_exits_2_without_a_traceback(tmp_path, args, message):
     if "--out" not in args:
         args = [*args, "--out", "X"]
     result = _simulate(tmp_path, *args)
     assert result.returncode == 2
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("drake-vio: error: ")
-    assert message in lines[0]
-    assert list(tmp_path.iterdir()) == []  # nothing written
+    assert message in lines[0] and "Traceback" not in result.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_a_binary_scenario_file_is_named(tmp_path):
     (tmp_path / "bin.yaml").write_bytes(b"\x00\x01\x02binary")
     result = _simulate(tmp_path, "--scenario", "bin.yaml", "--out", "X")
@@ -62,6 +83,7 @@ def test_a_binary_scenario_file_is_named(tmp_path):
     assert "bin.yaml is not a text YAML file" in result.stderr
 
 
+@pytest.mark.slow
 def test_a_symlink_out_is_refused(tmp_path):
     (tmp_path / "target").mkdir()
     (tmp_path / "link").symlink_to(tmp_path / "target")
@@ -70,6 +92,7 @@ def test_a_symlink_out_is_refused(tmp_path):
     assert list((tmp_path / "target").iterdir()) == []
 
 
+@pytest.mark.slow
 def test_a_file_with_only_a_duration_runs(tmp_path):
     (tmp_path / "m.yaml").write_text("duration: 0.5\n")
     result = _simulate(tmp_path, "--scenario", "m.yaml", "--out", "X")
@@ -77,6 +100,7 @@ def test_a_file_with_only_a_duration_runs(tmp_path):
     assert (tmp_path / "X" / "metrics.json").is_file()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
 def test_a_signal_leaves_no_staging_folder(tmp_path, signum):
     process = subprocess.Popen(
@@ -96,6 +120,7 @@ def test_a_signal_leaves_no_staging_folder(tmp_path, signum):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_meshcat_without_replay_writes_no_replay(tmp_path):
     result = subprocess.run(
         [sys.executable, "-m", "drake_vio.cli", "simulate", "--meshcat",
@@ -106,6 +131,7 @@ def test_meshcat_without_replay_writes_no_replay(tmp_path):
     assert (tmp_path / "X" / "metrics.json").is_file()
 
 
+@pytest.mark.slow
 def test_demo_seeds_and_speeds_are_checked(tmp_path):
     for args, message in ((["sensors-demo", "--seed", "-1"], "--seed"),
                           (["observer-demo", "--seed", "4294967296"],
@@ -120,6 +146,7 @@ def test_demo_seeds_and_speeds_are_checked(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_lost_landmarks_are_reported_with_their_spans():
     from drake_vio.scenario import load_scenario
     from drake_vio.simulate import metrics, series, simulate

@@ -3,6 +3,8 @@ the metrics), the provenance, and nothing of an older run."""
 
 import json
 
+import pytest
+
 from drake_vio.scenario import dump_scenario, load_scenario
 from drake_vio.simulate import write_results
 
@@ -13,6 +15,7 @@ def _strip(metrics):
     return {k: v for k, v in metrics.items() if k not in WALL}
 
 
+@pytest.mark.slow
 def test_scenario_yaml_reproduces_the_metrics(tmp_path):
     scenario = load_scenario(name="realistic", text=(
         "{duration: 1.5, seed: 7, observer: {initial_rpy_deg: [10, 20, 150]}}"))
@@ -32,6 +35,7 @@ def test_scenario_yaml_reproduces_the_metrics(tmp_path):
     assert dump_scenario(loaded) == dump_scenario(paper)
 
 
+@pytest.mark.slow
 def test_provenance_and_a_folder_replaced_whole(tmp_path):
     out = tmp_path / "run"
     out.mkdir()

@@ -22,6 +22,7 @@ def _run(text, name="paper"):
                    series(scenario, handles, data), status)
 
 
+@pytest.mark.slow
 def test_a_run_shorter_than_the_lap_window_is_valid():
     m = _run("{duration: 2.0}")
     assert m["status"] == "ok" and m["reason"] is None
@@ -90,6 +91,7 @@ def _cli(tmp_path, *args):
          *args], capture_output=True, text=True, timeout=600, cwd=tmp_path)
 
 
+@pytest.mark.slow
 def test_a_failed_run_exits_with_one_line_and_writes_nothing(tmp_path):
     text = f"{{duration: 4.0, landmarks: {UNSEEN}}}"
     result = _cli(tmp_path, "--scenario-text", text, "--out", "x")
@@ -109,6 +111,7 @@ def test_a_failed_run_exits_with_one_line_and_writes_nothing(tmp_path):
     assert (tmp_path / "x" / "tracking_error.png").is_file()
 
 
+@pytest.mark.slow
 def test_a_diverged_run_keeps_its_figures(tmp_path):
     """--keep-failed on a run whose estimate overflows: the figures draw
     the non-finite samples as gaps instead of failing on them."""
@@ -122,6 +125,7 @@ def test_a_diverged_run_keeps_its_figures(tmp_path):
         assert (tmp_path / "x" / name).stat().st_size > 0, name
 
 
+@pytest.mark.slow
 def test_importing_leaves_the_matplotlib_backend_alone():
     code = ("import matplotlib; matplotlib.use('svg'); "
             "import drake_vio.simulate, drake_vio.sweep, drake_vio.cli; "

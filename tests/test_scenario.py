@@ -40,7 +40,12 @@ controller: {hybrid: false, variant: paper_literal}
 """)
     assert s.trajectory.side == 0.4 and s.observer.initial_rpy_deg[2] == 10
     assert s.controller.variant == "paper_literal"
-    assert isinstance(s, Scenario)
+    assert s.landmarks == [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    # Fields the file leaves out keep the defaults.
+    defaults = Scenario()
+    assert s.controller.k_d == defaults.controller.k_d
+    assert s.trajectory.plane == defaults.trajectory.plane
+    assert s.observer.k_p == defaults.observer.k_p
 
 
 @pytest.mark.parametrize("text, message", [

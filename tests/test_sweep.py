@@ -118,6 +118,7 @@ def test_a_sample_that_raises_is_a_row():
     assert row["success"] is False
 
 
+@pytest.mark.slow
 def test_a_reused_diagram_gives_the_run_of_a_fresh_one():
     spec = _spec()
     first = sweep.run_sample(spec, 0)  # builds (and keeps) the diagram
@@ -189,6 +190,7 @@ def _cli(*args):
     (["--scheduler", "tcp://127.0.0.1:9"], "cannot reach the Dask scheduler"),
     (["--samples", "0"], "must be positive"),
 ])
+@pytest.mark.slow
 def test_sweep_cli_errors_are_one_line(tmp_path, extra, match):
     spec = tmp_path / "spec.yaml"
     spec.write_text(json.dumps(SPEC))
@@ -200,6 +202,7 @@ def test_sweep_cli_errors_are_one_line(tmp_path, extra, match):
     assert not out.exists()  # nothing, not even the rows folder
 
 
+@pytest.mark.slow
 def test_sweep_cli_rejects_a_bad_spec_and_an_unwritable_out(tmp_path):
     spec = tmp_path / "spec.yaml"
     spec.write_text("scenario: paper\nvary: {observer.k_z: {uniform: [0, 1]}}")
