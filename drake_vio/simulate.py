@@ -34,6 +34,7 @@ from drake_vio.run_status import (
 )
 from drake_vio.scenario import dump_scenario
 from drake_vio.sensors.stereo import visible
+from drake_vio.trajectory import square_corners
 
 
 class RunFailedError(RuntimeError):
@@ -337,6 +338,17 @@ def _record_scene(meshcat, scenario, handles, s):
     replay.animate(meshcat, "tool_true", t[::step], s["X_WT"][::step])
     replay.animate(meshcat, "tool_estimate", t[::step],
                    s["X_WT_hat"][::step])
+    # The view takes in the arm (its bodies along the run), the whole
+    # square, the landmarks and the camera.
+    tr = scenario.trajectory
+    bodies = [frame_poses(plant, plant.get_body(index).body_frame(),
+                          handles["states"][::50])
+              for index in plant.GetBodyIndices(arm.model_instance)]
+    replay.frame_workspace(meshcat, np.vstack([
+        square_corners(tr.center, tr.side, tr.plane),
+        np.asarray(scenario.landmarks),
+        [X.translation() for X in cameras],
+        [X.translation() for poses in bodies for X in poses]]))
 
 
 def write_results(scenario, out_dir, meshcat=None, progress=True,

@@ -95,6 +95,22 @@ def animate(meshcat, path, times, poses):
         meshcat.SetTransform(path, X, time_in_recording=float(t))
 
 
+def frame_workspace(meshcat, points_W, view_direction=(0.3, -1.0, 0.5),
+                    fov_deg=75.0, margin=1.3):
+    """Points Meshcat's camera at the bounding box of ``points_W`` (n×3:
+    the arm's base, the path, the landmarks, the camera), from
+    ``view_direction`` and far enough that the box fits Meshcat's default
+    field of view with ``margin``."""
+    points = np.asarray(points_W, dtype=float)
+    low, high = points.min(axis=0), points.max(axis=0)
+    target = 0.5 * (low + high)
+    radius = 0.5 * float(np.linalg.norm(high - low))
+    direction = np.asarray(view_direction, dtype=float)
+    direction /= np.linalg.norm(direction)
+    distance = margin * radius / np.tan(0.5 * np.radians(fov_deg))
+    meshcat.SetCameraPose(target + distance * direction, target)
+
+
 def write_replay(meshcat, filename):
     """Publishes the recording and writes the self-contained replay."""
     meshcat.PublishRecording()
