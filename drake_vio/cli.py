@@ -24,6 +24,9 @@ def _run_and_report(args, run, live=False):
     if live:
         print(f"Meshcat (live, localhost only): {meshcat.web_url()}",
               file=sys.stderr)
+    elif meshcat is not None:
+        print(f"Meshcat recording the replay (localhost only, closed with "
+              f"the run): {meshcat.web_url()}", file=sys.stderr)
     metrics = run(meshcat)
     print(json.dumps(metrics, indent=2))
     for warning in metrics["warnings"]:

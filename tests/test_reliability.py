@@ -1,6 +1,7 @@
 """Bad inputs and interruptions end in one clear line, and leave nothing
 behind (docs/reliability.md has the table of cases)."""
 
+import os
 import signal
 import subprocess
 import sys
@@ -164,3 +165,28 @@ def test_lost_landmarks_are_reported_with_their_spans():
     assert 9.0 < spans[0][0] < 10.0
     assert any("fewer than 3 landmarks" in w for w in m["warnings"])
     assert m["observer"]["min_landmarks_in_use"] < 3
+
+
+def test_a_failed_final_move_leaves_nothing_hidden(tmp_path, monkeypatch,
+                                                   capsys):
+    """The results are complete but cannot be moved into --out: the
+    staging folder goes too, and the line says where they were meant to
+    go."""
+    from drake_vio.report import output
+    real_replace = os.replace
+
+    def failing(src, dst):
+        if ".partial-" in str(src):
+            raise OSError(13, "Permission denied")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(output.os, "replace", failing)
+    monkeypatch.chdir(tmp_path)
+    status = cli.main(["simulate", "--no-replay", "--out", "X",
+                       "--scenario-text", "{duration: 0.2}"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2
+    assert err[-1].startswith("drake-vio: error: --out: could not move the "
+                              "results into X")
+    assert "nothing was written" in err[-1]
+    assert list(tmp_path.iterdir()) == []
