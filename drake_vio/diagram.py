@@ -37,7 +37,7 @@ from drake_vio.sensors.encoders import add_encoders
 from drake_vio.sensors.imu import add_imu
 from drake_vio.sensors.stereo import add_stereo_landmark_sensor
 from drake_vio.trajectory import SquareTrajectory
-from drake_vio.validation import ScenarioError
+from drake_vio.validation import scenario_errors
 
 # Blocks of the block diagram, by name ("scene_graph" only with geometry, see
 # build_closed_loop).
@@ -102,12 +102,8 @@ def trajectory_system(scenario):
 def build_closed_loop(scenario, visualize=None, log=True, geometry=None):
     """``_build_closed_loop`` (below), with every rejected value raised as
     a ``ScenarioError`` naming its field."""
-    try:
+    with scenario_errors():
         return _build_closed_loop(scenario, visualize, log, geometry)
-    except ScenarioError:
-        raise
-    except ValueError as e:
-        raise ScenarioError(str(e).strip().splitlines()[0]) from None
 
 
 def _build_closed_loop(scenario, visualize, log, geometry):

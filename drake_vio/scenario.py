@@ -24,10 +24,10 @@ from drake_vio.sensors.encoders import EncoderConfig
 from drake_vio.sensors.imu import ImuConfig
 from drake_vio.sensors.stereo import StereoConfig
 from drake_vio.validation import (
-    ScenarioError,
     require_nonnegative,
     require_positive,
     require_shape,
+    scenario_errors,
 )
 
 SCENARIO_DIR = MODELS_DIR / "scenarios"
@@ -354,14 +354,10 @@ def load_scenario(filename=None, name=None, text=None, allow_long=False):
     (``allow_long``: a duration over the 1 h bound is allowed).
 
     Raises:
-        ValueError: one line naming the file, field or value at fault.
+        ScenarioError: one line naming the file, field or value at fault.
     """
-    try:
+    with scenario_errors():
         return _load_scenario(filename, name, text, allow_long)
-    except ScenarioError:
-        raise
-    except ValueError as e:
-        raise ScenarioError(str(e).strip().splitlines()[0]) from None
 
 
 def _load_scenario(filename, name, text, allow_long):

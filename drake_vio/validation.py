@@ -4,6 +4,8 @@ Every check raises ``ValueError`` with a message that names the field and
 says what would fix it, so the command-line front end can print it as is.
 """
 
+import contextlib
+
 import numpy as np
 
 
@@ -11,6 +13,17 @@ class ScenarioError(ValueError):
     """A bad scenario (or sweep) field: one line that names the field as
     the user writes it, and the fix. Everything ``load_scenario`` and
     ``build_closed_loop`` reject is one of these."""
+
+
+@contextlib.contextmanager
+def scenario_errors():
+    """Re-raises a ValueError from inside as a one-line ScenarioError."""
+    try:
+        yield
+    except ScenarioError:
+        raise
+    except ValueError as e:
+        raise ScenarioError(str(e).strip().splitlines()[0]) from None
 
 
 def require_finite(name, value):
