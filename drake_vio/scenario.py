@@ -18,6 +18,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from drake_vio.arm import MODELS_DIR
+from drake_vio.controller.system import STARTUPS, VARIANTS
 from drake_vio.landmarks import DEFAULT_LANDMARKS_W, validate_landmarks
 from drake_vio.run_status import FailureConfig
 from drake_vio.sensors.encoders import EncoderConfig
@@ -199,14 +200,12 @@ class Scenario:
                      "initial_velocity"):
             require_shape(f"observer.{name}", getattr(o, name), (3,))
         c = self.controller
-        if c.variant not in ("corrected", "paper_literal"):
-            raise ValueError(
-                f"controller.variant must be corrected or paper_literal "
-                f"(got {c.variant!r})")
-        if c.startup not in ("hold_until_observer_converged", "none"):
-            raise ValueError(
-                f"controller.startup must be hold_until_observer_converged "
-                f"or none (got {c.startup!r})")
+        if c.variant not in VARIANTS:
+            raise ValueError(f"controller.variant must be one of "
+                             f"{', '.join(VARIANTS)} (got {c.variant!r})")
+        if c.startup not in STARTUPS:
+            raise ValueError(f"controller.startup must be one of "
+                             f"{', '.join(STARTUPS)} (got {c.startup!r})")
         require_shape("controller.k_c", c.k_c, (4,))
         require_nonnegative("controller.rate_hz", c.rate_hz)
         require_positive("controller.engage_residual_m",

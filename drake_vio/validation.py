@@ -27,9 +27,12 @@ def scenario_errors():
 
 
 def require_finite(name, value):
-    """Returns ``value`` as a float array, or raises if any entry is not
-    finite."""
-    array = np.asarray(value, dtype=float)
+    """Returns ``value`` as a float array, or raises if it is not numbers
+    or any entry is not finite."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers (got {value!r})") from None
     if not np.all(np.isfinite(array)):
         raise ValueError(f"{name} must be finite numbers (got {value!r})")
     return array

@@ -17,7 +17,6 @@ carries the scaled model; the tests check the result against the nominal
 plant with ``SetSpatialInertiaInBodyFrame`` applied on a context.
 """
 
-import math
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
@@ -27,6 +26,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 from drake_vio.arm import MODELS_DIR, PACKAGE_NAME, Arm, add_hydraulic_arm
+from drake_vio.validation import require_positive
 
 _URDF_NAME = "hydraulic_arm.urdf"
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
@@ -54,9 +54,9 @@ def make_controller_plant(mass_scale: float = 1.0,
     Raises:
         ValueError: If a scale is not a finite positive number.
     """
-    mass_scale = _scale("mass_scale", mass_scale)
+    mass_scale = require_positive("mass_scale", mass_scale)
     inertia_scale = (mass_scale if inertia_scale is None
-                     else _scale("inertia_scale", inertia_scale))
+                     else require_positive("inertia_scale", inertia_scale))
     plant = MultibodyPlant(time_step=0.0)
     if mass_scale == 1.0 and inertia_scale == 1.0:
         arm = add_hydraulic_arm(plant)
@@ -72,16 +72,6 @@ def make_controller_plant(mass_scale: float = 1.0,
             arm = add_hydraulic_arm(plant, parser)
     plant.Finalize()
     return plant, arm
-
-
-def _scale(name, value):
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return value
 
 
 def _scaled_urdf(text, mass_scale, inertia_scale):

@@ -109,6 +109,7 @@ from drake_vio.controller.engagement import (
 )
 from drake_vio.lie import rotation_angle
 from drake_vio.scratch import declare_scratch
+from drake_vio.validation import require_positive
 
 VARIANTS = ("corrected", "paper_literal")
 STARTUPS = ("hold_until_observer_converged", "none")
@@ -215,13 +216,13 @@ class ControllerConfig:
         except ValueError as error:
             raise ValueError(f"{prefix}.friction: {error}") from None
         if self.friction_compensation_epsilon is not None:
-            _positive(f"{prefix}.friction_compensation_epsilon",
+            require_positive(f"{prefix}.friction_compensation_epsilon",
                       self.friction_compensation_epsilon)
         for name in ("singular_value_threshold", "max_damping",
                      "engage_residual_m", "engage_speed_fraction",
                      "engage_blend_min_s", "fallback_lost_s",
                      "fallback_residual_m", "startup_check_hz"):
-            _positive(f"{prefix}.{name}", getattr(self, name))
+            require_positive(f"{prefix}.{name}", getattr(self, name))
         if self.engage_speed_fraction > 1.0:
             raise ValueError(f"{prefix}.engage_speed_fraction must be in "
                              f"(0, 1], got {self.engage_speed_fraction!r}")
@@ -253,16 +254,6 @@ class ControllerConfig:
                     f"{prefix}.{name} must be {num_joints} finite numbers "
                     f">= 0, got {value!r}")
         return self
-
-
-def _positive(name, value):
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(number) or number <= 0.0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return number
 
 
 @dataclass(frozen=True)
