@@ -9,7 +9,7 @@
   welded gripper carrying a stereo camera and an IMU.
 
   Conventions: Drake world, z up, x forward (Petrovic's world is y up).
-  Every number is marked as in shared/design/arm-and-scenario.md:
+  Every number is marked:
     [S] sourced from a public document,
     [D] derived from sourced numbers,
     [A] assumed (plausible and self-consistent).
