@@ -261,8 +261,18 @@ class Terminated(BaseException):
         self.signum = signum
 
 
+_RECEIVED = []  # the signal that stopped the run, if any
+
+
 def _terminate(signum, frame):
+    _RECEIVED.append(signum)
     raise Terminated(signum)
+
+
+def _stopped(signum):
+    print(f"drake-vio: stopped by {signal.Signals(signum).name}; nothing "
+          f"written", file=sys.stderr)
+    return 128 + signum
 
 
 def main(argv=None):
@@ -274,9 +284,14 @@ def main(argv=None):
             handlers[signum] = signal.signal(signum, _terminate)
         except ValueError:  # not the main thread (an embedding program)
             pass
+    _RECEIVED.clear()
     try:
         args.func(args)
     except (ValueError, OSError, RuntimeError) as e:
+        # A signal raised inside a Drake callback can come back as a
+        # RuntimeError (the C++ frames in between do not keep its type).
+        if _RECEIVED:
+            return _stopped(_RECEIVED[0])
         message = str(e).strip().splitlines()[0] if str(e).strip() else (
             type(e).__name__)
         print(f"drake-vio: error: {message}", file=sys.stderr)
@@ -285,9 +300,10 @@ def main(argv=None):
         print("drake-vio: interrupted; nothing written", file=sys.stderr)
         return 130
     except Terminated as e:
-        print(f"drake-vio: stopped by {e}; nothing written", file=sys.stderr)
-        return 128 + e.signum
+        return _stopped(e.signum)
     except Exception as e:  # Drake's own errors, or any other: one line
+        if _RECEIVED:
+            return _stopped(_RECEIVED[0])
         text = str(e).strip()
         print(f"drake-vio: error: {type(e).__name__}: "
               f"{text.splitlines()[0] if text else ''}", file=sys.stderr)
