@@ -24,7 +24,6 @@ own error) ends the run as ``diverged`` when it is about a non-finite
 value, else as ``error``; either way with its first line and the time.
 """
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -187,11 +186,3 @@ class RunMonitor:
                 f"failure.max_saturated_s = "
                 f"{self._config.max_saturated_s:g})")
         return None
-
-
-def finite_or_none(value):
-    """A float for JSON, or None when it is not finite."""
-    if value is None:
-        return None
-    value = float(value)
-    return value if math.isfinite(value) else None

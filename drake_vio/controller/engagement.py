@@ -104,9 +104,3 @@ def blended_twists(blend, t, z_d, zdot_d):
     zdot_b = (Ad_inv @ np.asarray(zdot_d, dtype=float)
               - c_dot * (ad(xi) @ z_in_b) + c_ddot * xi)
     return tuple(z_b.tolist()), tuple(zdot_b.tolist())
-
-
-def blended_desired(blend, t, X_WTd, z_d, zdot_d):
-    """(X_b, z_b, ż_b) at t: ``blended_pose`` and ``blended_twists``."""
-    return (blended_pose(blend, t, X_WTd),
-            *blended_twists(blend, t, z_d, zdot_d))
