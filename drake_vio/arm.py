@@ -1,4 +1,4 @@
-"""The 6R hydraulic arm: loading it into a plant, its frames, its friction.
+"""The 6R hydraulic arm: loading it into a plant, its frames, its IK.
 
 The arm (``models/hydraulic_arm.urdf``) is a HIAB XS 031 loader crane (slew,
 lift, tilt; telescope locked retracted) plus a roll-pitch-roll wrist and a
@@ -14,13 +14,13 @@ Typical use::
     plant = MultibodyPlant(time_step=0.0)
     arm = add_hydraulic_arm(plant)
     plant.Finalize()
-    friction = builder.AddSystem(Friction(plant, arm.model_instance))
+
+Its joint friction is the ``friction`` module's ``Friction`` block.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +36,6 @@ from pydrake.multibody.tree import (
     RevoluteJoint,
 )
 from pydrake.solvers import Solve
-from pydrake.systems.framework import LeafSystem
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 MODELS_DIR = (_PACKAGE_DIR / "models" if (_PACKAGE_DIR / "models").is_dir()
@@ -259,151 +258,3 @@ def _pose_error_norms(X_WT: RigidTransform,
     """Returns (orientation error [rad], position error [m])."""
     error = _pose_error(X_WT, X_WT_desired)
     return float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))
-
-
-# Joint-level friction (see the URDF comment and arm-and-scenario.md §2).
-_DEFAULT_COULOMB = (500.0, 1300.0, 1300.0, 50.0, 50.0, 20.0)  # N·m
-_DEFAULT_VISCOUS = (200.0, 330.0, 330.0, 20.0, 20.0, 10.0)  # N·m·s/rad
-
-
-@dataclass
-class FrictionParams:
-    """Joint friction F(q̇) = F_C·tanh(q̇/ε) + b·q̇, per joint.
-
-    The defaults are the design table's values: lift/tilt [D] from the
-    crane's cylinder friction, the others [A].
-
-    Attributes:
-        coulomb: Coulomb friction F_C per joint [N·m], >= 0.
-        viscous: Viscous friction b per joint [N·m·s/rad], >= 0.
-        epsilon: Velocity scale ε of the tanh smoothing [rad/s], > 0.
-    """
-
-    coulomb: list[float] = field(
-        default_factory=lambda: list(_DEFAULT_COULOMB))
-    viscous: list[float] = field(
-        default_factory=lambda: list(_DEFAULT_VISCOUS))
-    epsilon: float = 0.02
-
-    def __post_init__(self):
-        self.validate()
-
-    def validate(self, num_joints: int = len(JOINT_NAMES)) -> None:
-        """Checks shapes, finiteness and signs.
-
-        Args:
-            num_joints: The expected number of per-joint values.
-
-        Raises:
-            ValueError: Naming the first offending field.
-        """
-        for name in ("coulomb", "viscous"):
-            value = np.asarray(getattr(self, name), dtype=float)
-            if value.shape != (num_joints,):
-                raise ValueError(
-                    f"FrictionParams.{name} must have {num_joints} values, "
-                    f"got shape {value.shape}")
-            if not np.all(np.isfinite(value)) or np.any(value < 0):
-                raise ValueError(
-                    f"FrictionParams.{name} must be finite and >= 0, "
-                    f"got {value.tolist()}")
-        epsilon = float(self.epsilon)
-        if not np.isfinite(epsilon) or epsilon <= 0:
-            raise ValueError(
-                f"FrictionParams.epsilon must be finite and > 0, "
-                f"got {self.epsilon}")
-
-
-def default_friction() -> FrictionParams:
-    """Returns the design table's joint friction values."""
-    return FrictionParams()
-
-
-def friction_torque(v: np.ndarray, params: FrictionParams) -> np.ndarray:
-    """Returns the friction magnitude F(v) = F_C·tanh(v/ε) + b·v.
-
-    It has the sign of v; the generalized force friction applies to the
-    joints is its negative. Does not validate ``params``.
-
-    Args:
-        v: Joint velocities [rad/s], shape (..., num_joints).
-        params: Friction coefficients.
-
-    Returns:
-        Friction torques [N·m], the shape of ``v``.
-    """
-    return _friction_torque(
-        np.asarray(v, dtype=float), np.asarray(params.coulomb, dtype=float),
-        np.asarray(params.viscous, dtype=float), float(params.epsilon))
-
-
-def _friction_torque(v, coulomb, viscous, epsilon):
-    return coulomb * np.tanh(v / epsilon) + viscous * v
-
-
-def friction_torque_floats(v, coulomb, viscous, epsilon):
-    """``friction_torque`` of one velocity vector on plain floats (the
-    integrator's hot path): v, coulomb, viscous sequences of floats."""
-    return [c * math.tanh(x / epsilon) + b * x
-            for x, c, b in zip(v, coulomb, viscous, strict=True)]
-
-
-class Friction(LeafSystem):
-    """Joint friction of the arm as an applied generalized force.
-
-    Input ``state``: the arm's state [q; v] (connect
-    ``plant.get_state_output_port(arm.model_instance)``).
-
-    Output ``generalized_force``: −F(v) in the arm's velocity slots and zero
-    elsewhere, sized ``plant.num_velocities()`` (connect to
-    ``plant.get_applied_generalized_force_input_port()``). The output
-    depends only on the input (no state), so it adds no algebraic loop:
-    the plant's state output has no direct feedthrough.
-    """
-
-    def __init__(self, plant: MultibodyPlant,
-                 model_instance: ModelInstanceIndex,
-                 params: FrictionParams | None = None):
-        """Constructs the friction system.
-
-        Args:
-            plant: The finalized plant holding the arm (read here only;
-                no reference is kept).
-            model_instance: The arm's model instance.
-            params: Friction coefficients; ``default_friction()`` if None.
-
-        Raises:
-            ValueError: If ``params`` is malformed.
-        """
-        super().__init__()
-        if params is None:
-            params = default_friction()
-        nq = plant.num_positions(model_instance)
-        nv = plant.num_velocities(model_instance)
-        params.validate(num_joints=nv)
-        self._nq = nq
-        self._coulomb = [float(c) for c in params.coulomb]
-        self._viscous = [float(b) for b in params.viscous]
-        self._epsilon = float(params.epsilon)
-        self._num_velocities = plant.num_velocities()
-        self._v_index = plant.GetVelocitiesFromArray(
-            model_instance,
-            np.arange(self._num_velocities, dtype=float)).astype(int)
-        self._whole_plant = np.array_equal(self._v_index,
-                                           np.arange(self._num_velocities))
-        self._state = self.DeclareVectorInputPort("state", nq + nv)
-        self.DeclareVectorOutputPort(
-            "generalized_force", self._num_velocities,
-            self._calc_generalized_force,
-            prerequisites_of_calc={self._state.ticket()})
-
-    def _calc_generalized_force(self, context, output):
-        v = self._state.Eval(context)[self._nq:].tolist()
-        force = friction_torque_floats(v, self._coulomb, self._viscous,
-                                       self._epsilon)
-        if self._whole_plant:
-            output.SetFromVector([-f for f in force])
-            return
-        tau = np.zeros(self._num_velocities)
-        tau[self._v_index] = np.negative(force)
-        output.SetFromVector(tau)

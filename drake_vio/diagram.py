@@ -18,20 +18,15 @@ from pydrake.multibody.plant import (
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 
-from drake_vio.arm import (
-    Friction,
-    FrictionParams,
-    add_hydraulic_arm,
-    default_friction,
-    solve_tool_pose_ik,
-)
-from drake_vio.controller.law import ControllerGains
+from drake_vio.arm import add_hydraulic_arm, solve_tool_pose_ik
+from drake_vio.controller.gains import ControllerGains
 from drake_vio.controller.model import make_controller_plant
 from drake_vio.controller.system import (
     ControllerConfig,
     HybridTaskSpaceController,
 )
-from drake_vio.observer.law import ObserverGains
+from drake_vio.friction import Friction, FrictionParams, default_friction
+from drake_vio.observer.gains import ObserverGains
 from drake_vio.observer.system import HybridObserver, ObserverConfig
 from drake_vio.sensors.encoders import add_encoders
 from drake_vio.sensors.imu import add_imu

@@ -23,14 +23,16 @@ from drake_vio.arm import (
     JOINT_NAMES,
     MODEL_URL,
     MODELS_DIR,
-    Friction,
-    FrictionParams,
     add_hydraulic_arm,
     configure_parser,
+    solve_tool_pose_ik,
+)
+from drake_vio.friction import (
+    Friction,
+    FrictionParams,
     default_friction,
     friction_torque,
     friction_torque_floats,
-    solve_tool_pose_ik,
 )
 
 REPO_MODELS = Path(__file__).resolve().parent.parent / "models"

@@ -1,4 +1,5 @@
-"""Tests of drake_vio.controller.law against docs/math.md section 3 (and errata
+"""Tests of the controller's reference law (``reference``, ``paper_literal``,
+``gains``, ``rigid_body``) against docs/math.md §3 (and errata
 E8-E17), each checked against an independent reference: finite
 differences, the matrix form of the potential, sampled critical points,
 Lyapunov monotonicity along simulations, and section 6.2's numbers."""
@@ -12,7 +13,17 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from drake_vio import lie
-from drake_vio.controller import law
+from drake_vio.controller import reference
+from drake_vio.controller.gains import ControllerGains, candidates, gap_star
+from drake_vio.controller.paper_literal import (
+    paper_literal_gradient,
+    paper_literal_jump_target,
+    paper_literal_lyapunov,
+    paper_literal_potential,
+    paper_literal_twist_rate,
+    paper_literal_weight,
+)
+from drake_vio.controller.rigid_body import simulate_rigid_body
 
 SETTINGS = settings(max_examples=60, deadline=None)
 
@@ -25,7 +36,7 @@ AXIS_RANDOM = np.array([0.2, -0.5, 0.84])  # docs/math.md's "random" axis
 
 
 # --------------------------------------------------------------------------
-# helpers independent of law.py
+# helpers independent of the law's modules
 
 
 def floats(lo, hi):
@@ -54,7 +65,7 @@ def error_states(draw):
     k_c = draw(arrays(np.float64, 4, elements=floats(1.0, 500.0)))
     theta = draw(floats(-3.0, 3.0))
     j = draw(st.sampled_from([1, 2, 3]))
-    gains = law.ControllerGains(k_c=list(k_c), gamma=draw(floats(1.0, 200)))
+    gains = ControllerGains(k_c=list(k_c), gamma=draw(floats(1.0, 200)))
     return (lie.psi(quaternion_rotation(q), p), theta, j,
             y / np.linalg.norm(y), gains)
 
@@ -146,10 +157,10 @@ def start(axis, angle=math.pi):
 @given(error_states())
 def test_gradient_matches_finite_differences_along_y(state):
     X_e, theta, j, y, gains = state
-    g = law.gradient(X_e, theta, j, gains)
+    g = reference.gradient(X_e, theta, j, gains)
 
     def f(h):
-        return law.potential(X_e @ lie.se3_exp(h * y), theta, j, gains)
+        return reference.potential(X_e @ lie.se3_exp(h * y), theta, j, gains)
 
     h = 1e-5
     central = (f(h) - f(-h)) / (2 * h)  # docs/math.md section 7 item 2
@@ -162,21 +173,16 @@ def test_gradient_matches_finite_differences_along_y(state):
 @given(error_states())
 def test_dpotential_dtheta_matches_finite_differences(state):
     X_e, theta, j, _, gains = state
-    d = law.dpotential_dtheta(X_e, theta, j, gains)
+    d = reference.dpotential_dtheta(X_e, theta, j, gains)
 
     def f(h):
-        return law.potential(X_e, theta + h, j, gains)
+        return reference.potential(X_e, theta + h, j, gains)
 
     h = 1e-5
     assert abs((f(h) - f(-h)) / (2 * h) - d) <= 1e-6 * max(abs(d), 1.0)
     assert abs(five_point(f, 1e-3) - d) <= 1e-9 * max(abs(d), 1.0)
-    assert law.theta_rate(X_e, theta, j, gains) == pytest.approx(
+    assert reference.theta_rate(X_e, theta, j, gains) == pytest.approx(
         -gains.k_theta * d)
-    # The controller system's float form of the same rate.
-    core = law._Core(gains, "corrected", True, True, None, None)
-    assert core.theta_rate(tuple(X_e[:3, :3].ravel()), theta,
-                           j - 1) == pytest.approx(-gains.k_theta * d,
-                                                   rel=1e-12, abs=1e-12)
 
 
 @SETTINGS
@@ -187,18 +193,18 @@ def test_potential_equals_matrix_form(state):
     E = np.eye(4) - X
     ref = (0.5 * np.trace(E @ np.diag(gains.k_c) @ E.T)
            + 0.5 * gains.gamma * theta**2)
-    assert law.potential(X_e, theta, j, gains) == pytest.approx(ref,
+    assert reference.potential(X_e, theta, j, gains) == pytest.approx(ref,
                                                                 rel=1e-12)
-    assert law.potential(X_e, theta, j, gains) >= 0.0
+    assert reference.potential(X_e, theta, j, gains) >= 0.0
 
 
 def test_potential_zero_only_at_target():
-    gains = law.ControllerGains()
-    assert law.potential(np.eye(4), 0.0, 2, gains) == 0.0
-    assert law.potential(np.eye(4), 0.1, 2, gains) > 0.0
+    gains = ControllerGains()
+    assert reference.potential(np.eye(4), 0.0, 2, gains) == 0.0
+    assert reference.potential(np.eye(4), 0.1, 2, gains) > 0.0
     # X_e = X_theta^-1 makes the first term vanish, not gamma theta^2 / 2
     X = lie.psi(lie.rodrigues(-0.1, [0, 1, 0]), np.zeros(3))
-    assert law.potential(X, 0.1, 2, gains) == pytest.approx(0.5)
+    assert reference.potential(X, 0.1, 2, gains) == pytest.approx(0.5)
 
 
 @SETTINGS
@@ -210,7 +216,7 @@ def test_gradient_at_theta_zero_is_twice_paper_eq27(state):
     assume(np.linalg.norm(X_e[:3, 3]) > 1e-2)
     eq27 = phi_bar_ref((np.eye(4) - np.linalg.inv(X_e))
                        @ np.diag(gains.k_c))
-    g = law.gradient(X_e, 0.0, j, gains)
+    g = reference.gradient(X_e, 0.0, j, gains)
     np.testing.assert_allclose(g, 2.0 * eq27, rtol=1e-12, atol=1e-9)
     assert not np.allclose(g, eq27, rtol=1e-3, atol=1e-6)
 
@@ -219,7 +225,7 @@ def test_twist_error_matches_section_3_1():
     rng = np.random.default_rng(1)
     R = quaternion_rotation(rng.normal(size=4))
     p, z, z_d = rng.normal(size=3), rng.normal(size=6), rng.normal(size=6)
-    a, y = law.twist_error(lie.psi(R, p), z, z_d)
+    a, y = reference.twist_error(lie.psi(R, p), z, z_d)
     ref = np.concatenate([R.T @ z_d[:3],
                           R.T @ (z_d[3:] + np.cross(z_d[:3], p))])
     np.testing.assert_allclose(a, ref, atol=1e-14)
@@ -235,8 +241,8 @@ def test_twist_error_matches_section_3_1():
 def test_paper_weight_is_not_positive_definite(theta_h, j_h):
     """E8: K_c = k_c (I - X_h) has symmetric part k (1 - cos)(I - e e^T)
     + 0: rank 2, zero (4, 4) entry."""
-    gains = law.ControllerGains()
-    K_c = law.paper_literal_weight(theta_h, j_h, gains)
+    gains = ControllerGains()
+    K_c = paper_literal_weight(theta_h, j_h, gains)
     sym = 0.5 * (K_c + K_c.T)
     eig = np.sort(np.linalg.eigvalsh(sym))
     c = 300.0 * (1.0 - math.cos(theta_h))
@@ -250,30 +256,30 @@ def test_paper_weight_is_not_positive_definite(theta_h, j_h):
 
 
 def test_paper_weight_vanishes_at_theta_zero():
-    gains = law.ControllerGains()
+    gains = ControllerGains()
     for j in (1, 2, 3):
-        assert np.all(law.paper_literal_weight(0.0, j, gains) == 0.0)
+        assert np.all(paper_literal_weight(0.0, j, gains) == 0.0)
         X = start(AXIS_111)
-        assert law.paper_literal_potential(X, 0.0, j, gains) == 0.0
+        assert paper_literal_potential(X, 0.0, j, gains) == 0.0
 
 
 def test_paper_gradient_has_no_position_part_and_is_not_a_gradient():
     """E8/E10: the translational part of phi_bar((I - X^-1) K_c) is 0 for
     every h, and the eq. 27 vector (or twice it) is not the derivative of
     U; 2 phi_bar((I - X^-1) sym(K_c)) is."""
-    gains = law.ControllerGains(k_c=[250.0, 300.0, 350.0, 300.0])
+    gains = ControllerGains(k_c=[250.0, 300.0, 350.0, 300.0])
     rng = np.random.default_rng(2)
     for _ in range(5):
         X = lie.psi(quaternion_rotation(rng.normal(size=4)),
                     rng.normal(size=3))
         y = rng.normal(size=6)
         theta_h, j_h = 0.3, int(rng.integers(1, 4))
-        b = law.paper_literal_gradient(X, theta_h, j_h, gains)
+        b = paper_literal_gradient(X, theta_h, j_h, gains)
         assert np.all(b[3:] == 0.0)
         fd = five_point(lambda h, X=X, y=y, t=theta_h, j=j_h:
-                        law.paper_literal_potential(
-                            X @ lie.se3_exp(h * y), t, j, gains), 1e-3)
-        K_c = law.paper_literal_weight(theta_h, j_h, gains)
+                        paper_literal_potential(
+              X @ lie.se3_exp(h * y), t, j, gains), 1e-3)
+        K_c = paper_literal_weight(theta_h, j_h, gains)
         sym = 0.5 * (K_c + K_c.T)
         true = 2.0 * phi_bar_ref((np.eye(4) - np.linalg.inv(X)) @ sym)
         assert fd == pytest.approx(true @ y, rel=1e-8, abs=1e-8)
@@ -283,22 +289,22 @@ def test_paper_gradient_has_no_position_part_and_is_not_a_gradient():
 
 @pytest.mark.slow
 def test_paper_jump_target_matches_dense_grid():
-    gains = law.ControllerGains(k_c=[200.0, 300.0, 450.0, 300.0])
+    gains = ControllerGains(k_c=[200.0, 300.0, 450.0, 300.0])
     rng = np.random.default_rng(3)
     grid = np.linspace(-gains.theta_bar, gains.theta_bar, 4001)
     for _ in range(5):
         X = lie.psi(quaternion_rotation(rng.normal(size=4)),
                     rng.normal(size=3))
         theta_h, j_h = 0.2, 2
-        margin, (t_best, j_best) = law.paper_literal_jump_target(
-            X, theta_h, j_h, gains)
-        values = [law.paper_literal_potential(X, t, j, gains)
-                  for j in (1, 2, 3) for t in grid]
-        u = law.paper_literal_potential(X, theta_h, j_h, gains)
+        margin, (t_best, j_best) = paper_literal_jump_target(
+X, theta_h, j_h, gains)
+        values = [paper_literal_potential(X, t, j, gains)
+    for j in (1, 2, 3) for t in grid]
+        u = paper_literal_potential(X, theta_h, j_h, gains)
         assert margin == pytest.approx(u - min(values), abs=1e-5)
         assert margin >= u - min(values) - 1e-9
         assert abs(t_best) <= gains.theta_bar
-        assert law.paper_literal_potential(X, t_best, j_best, gains) == \
+        assert paper_literal_potential(X, t_best, j_best, gains) == \
             pytest.approx(u - margin, abs=1e-9)
 
 
@@ -307,8 +313,8 @@ def test_paper_jump_target_matches_dense_grid():
 
 
 def test_candidates_and_jump_target():
-    gains = law.ControllerGains()
-    c = law.candidates(gains)
+    gains = ControllerGains()
+    c = candidates(gains)
     assert len(c) == 7
     assert sum(1 for t, _ in c if t == 0.0) == 1
     assert sorted((t, j) for t, j in c if t != 0.0) == sorted(
@@ -318,43 +324,44 @@ def test_candidates_and_jump_target():
         X = lie.psi(quaternion_rotation(rng.normal(size=4)),
                     rng.normal(size=3))
         theta, j = float(rng.uniform(-2, 2)), int(rng.integers(1, 4))
-        margin, best = law.jump_target(X, theta, j, gains)
-        values = [law.potential(X, t, jj, gains) for t, jj in c]
+        margin, best = reference.jump_target(X, theta, j, gains)
+        values = [reference.potential(X, t, jj, gains) for t, jj in c]
         assert margin == pytest.approx(
-            law.potential(X, theta, j, gains) - min(values))
-        assert law.potential(X, *best, gains) == pytest.approx(min(values))
-        assert law.in_jump_set(X, theta, j, gains) == (
+            reference.potential(X, theta, j, gains) - min(values))
+        assert reference.potential(X, *best, gains) == pytest.approx(
+            min(values))
+        assert reference.in_jump_set(X, theta, j, gains) == (
             margin >= gains.delta_value)
 
 
 def test_gap_star_section_3_5_values():
-    assert law.gap_star(law.ControllerGains.paper()) == pytest.approx(
+    assert gap_star(ControllerGains.paper()) == pytest.approx(
         4.85, abs=5e-3)
-    assert law.gap_star(law.ControllerGains.damped()) == pytest.approx(
+    assert gap_star(ControllerGains.damped()) == pytest.approx(
         2.39, abs=5e-3)
-    assert law.ControllerGains.paper().delta_value == pytest.approx(
+    assert ControllerGains.paper().delta_value == pytest.approx(
         2.43, abs=5e-3)
-    assert law.ControllerGains.damped().delta_value == pytest.approx(
+    assert ControllerGains.damped().delta_value == pytest.approx(
         1.19, abs=5e-3)
-    distinct = law.ControllerGains(k_c=[250.0, 300.0, 350.0, 300.0])
-    assert law.gap_star(distinct) == pytest.approx(21.98, abs=5e-3)
-    wide = law.ControllerGains(theta_bar=math.pi / 4)
-    assert law.gap_star(wide) == pytest.approx(27.7, abs=5e-2)
+    distinct = ControllerGains(k_c=[250.0, 300.0, 350.0, 300.0])
+    assert gap_star(distinct) == pytest.approx(21.98, abs=5e-3)
+    wide = ControllerGains(theta_bar=math.pi / 4)
+    assert gap_star(wide) == pytest.approx(27.7, abs=5e-2)
     k = 300.0
     tb = math.pi / 10
-    assert law.gap_star(law.ControllerGains()) == pytest.approx(
+    assert gap_star(ControllerGains()) == pytest.approx(
         4 * k / 3 * math.sin(tb / 2) ** 2 - 50.0 * tb**2, rel=1e-12)
 
 
 @pytest.mark.parametrize("gamma", [100.0, 150.0])
 def test_gap_star_equal_gains_by_sampling(gamma):
     """K1 = kI: every rotation by pi is critical; 20 000 sampled axes."""
-    gains = law.ControllerGains(gamma=gamma)
+    gains = ControllerGains(gamma=gamma)
     u = random_axes(np.random.default_rng(5), 20000)
     R = expm_b(math.pi * u)
     assert np.max(np.abs(phi_b(300.0 * R))) < 1e-9  # all critical
     dec = best_decrease(gains, R)
-    gap = law.gap_star(gains)
+    gap = gap_star(gains)
     assert dec.min() >= gap - 1e-9
     assert dec.min() <= gap + 0.2
     worst = best_decrease(gains, expm_b(math.pi * AXIS_111[None]))
@@ -379,7 +386,7 @@ def test_gap_star_by_sampling_critical_points(k_c, worst_axis, tol):
     the worst critical point is isolated, to within the sampling density
     on a circle or sphere of critical points) and is attained at the
     predicted worst critical point."""
-    gains = law.ControllerGains(k_c=k_c + [300.0])
+    gains = ControllerGains(k_c=k_c + [300.0])
     K1 = np.diag(k_c)
     R0 = expm_b(math.pi * random_axes(np.random.default_rng(6), 2000))
     R, residual = critical_points(K1, R0)
@@ -389,7 +396,7 @@ def test_gap_star_by_sampling_critical_points(k_c, worst_axis, tol):
     undesired = angle > 0.1
     assert undesired.sum() > 1000
     dec = best_decrease(gains, R[undesired])
-    gap = law.gap_star(gains)
+    gap = gap_star(gains)
     assert dec.min() >= gap - 1e-9
     assert dec.min() <= gap + tol
     axis = np.asarray(worst_axis, dtype=float)
@@ -409,7 +416,7 @@ def test_distinct_formula_is_wrong_when_gains_repeat():
     for k_c, axis in (([300.0, 300.0, 400.0], [1, 1, 0]),
                       ([250.0, 300.0, 300.0], [0, 1, 1]),
                       ([300.0, 300.0, 300.0], [1, 1, 1])):
-        gains = law.ControllerGains(k_c=k_c + [300.0])
+        gains = ControllerGains(k_c=k_c + [300.0])
         k1, k2, _ = sorted(k_c)
         c = 1 - math.cos(gains.theta_bar)
         naive = (k1 + k2) * c - 0.5 * gains.gamma * gains.theta_bar**2
@@ -418,7 +425,7 @@ def test_distinct_formula_is_wrong_when_gains_repeat():
         assert np.linalg.norm(phi_b(np.diag(k_c) @ R)) < 1e-9
         actual = best_decrease(gains, R)[0]
         assert actual < naive - 5.0
-        assert actual == pytest.approx(law.gap_star(gains), abs=1e-9)
+        assert actual == pytest.approx(gap_star(gains), abs=1e-9)
 
 
 # --------------------------------------------------------------------------
@@ -429,7 +436,7 @@ def test_simulator_follows_the_numpy_law():
     """Finite differences of a fine simulation reproduce zdot_cmd,
     thetadot and ydot = -g - K_d y (E13 feed-forward), and the recorded
     V equals lyapunov()."""
-    gains = law.ControllerGains.paper()
+    gains = ControllerGains.paper()
 
     def z_d(t):
         return np.array([0.3 * math.sin(t), 0.2, 0.4 + 0.1 * t, 0.15,
@@ -442,32 +449,32 @@ def test_simulator_follows_the_numpy_law():
     X_e0 = lie.psi(lie.rodrigues(0.7, [1, 2, 3]), [0.3, -0.5, 0.2])
     z0 = np.array([0.5, -1.0, 0.3, 0.2, 0.1, -0.4])
     dt = 1e-4
-    r = law.simulate_rigid_body(X_e0, z0, z_d, zdot_d, gains, 0.05, dt=dt,
-                                theta0=0.05, j0=2)
+    r = simulate_rigid_body(X_e0, z0, z_d, zdot_d, gains, 0.05, dt=dt,
+                     theta0=0.05, j0=2)
     assert np.all(r["jump_times"] == 0.0)  # FD below never straddles one
     for k in (1, 150, 400):
         X_e = lie.psi(r["R_e"][k], r["p_e"][k])
         t = r["t"][k]
         theta, j = r["theta"][k], int(r["j"][k])
         zdot_fd = (r["z"][k + 1] - r["z"][k - 1]) / (2 * dt)
-        cmd = law.commanded_twist_rate(X_e, r["z"][k], z_d(t), zdot_d(t),
+        cmd = reference.commanded_twist_rate(X_e, r["z"][k], z_d(t), zdot_d(t),
                                        theta, j, gains)
         np.testing.assert_allclose(zdot_fd, cmd, rtol=1e-5, atol=1e-4)
         theta_fd = (r["theta"][k + 1] - r["theta"][k - 1]) / (2 * dt)
         assert theta_fd == pytest.approx(
-            law.theta_rate(X_e, theta, j, gains), rel=1e-5, abs=1e-6)
+            reference.theta_rate(X_e, theta, j, gains), rel=1e-5, abs=1e-6)
 
         def y_at(m):
             X = lie.psi(r["R_e"][m], r["p_e"][m])
-            return law.twist_error(X, r["z"][m], z_d(r["t"][m]))[1]
+            return reference.twist_error(X, r["z"][m], z_d(r["t"][m]))[1]
 
         y = y_at(k)
         ydot_fd = (y_at(k + 1) - y_at(k - 1)) / (2 * dt)
         np.testing.assert_allclose(
-            ydot_fd, -law.gradient(X_e, theta, j, gains) - gains.k_d * y,
+            ydot_fd, -reference.gradient(X_e, theta, j, gains) - gains.k_d * y,
             rtol=1e-5, atol=1e-4)
         assert r["V"][k] == pytest.approx(
-            law.lyapunov(X_e, r["z"][k], z_d(t), theta, j, gains),
+            reference.lyapunov(X_e, r["z"][k], z_d(t), theta, j, gains),
             rel=1e-12)
 
 
@@ -477,20 +484,20 @@ def test_simulator_paper_variant_follows_eq37():
     dt = 1e-4
     # k_c = 300 I4: U >= 0 = U(theta_h = 0), so the jump at t = 0 goes to
     # theta_h = 0, i.e. K_c = 0 (E8)
-    gains = law.ControllerGains.paper()
-    r = law.simulate_rigid_body(X_e0, z0, Z_D, None, gains, 0.01, dt=dt,
-                                variant="paper_literal", theta0=0.25, j0=3)
+    gains = ControllerGains.paper()
+    r = simulate_rigid_body(X_e0, z0, Z_D, None, gains, 0.01, dt=dt,
+                     variant="paper_literal", theta0=0.25, j0=3)
     np.testing.assert_array_equal(r["jump_times"], [0.0])
     assert np.all(r["theta"] == 0.0) and np.all(r["Phi"] == 0.0)
     # distinct k_c: the exact argmin over Xi is interior or an end point;
     # the simulator's jump must agree with paper_literal_jump_target
-    gains = law.ControllerGains(k_c=[150.0, 300.0, 600.0, 300.0])
+    gains = ControllerGains(k_c=[150.0, 300.0, 600.0, 300.0])
     for X0, theta0, j0 in ((X_e0, 0.25, 3), (start(AXIS_111), 0.0, 1),
                            (start([1, 2, 0], 2.0), -0.3, 2)):
-        margin, best = law.paper_literal_jump_target(X0, theta0, j0, gains)
-        r = law.simulate_rigid_body(X0, z0, Z_D, None, gains, 0.002, dt=dt,
-                                    variant="paper_literal", theta0=theta0,
-                                    j0=j0)
+        margin, best = paper_literal_jump_target(X0, theta0, j0, gains)
+        r = simulate_rigid_body(X0, z0, Z_D, None, gains, 0.002, dt=dt,
+                         variant="paper_literal", theta0=theta0,
+                         j0=j0)
         if margin >= gains.delta_value:
             np.testing.assert_array_equal(r["jump_times"], [0.0])
             assert r["theta"][0] == pytest.approx(best[0], abs=1e-9)
@@ -498,22 +505,22 @@ def test_simulator_paper_variant_follows_eq37():
         else:
             assert len(r["jump_times"]) == 0
     # flows with h held (hybrid=False) follow eq. 37 with K_c != 0
-    r = law.simulate_rigid_body(X_e0, z0, Z_D, None, gains, 0.03, dt=dt,
-                                hybrid=False, variant="paper_literal",
-                                theta0=0.25, j0=3)
+    r = simulate_rigid_body(X_e0, z0, Z_D, None, gains, 0.03, dt=dt,
+                     hybrid=False, variant="paper_literal",
+                     theta0=0.25, j0=3)
     assert np.all(r["theta"] == 0.25) and np.all(r["j"] == 3)
     for k in (1, 200):
         X_e = lie.psi(r["R_e"][k], r["p_e"][k])
         zdot_fd = (r["z"][k + 1] - r["z"][k - 1]) / (2 * dt)
-        ref = law.paper_literal_twist_rate(X_e, r["z"][k], Z_D, 0.25, 3,
-                                           gains)
+        ref = paper_literal_twist_rate(X_e, r["z"][k], Z_D, 0.25, 3,
+                             gains)
         np.testing.assert_allclose(zdot_fd, ref, rtol=1e-5, atol=1e-4)
-        assert r["V"][k] == pytest.approx(law.paper_literal_lyapunov(
-            X_e, r["z"][k], Z_D, 0.25, 3, gains), rel=1e-12)
+        assert r["V"][k] == pytest.approx(paper_literal_lyapunov(
+X_e, r["z"][k], Z_D, 0.25, 3, gains), rel=1e-12)
 
 
 def test_simulator_is_fourth_order_and_kinematically_consistent():
-    gains = law.ControllerGains.paper()
+    gains = ControllerGains.paper()
     X_e0 = lie.psi(lie.rodrigues(0.4, [1, 2, 3]), [0.3, -0.5, 0.2])
     z0 = np.array([0.5, -1.0, 0.3, 0.2, 0.1, -0.4])
 
@@ -523,8 +530,8 @@ def test_simulator_is_fourth_order_and_kinematically_consistent():
     def zdot_d(t):
         return np.array([0.3 * math.cos(t), 0, 0, 0, 0, 0])
 
-    runs = {dt: law.simulate_rigid_body(X_e0, z0, z_d, zdot_d, gains, 0.4,
-                                        dt=dt, X_d0=X_D0)
+    runs = {dt: simulate_rigid_body(X_e0, z0, z_d, zdot_d, gains, 0.4,
+                             dt=dt, X_d0=X_D0)
             for dt in (4e-3, 2e-3, 1e-3, 2.5e-4)}
     ref = runs[2.5e-4]
 
@@ -563,10 +570,10 @@ REFERENCE_62 = {
 @pytest.mark.parametrize("case", sorted(REFERENCE_62))
 def test_hybrid_law_converges_from_180_degrees(case):
     axis, t_att_ref, t_pos_ref, jumps_ref = REFERENCE_62[case]
-    gains = law.ControllerGains.paper()
+    gains = ControllerGains.paper()
     X_e0 = start(axis)
-    r = law.simulate_rigid_body(X_e0, np.zeros(6), Z_D, None, gains, 6.0,
-                                X_d0=X_D0)
+    r = simulate_rigid_body(X_e0, np.zeros(6), Z_D, None, gains, 6.0,
+                     X_d0=X_D0)
     t_att = settle_time(r["t"], r["att_deg"], 1.0)
     t_pos = settle_time(r["t"], r["pos_m"], 0.01)
     assert t_att < 5.0 and t_pos < 5.0
@@ -576,8 +583,8 @@ def test_hybrid_law_converges_from_180_degrees(case):
     # jumps: one at t = 0, each lowering Phi by >= delta
     assert len(r["jump_times"]) >= 1 and r["jump_times"][0] == 0.0
     assert np.all(r["jump_drop"] >= r["delta"])
-    phi_after = law.potential(X_e0, r["theta"][0], r["j"][0], gains)
-    assert law.potential(X_e0, 0.0, 1, gains) - phi_after >= r["delta"]
+    phi_after = reference.potential(X_e0, r["theta"][0], r["j"][0], gains)
+    assert reference.potential(X_e0, 0.0, 1, gains) - phi_after >= r["delta"]
     assert phi_after == pytest.approx(r["Phi"][0], rel=1e-12)
     for t_jump in r["jump_times"][1:]:
         k = int(round(t_jump / 1e-3))
@@ -594,9 +601,9 @@ def test_hybrid_law_converges_from_180_degrees(case):
 
 @pytest.mark.parametrize("axis", [[1.0, 0.0, 0.0], AXIS_111])
 def test_damped_gain_set_converges_faster_in_position(axis):
-    gains = law.ControllerGains.damped()
-    r = law.simulate_rigid_body(start(axis), np.zeros(6), Z_D, None, gains,
-                                3.0)
+    gains = ControllerGains.damped()
+    r = simulate_rigid_body(start(axis), np.zeros(6), Z_D, None, gains,
+                     3.0)
     assert r["dV_flow"].max() <= 1e-9
     assert np.all(r["jump_drop"] >= r["delta"])
     assert r["jump_times"][0] == 0.0
@@ -608,13 +615,13 @@ def test_damped_gain_set_converges_faster_in_position(axis):
 
 @pytest.mark.slow
 def test_smooth_law_lingers_at_180_degrees_hybrid_does_not():
-    gains = law.ControllerGains.paper()
+    gains = ControllerGains.paper()
     dt = 1e-3
     # (a) about e1 with z(0) = 0: y(0) is tangent to the pi-sphere
     X0 = start([1.0, 0.0, 0.0])
-    smooth = law.simulate_rigid_body(X0, np.zeros(6), Z_D, None, gains, 4.0,
-                                     hybrid=False)
-    hybrid = law.simulate_rigid_body(X0, np.zeros(6), Z_D, None, gains, 1.0)
+    smooth = simulate_rigid_body(X0, np.zeros(6), Z_D, None, gains, 4.0,
+                          hybrid=False)
+    hybrid = simulate_rigid_body(X0, np.zeros(6), Z_D, None, gains, 1.0)
     assert np.sum(smooth["att_deg"] > 179.0) * dt > 0.5
     assert len(smooth["jump_times"]) == 0
     assert np.all(smooth["theta"] == 0.0)
@@ -624,10 +631,10 @@ def test_smooth_law_lingers_at_180_degrees_hybrid_does_not():
     # unstable rate ~22 1/s)
     R0 = lie.rodrigues(math.pi, AXIS_111) @ lie.so3_exp([1e-12, 0, 0])
     X0 = lie.psi(R0, P_E0)
-    z0 = law.twist_error(X0, np.zeros(6), Z_D)[0]
-    smooth = law.simulate_rigid_body(X0, z0, Z_D, None, gains, 4.0,
-                                     hybrid=False)
-    hybrid = law.simulate_rigid_body(X0, z0, Z_D, None, gains, 1.0)
+    z0 = reference.twist_error(X0, np.zeros(6), Z_D)[0]
+    smooth = simulate_rigid_body(X0, z0, Z_D, None, gains, 4.0,
+                          hybrid=False)
+    hybrid = simulate_rigid_body(X0, z0, Z_D, None, gains, 1.0)
     assert np.sum(smooth["att_deg"] > 179.0) * dt > 0.5
     assert np.sum(hybrid["att_deg"] > 179.0) * dt <= 0.05
 
@@ -636,13 +643,13 @@ def test_smooth_law_lingers_at_180_degrees_hybrid_does_not():
 def test_monte_carlo_random_initial_errors_converge():
     """docs/math.md section 6.2: 30 runs, uniform attitude, p_e in [-1, 1]^3,
     z(0) = 0, K_d = 5 set; all converge, V non-increasing on flows."""
-    gains = law.ControllerGains.paper()
+    gains = ControllerGains.paper()
     rng = np.random.default_rng(7)
     jumped = 0
     for _ in range(30):
         R0 = quaternion_rotation(rng.normal(size=4))
         X0 = lie.psi(R0, rng.uniform(-1.0, 1.0, size=3))
-        r = law.simulate_rigid_body(X0, np.zeros(6), Z_D, None, gains, 3.5)
+        r = simulate_rigid_body(X0, np.zeros(6), Z_D, None, gains, 3.5)
         assert settle_time(r["t"], r["att_deg"], 1.0) < 3.0
         assert settle_time(r["t"], r["pos_m"], 0.01) < 3.0
         assert r["att_deg"][-1] < 0.05 and r["pos_m"][-1] < 1e-3
@@ -662,17 +669,17 @@ def test_paper_literal_law_does_not_converge(angle, axis, att_ref):
     """E8: from (180 deg, 1.375 m) docs/math.md reports 177.4 deg / 1.313 m
     after 10 s and from 60 deg 57.5 deg / 1.313 m; the corrected law
     converges from the same state."""
-    gains = law.ControllerGains.paper()
+    gains = ControllerGains.paper()
     X0 = start(axis, angle)
     for theta0 in (0.0, gains.theta_bar):
-        paper = law.simulate_rigid_body(X0, np.zeros(6), Z_D, None, gains,
-                                        10.0, variant="paper_literal",
-                                        theta0=theta0)
+        paper = simulate_rigid_body(X0, np.zeros(6), Z_D, None, gains,
+                             10.0, variant="paper_literal",
+                             theta0=theta0)
         assert paper["att_deg"][-1] == pytest.approx(att_ref, abs=0.3)
         assert paper["pos_m"][-1] == pytest.approx(1.313, abs=2e-3)
         assert paper["att_deg"][-1] > 45.0 and paper["pos_m"][-1] > 1.0
-    corrected = law.simulate_rigid_body(X0, np.zeros(6), Z_D, None, gains,
-                                        10.0)
+    corrected = simulate_rigid_body(X0, np.zeros(6), Z_D, None, gains,
+                             10.0)
     assert corrected["att_deg"][-1] < 1e-3
     assert corrected["pos_m"][-1] < 1e-6
 
@@ -700,19 +707,19 @@ def test_paper_literal_law_does_not_converge(angle, axis, att_ref):
     ("delta", math.nan),
 ])
 def test_bad_gains_raise_naming_the_field(field_name, value):
-    gains = law.ControllerGains(**{field_name: value})
+    gains = ControllerGains(**{field_name: value})
     with pytest.raises(ValueError, match=rf"^controller\.{field_name}\b"):
         gains.validate()
     with pytest.raises(ValueError, match=rf"^ctl\.{field_name}\b"):
         gains.validate(prefix="ctl")
     with pytest.raises(ValueError, match=field_name):
-        law.simulate_rigid_body(np.eye(4), np.zeros(6), Z_D, None, gains,
-                                0.01)
+        simulate_rigid_body(np.eye(4), np.zeros(6), Z_D, None, gains,
+                     0.01)
 
 
 def test_good_gains_validate():
-    for gains in (law.ControllerGains(), law.ControllerGains.paper(),
-                  law.ControllerGains.damped(),
-                  law.ControllerGains(delta=4.85)):
+    for gains in (ControllerGains(), ControllerGains.paper(),
+                  ControllerGains.damped(),
+                  ControllerGains(delta=4.85)):
         assert gains.validate() is gains
-    assert law.ControllerGains(k_d=0.0).validate().k_d == 0.0
+    assert ControllerGains(k_d=0.0).validate().k_d == 0.0

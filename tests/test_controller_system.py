@@ -3,7 +3,7 @@
 
 References are independent of the code under test: the plant's own forward
 dynamics (EvalTimeDerivatives), finite differences of the tool's body
-twist, the numpy law functions and ``law.simulate_rigid_body`` (the
+twist, the numpy law functions and ``simulate_rigid_body`` (the
 closed loop ż = ż_cmd of docs/math.md §6.2, integrated separately), an SVD
 written here, and Drake's context-parameter API for the model errors.
 """
@@ -24,18 +24,19 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import ConstantVectorSource
 
-from drake_vio.arm import (
-    Friction,
-    FrictionParams,
-    add_hydraulic_arm,
-    default_friction,
-)
-from drake_vio.controller import law
+from drake_vio.arm import add_hydraulic_arm
+from drake_vio.controller import reference
+from drake_vio.controller.gains import ControllerGains
 from drake_vio.controller.model import make_controller_plant
+from drake_vio.controller.paper_literal import (
+    paper_literal_twist_rate,
+)
+from drake_vio.controller.rigid_body import simulate_rigid_body
 from drake_vio.controller.system import (
     ControllerConfig,
     HybridTaskSpaceController,
 )
+from drake_vio.friction import Friction, FrictionParams, default_friction
 from drake_vio.lie import psi, rodrigues, se3_exp
 
 # A configuration near the paper's square (tool roughly pointing down),
@@ -47,7 +48,7 @@ AXIS_RANDOM = np.array([0.2, -0.5, 0.84])  # docs/math.md §6.2's "random" axis
 # Gains for this 1.2 t crane: the paper's k_c = 300 saturates the
 # actuators for errors beyond a few degrees (the plant clamps actuation at
 # the effort limits). ζ ≈ 0.99 (position) / 0.7 (attitude); δ = gap*/2.
-GAINS = law.ControllerGains(k_c=[50.0] * 4, k_d=14.0, gamma=20.0,
+GAINS = ControllerGains(k_c=[50.0] * 4, k_d=14.0, gamma=20.0,
                             k_theta=2.0)
 
 
@@ -236,11 +237,11 @@ def test_torque_reproduces_the_commanded_tool_acceleration(variant,
 
     X_e = _X_e_matrix(X_WTd, X_WT)
     if variant == "corrected":
-        zdot_cmd = law.commanded_twist_rate(X_e, z, z_d, zdot_d, theta, j,
+        zdot_cmd = reference.commanded_twist_rate(X_e, z, z_d, zdot_d, theta, j,
                                             GAINS)
     else:
-        zdot_cmd = law.paper_literal_twist_rate(X_e, z, z_d, theta, j,
-                                                GAINS)
+        zdot_cmd = paper_literal_twist_rate(X_e, z, z_d, theta, j,
+                                  GAINS)
     omega_cross_v = np.r_[np.zeros(3), np.cross(z[:3], z[3:])]
     zdot = J @ vdot + bias - omega_cross_v
     np.testing.assert_allclose(zdot, zdot_cmd, rtol=0, atol=1e-9)
@@ -281,11 +282,11 @@ def test_outputs_at_a_fixed_state():
     np.testing.assert_allclose(X_e, X_e0, atol=1e-12)
     derivative = controller.EvalTimeDerivatives(context).CopyToVector()
     assert derivative[0] == pytest.approx(
-        law.theta_rate(X_e, theta, j, GAINS), abs=1e-10)
+        reference.theta_rate(X_e, theta, j, GAINS), abs=1e-10)
     np.testing.assert_allclose(
         controller.GetOutputPort("lyapunov").Eval(context),
-        [law.potential(X_e, theta, j, GAINS),
-         law.lyapunov(X_e, z, z_d, theta, j, GAINS)], rtol=1e-12)
+        [reference.potential(X_e, theta, j, GAINS),
+         reference.lyapunov(X_e, z, z_d, theta, j, GAINS)], rtol=1e-12)
     np.testing.assert_allclose(
         controller.GetOutputPort("tracking_error").Eval(context),
         [0.4, np.linalg.norm([0.01, 0.03, -0.02])], rtol=1e-12)
@@ -335,18 +336,18 @@ def test_damped_least_squares_near_the_wrist_singularity():
         x = np.r_[q, 0.05, -0.05, 0.05, 0.1, 0.1, 0.1]
         X_WT, _, _, z = _fixed_inputs(controller, context, plant, arm, x,
                                       X_WTd, np.zeros(6), np.zeros(6))
-        zdot_cmd = law.commanded_twist_rate(_X_e_matrix(X_WTd, X_WT), z,
-                                            np.zeros(6), np.zeros(6), 0.0,
-                                            1, GAINS)
+        zdot_cmd = reference.commanded_twist_rate(
+            _X_e_matrix(X_WTd, X_WT), z, np.zeros(6), np.zeros(6), 0.0, 1,
+            GAINS)
         tau = controller.GetOutputPort("torque").Eval(context)
         sigma = controller.GetOutputPort("sigma_min").Eval(context)[0]
-        reference, sigma_ref, (damped, undamped) = _dls_torque_reference(
+        expected, sigma_ref, (damped, undamped) = _dls_torque_reference(
             plant, arm, x, zdot_cmd, threshold,
             controller.config.max_damping)
         assert sigma == pytest.approx(sigma_ref, rel=1e-9, abs=1e-12)
         assert np.all(np.isfinite(tau))
-        np.testing.assert_allclose(tau, reference, rtol=1e-9,
-                                   atol=1e-9 * np.abs(reference).max())
+        np.testing.assert_allclose(tau, expected, rtol=1e-9,
+                                   atol=1e-9 * np.abs(expected).max())
         torques[pitch] = tau
         if pitch == 1e-4:
             assert sigma < 1e-3 < threshold
@@ -532,12 +533,12 @@ def test_closed_loop_converges_on_the_arm(hybrid, z_d):
     if not hybrid:
         assert jumps[-1] == 0
     # The same closed loop as a rigid body ż = ż_cmd, integrated by
-    # law.simulate_rigid_body from X_e(0), z(0) = 0.
-    reference = law.simulate_rigid_body(X_e0, np.zeros(6), z_d, None, GAINS,
-                                        3.0, hybrid=hybrid)
+    # simulate_rigid_body from X_e(0), z(0) = 0.
+    rigid = simulate_rigid_body(X_e0, np.zeros(6), z_d, None, GAINS, 3.0,
+                                hybrid=hybrid)
     assert math.degrees(attitude[-1]) == pytest.approx(
-        reference["att_deg"][-1], abs=1e-3)
-    assert jumps[-1] == len(reference["jump_times"])
+        rigid["att_deg"][-1], abs=1e-3)
+    assert jumps[-1] == len(rigid["jump_times"])
 
 
 @pytest.mark.slow
@@ -566,14 +567,14 @@ def test_jumps_at_initialization_from_180_degrees():
     simulator, controller, _ = _closed_loop(config, X_e0)
     context = controller.GetMyContextFromRoot(simulator.get_context())
     lyapunov = controller.GetOutputPort("lyapunov")
-    phi_before = law.potential(X_e0, 0.0, 1, GAINS)
+    phi_before = reference.potential(X_e0, 0.0, 1, GAINS)
     assert lyapunov.Eval(context)[0] == pytest.approx(phi_before)
     simulator.Initialize()
     mode = controller.GetOutputPort("mode").Eval(context)
     assert mode[2] >= 1
     assert phi_before - lyapunov.Eval(context)[0] >= controller.delta
-    # the reset target is law.jump_target's argmin
-    margin, (theta, j) = law.jump_target(X_e0, 0.0, 1, GAINS)
+    # the reset target is reference.jump_target's argmin
+    margin, (theta, j) = reference.jump_target(X_e0, 0.0, 1, GAINS)
     assert margin >= controller.delta
     assert (mode[0], mode[1]) == (theta, j)
     simulator.AdvanceTo(1e-3)
@@ -777,7 +778,7 @@ def _bad_friction():
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    (dict(gains=law.ControllerGains(k_d=-1.0)), "controller.k_d"),
+    (dict(gains=ControllerGains(k_d=-1.0)), "controller.k_d"),
     (dict(hybrid="yes"), "controller.hybrid"),
     (dict(variant="literal"), "controller.variant"),
     (dict(compensate_friction=1), "controller.compensate_friction"),
@@ -824,30 +825,3 @@ def test_only_the_hybrid_law_leaves_a_180_degree_error_on_the_arm():
         final[hybrid] = (math.degrees(log[-1, 7]), log[-1, 3])
     assert final[False][0] > 179.9 and final[False][1] == 0
     assert final[True][0] < 45.0 and final[True][1] >= 1
-
-
-@pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("k_c", [[300.0] * 4, [300.0, 500.0, 700.0, 300.0]])
-def test_closed_form_jump_test_equals_law_jump_target(seed, k_c):
-    """The controller's closed-form jump test (used by its witness)
-    against law.jump_target on random errors and hybrid states."""
-    rng = np.random.default_rng(seed)
-    gains = law.ControllerGains(k_c=k_c)
-    controller, plant, arm = _controller(gains=gains)
-    context = controller.CreateDefaultContext()
-    X_ST = _X_ST(plant, arm)
-    X_WTd = RigidTransform(RotationMatrix(rodrigues(0.3, [0, 1, 0])),
-                           [3.2, 0.0, 1.0])
-    X_e = psi(rodrigues(rng.uniform(0, math.pi), rng.normal(size=3)),
-              rng.uniform(-0.5, 0.5, 3))
-    X_WT = X_WTd.multiply(RigidTransform(X_e))
-    controller.GetInputPort("estimated_pose").FixValue(
-        context, X_WT.multiply(X_ST.inverse()))
-    controller.GetInputPort("desired_pose").FixValue(context, X_WTd)
-    theta, j = rng.uniform(-1.0, 1.0), int(rng.integers(1, 4))
-    margin, best = controller._margin(
-        controller._error(context), theta, j)
-    expected_margin, expected_best = law.jump_target(X_e, theta, j, gains)
-    assert margin == pytest.approx(expected_margin, abs=1e-9)
-    assert best[0] == pytest.approx(expected_best[0])
-    assert best[1] == expected_best[1]

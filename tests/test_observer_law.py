@@ -8,14 +8,31 @@ from hypothesis import strategies as st
 
 from drake_vio import lie
 from drake_vio.lie import hat, rodrigues, rotation_angle, skew, so3_exp
-from drake_vio.observer import law
+from drake_vio.observer import kernel
+from drake_vio.observer import reference as ref
+from drake_vio.observer.gains import (
+    ObserverGains,
+    delta_bound,
+    landmark_geometry,
+)
 
-GAINS = law.ObserverGains(landmark_weight=0.25)  # Σ k_i = 1
+GAINS = ObserverGains(landmark_weight=0.25)  # Σ k_i = 1
 K_R = GAINS.attitude_gain(rb.GRAVITY)
 
 
+def residual_by_identity(R_hat, p_hat, stats, geometry):
+    """The residual as the observer once computed it (clipped at 0):
+    through 2Φ(R̂) + k_c‖p_c − p̂ − R̂ȳ‖², which equals
+    ``ref.landmark_residual`` only for a rotation R̂."""
+    k_c = geometry.total_weight
+    offset = geometry.centroid - p_hat - R_hat @ (stats.s / k_c)
+    total = 2.0 * ref.attitude_cost(R_hat, stats, geometry) + k_c * (
+        offset @ offset)
+    return float(np.sqrt(max(total, 0.0) / k_c))
+
+
 def _geometry(gains=GAINS):
-    return law.landmark_geometry(rb.LANDMARKS_6_1, [1, 1, 1, 1], gains)
+    return landmark_geometry(rb.LANDMARKS_6_1, [1, 1, 1, 1], gains)
 
 
 def _m3(points, weight):
@@ -48,8 +65,8 @@ def test_attitude_error_is_decoupled_and_phi_decreases(R, R_hat):
     rng = np.random.default_rng(0)
     p, v, p_hat, v_hat, omega, a = rng.normal(size=(6, 3))
     y = (rb.LANDMARKS_6_1 - p) @ R
-    stats = law.frame_statistics(y, g)
-    dR_hat, _, _ = law.flow(R_hat, v_hat, p_hat, omega, a, stats, g, GAINS,
+    stats = ref.frame_statistics(y, g)
+    dR_hat, _, _ = ref.flow(R_hat, v_hat, p_hat, omega, a, stats, g, GAINS,
                             rb.GRAVITY)
     R_tilde = R @ R_hat.T
     dR_tilde = R @ hat(omega) @ R_hat.T + R @ dR_hat.T
@@ -57,7 +74,7 @@ def test_attitude_error_is_decoupled_and_phi_decreases(R, R_hat):
     np.testing.assert_allclose(
         dR_tilde, -K_R * R_tilde @ skew(M3 @ R_tilde), atol=1e-9)
     # Φ = tr((I − R̃)M3) from measurements, and its rate.
-    phi = law.attitude_cost(R_hat, stats, g)
+    phi = ref.attitude_cost(R_hat, stats, g)
     assert phi == pytest.approx(np.trace((np.eye(3) - R_tilde) @ M3),
                                 abs=1e-9)
     dphi = -np.trace(dR_tilde @ M3)
@@ -75,8 +92,8 @@ def test_translational_error_is_lti_with_poles_minus_3_pm_4j(R, R_hat):
     p, v, p_hat, v_hat, omega, accel_true = rng.normal(size=(6, 3))
     y = (rb.LANDMARKS_6_1 - p) @ R
     a = R.T @ (accel_true - rb.GRAVITY)  # specific force
-    dR_hat, dv_hat, dp_hat = law.flow(R_hat, v_hat, p_hat, omega, a,
-                                      law.frame_statistics(y, g), g, GAINS,
+    dR_hat, dv_hat, dp_hat = ref.flow(R_hat, v_hat, p_hat, omega, a,
+                                      ref.frame_statistics(y, g), g, GAINS,
                                       rb.GRAVITY)
     p_c = g.centroid
     R_tilde = R @ R_hat.T
@@ -112,8 +129,8 @@ def test_statistics_form_equals_the_per_landmark_formulas(R_hat, seed):
     expected = (R_hat @ hat(omega) + delta_R @ R_hat,
                 R_hat @ a + rb.GRAVITY + delta_R @ v_hat + 25 * e_bar,
                 v_hat + delta_R @ (p_hat - p_c) + 6 * e_bar)
-    stats = law.frame_statistics(y, g)
-    got = law.flow(R_hat, v_hat, p_hat, omega, a, stats, g, GAINS,
+    stats = ref.frame_statistics(y, g)
+    got = ref.flow(R_hat, v_hat, p_hat, omega, a, stats, g, GAINS,
                    rb.GRAVITY)
     for x, x_ref in zip(got, expected, strict=True):
         np.testing.assert_allclose(x, x_ref, atol=1e-9)
@@ -121,9 +138,9 @@ def test_statistics_form_equals_the_per_landmark_formulas(R_hat, seed):
     phi = 0.5 * k * sum(np.sum((p_i - p_c - R_hat @ (y_i - y_bar)) ** 2)
                         for p_i, y_i in zip(rb.LANDMARKS_6_1, y,
                                             strict=True))
-    assert law.attitude_cost(R_hat, stats, g) == pytest.approx(phi)
-    margin, q = law.jump_margin(R_hat, stats, g)
-    costs = [law.attitude_cost(R_q.T @ R_hat, stats, g)
+    assert ref.attitude_cost(R_hat, stats, g) == pytest.approx(phi)
+    margin, q = ref.jump_margin(R_hat, stats, g)
+    costs = [ref.attitude_cost(R_q.T @ R_hat, stats, g)
              for R_q in g.candidates]
     assert margin == pytest.approx(phi - min(costs))
     assert q == int(np.argmin(costs))
@@ -135,7 +152,7 @@ def test_undesired_critical_points_lie_in_the_jump_set(k, gap):
     R = np.eye(3)
     y = rb.LANDMARKS_6_1 @ R  # p = 0
     R_hat = rodrigues(np.pi, g.eigenvectors[:, k]).T  # R̃ = ℜ(π, u_k)
-    margin, q = law.jump_margin(R_hat, law.frame_statistics(y, g), g)
+    margin, q = ref.jump_margin(R_hat, ref.frame_statistics(y, g), g)
     assert margin == pytest.approx(gap, abs=1e-3)
     assert margin == pytest.approx(
         (1 - np.cos(0.8 * np.pi)) * (g.eigenvalues.sum() - g.eigenvalues[k]),
@@ -151,7 +168,7 @@ def test_no_jump_near_convergence(axis, angle):
     g = _geometry()
     y = rb.LANDMARKS_6_1.copy()
     R_hat = rodrigues(angle, axis)
-    margin, _ = law.jump_margin(R_hat, law.frame_statistics(y, g), g)
+    margin, _ = ref.jump_margin(R_hat, ref.frame_statistics(y, g), g)
     assert margin < g.delta
 
 
@@ -161,7 +178,7 @@ def test_jump_rotates_about_the_centroid_and_keeps_translational_error():
     R, R_hat = _random_rotation(rng), _random_rotation(rng)
     p, v, p_hat, v_hat = rng.normal(size=(4, 3))
     for q in range(3):
-        R_new, v_new, p_new = law.jump(R_hat, v_hat, p_hat, q, g)
+        R_new, v_new, p_new = ref.jump(R_hat, v_hat, p_hat, q, g)
         R_q = g.candidates[q]
         R_tilde, R_tilde_new = R @ R_hat.T, R @ R_new.T
         np.testing.assert_allclose(R_tilde_new, R_tilde @ R_q, atol=1e-12)
@@ -176,20 +193,20 @@ def test_jump_rotates_about_the_centroid_and_keeps_translational_error():
 def test_delta_bound_rules():
     theta = 0.8 * np.pi
     c = 1 - np.cos(theta)
-    assert law.delta_bound([1, 2, 4], theta) == pytest.approx(3 * c)
-    assert law.delta_bound([2, 2, 2], theta) == pytest.approx(4 / 3 * c)
-    assert law.delta_bound([1, 3, 3], theta) == pytest.approx(
+    assert delta_bound([1, 2, 4], theta) == pytest.approx(3 * c)
+    assert delta_bound([2, 2, 2], theta) == pytest.approx(4 / 3 * c)
+    assert delta_bound([1, 3, 3], theta) == pytest.approx(
         min(6, 1) * c)
-    assert law.delta_bound([1, 1, 3], theta) == pytest.approx(
+    assert delta_bound([1, 1, 3], theta) == pytest.approx(
         min(2, 3) * c)
 
 
 def test_collinear_or_too_few_valid_landmarks_give_no_geometry():
-    assert law.landmark_geometry(rb.LANDMARKS_6_1, [1, 1, 0, 0],
+    assert landmark_geometry(rb.LANDMARKS_6_1, [1, 1, 0, 0],
                                  GAINS) is None
     line = np.array([[0, 0, 0], [1, 1, 1], [2, 2, 2.0], [5, 0, 0]])
-    assert law.landmark_geometry(line, [1, 1, 1, 0], GAINS) is None
-    assert law.landmark_geometry(line, [1, 1, 1, 1], GAINS) is not None
+    assert landmark_geometry(line, [1, 1, 1, 0], GAINS) is None
+    assert landmark_geometry(line, [1, 1, 1, 1], GAINS) is not None
 
 
 def _increments(t0, t1, steps=2000):
@@ -217,16 +234,16 @@ def test_held_measurements_predicted_exactly_with_true_state(t_c, tau):
     dR, dv, dp = _increments(t_c, t)
     R, _, v, _ = rb.pose(t)
     y_held = rb.measurements(t_c, rb.LANDMARKS_6_1)
-    predicted = law.predict_measurements(y_held, tau, dR, dv, dp, R, v,
+    predicted = ref.predict_measurements(y_held, tau, dR, dv, dp, R, v,
                                          rb.GRAVITY)
     truth = rb.measurements(t, rb.LANDMARKS_6_1)
     np.testing.assert_allclose(predicted, truth, atol=1e-10)
     assert np.abs(y_held - truth).max() > 1e-2  # holding alone is biased
     # The same prediction on the statistics the observer works with.
     g = _geometry()
-    moved = law.predict_statistics(law.frame_statistics(y_held, g), tau,
+    moved = ref.predict_statistics(ref.frame_statistics(y_held, g), tau,
                                    dR, dv, dp, R, v, rb.GRAVITY, 1.0)
-    direct = law.frame_statistics(truth, g)
+    direct = ref.frame_statistics(truth, g)
     np.testing.assert_allclose(moved.C, direct.C, atol=1e-10)
     np.testing.assert_allclose(moved.s, direct.s, atol=1e-10)
     assert moved.q == pytest.approx(direct.q)
@@ -237,7 +254,7 @@ def _truth_table(duration, dt):
     runs of the Monte Carlo)."""
     times = np.arange(0.0, duration + dt, dt / 2)
     g = _geometry()
-    return {t: (*rb.imu(t), law.frame_statistics(
+    return {t: (*rb.imu(t), ref.frame_statistics(
         rb.measurements(t, rb.LANDMARKS_6_1), g), rb.pose(t))
         for t in np.round(times, 12)}
 
@@ -246,11 +263,11 @@ def _simulate_law(R_hat, v_hat, p_hat, duration, dt, table, gains=GAINS):
     """RK4 of the hybrid observer on the exact measurements, the jump test
     before each step; returns the log (t, attitude error °, position
     error m) and the jumps (t, attitude error ° before the jump)."""
-    g = law.landmark_geometry(rb.LANDMARKS_6_1, [1] * 4, gains)
+    g = landmark_geometry(rb.LANDMARKS_6_1, [1] * 4, gains)
 
     def f(t, x):
         omega, a, stats, _ = table[round(t, 12)]
-        dR, dv, dp = law.flow(x[:9].reshape(3, 3), x[9:12], x[12:], omega,
+        dR, dv, dp = ref.flow(x[:9].reshape(3, 3), x[9:12], x[12:], omega,
                               a, stats, g, gains, rb.GRAVITY)
         return np.concatenate([dR.ravel(), dv, dp])
 
@@ -260,12 +277,12 @@ def _simulate_law(R_hat, v_hat, p_hat, duration, dt, table, gains=GAINS):
         t = k * dt
         _, _, stats, (R, p, _, _) = table[round(t, 12)]
         while gains.hybrid:
-            margin, q = law.jump_margin(x[:9].reshape(3, 3), stats, g)
+            margin, q = ref.jump_margin(x[:9].reshape(3, 3), stats, g)
             if margin < g.delta:
                 break
             jumps.append((t, np.degrees(rotation_angle(
                 R @ x[:9].reshape(3, 3).T))))
-            R_new, v_new, p_new = law.jump(x[:9].reshape(3, 3), x[9:12],
+            R_new, v_new, p_new = ref.jump(x[:9].reshape(3, 3), x[9:12],
                                            x[12:], q, g)
             x = np.concatenate([R_new.ravel(), v_new, p_new])
         log.append((t, np.degrees(rotation_angle(R @ x[:9].reshape(3, 3).T)),
@@ -319,11 +336,11 @@ def test_landmark_residual_is_the_rms_of_the_residuals():
     y = rng.normal(size=(4, 3))
     e = rb.LANDMARKS_6_1 - p_hat - y @ R_hat.T
     expected = np.sqrt(np.mean(np.sum(e * e, axis=1)))
-    assert law.landmark_residual(R_hat, p_hat, y, g) == pytest.approx(
+    assert ref.landmark_residual(R_hat, p_hat, y, g) == pytest.approx(
         expected, rel=1e-12)
     R, p = _random_rotation(rng), rng.normal(size=3)
     exact = (rb.LANDMARKS_6_1 - p) @ R
-    assert law.landmark_residual(R, p, exact, g) < 1e-12
+    assert ref.landmark_residual(R, p, exact, g) < 1e-12
 
 
 def test_residual_tells_the_truth_off_so3():
@@ -336,18 +353,18 @@ def test_residual_tells_the_truth_off_so3():
     R, p = _random_rotation(rng), rng.normal(size=3)
     y = (rb.LANDMARKS_6_1 - p) @ R  # exact measurements
     R_hat = 1.035 * R
-    stats = law.frame_statistics(y, g)
+    stats = ref.frame_statistics(y, g)
     p_hat = g.centroid - R_hat @ (stats.s / g.total_weight)
-    assert law.residual_by_identity(R_hat, p_hat, stats, g) == 0.0
+    assert residual_by_identity(R_hat, p_hat, stats, g) == 0.0
     e = rb.LANDMARKS_6_1 - p_hat - y @ R_hat.T
-    direct = law.landmark_residual(R_hat, p_hat, y, g)
+    direct = ref.landmark_residual(R_hat, p_hat, y, g)
     assert direct == pytest.approx(
         np.sqrt(np.mean(np.sum(e * e, axis=1))), rel=1e-12)
     assert direct > 0.05
     # On SO(3) both forms agree.
     R_hat = _random_rotation(rng)
-    assert law.residual_by_identity(R_hat, p, stats, g) == pytest.approx(
-        law.landmark_residual(R_hat, p, y, g), rel=1e-6)
+    assert residual_by_identity(R_hat, p, stats, g) == pytest.approx(
+        ref.landmark_residual(R_hat, p, y, g), rel=1e-6)
 
 
 def _quaternion_product(a, b):
@@ -378,9 +395,9 @@ def test_float_forms_match_numpy_forms(seed):
     v, p, dv, dp = rng.normal(size=(4, 3))
     gyro, accel = rng.normal(size=(2, 3))
     y = rng.normal(size=(4, 3))
-    stats = law.frame_statistics(y, geometry)
+    stats = ref.frame_statistics(y, geometry)
     x = np.concatenate([q, v, p, dq, dv, dp]).tolist()
-    np.testing.assert_allclose(law.rotation_floats(x[0:4]), R.ravel(),
+    np.testing.assert_allclose(kernel.rotation(x[0:4]), R.ravel(),
                                atol=1e-15)
     C, s = tuple(stats.C.ravel()), tuple(stats.s)
     g = tuple(rb.GRAVITY)
@@ -388,9 +405,9 @@ def test_float_forms_match_numpy_forms(seed):
     for landmarks in (True, False):
         args = ((C, s, geometry.total_weight, tuple(geometry.centroid))
                 if landmarks else (None,) * 4)
-        flow = np.array(law.flow_floats(x, tuple(gyro), tuple(accel), *args,
+        flow = np.array(kernel.flow(x, tuple(gyro), tuple(accel), *args,
                                         K_R, GAINS.k_v2, GAINS.k_p, g))
-        dR_hat, dv_hat, dp_hat = law.flow(
+        dR_hat, dv_hat, dp_hat = ref.flow(
             R, v, p, gyro, accel, stats if landmarks else None,
             geometry if landmarks else None, GAINS, rb.GRAVITY)
         np.testing.assert_allclose(_rotation_rate(q, flow[0:4]), dR_hat,
@@ -403,16 +420,16 @@ def test_float_forms_match_numpy_forms(seed):
             [dR @ accel, dv]), atol=1e-12)
 
     tau = rng.uniform(0.0, 0.05)
-    now = law.predict_statistics(stats, tau, dR, dv, dp, R, v, rb.GRAVITY,
+    now = ref.predict_statistics(stats, tau, dR, dv, dp, R, v, rb.GRAVITY,
                                  geometry.total_weight)
-    C_now, s_now = law.predict_statistics_floats(
+    C_now, s_now = kernel.predict_statistics(
         C, s, tau, tuple(R.ravel()), tuple(v), tuple(dR.ravel()), tuple(dv),
         tuple(dp), g, geometry.total_weight)
     np.testing.assert_allclose(np.reshape(C_now, (3, 3)), now.C, atol=1e-12)
     np.testing.assert_allclose(s_now, now.s, atol=1e-12)
 
-    margin, q_star = law.jump_margin(R, stats, geometry)
-    margin_f, q_f = law.jump_margin_floats(
+    margin, q_star = ref.jump_margin(R, stats, geometry)
+    margin_f, q_f = kernel.jump_margin(
         tuple(R.ravel()), C, [tuple(c.ravel()) for c in geometry.candidates])
     assert q_f == q_star
     assert margin_f == pytest.approx(margin, abs=1e-12)
@@ -424,10 +441,10 @@ def test_frame_statistics_are_the_defining_sums():
     rng = np.random.default_rng(11)
     valid = [True, False, True, True, True, False]
     landmarks = rng.normal(size=(6, 3))
-    g = law.landmark_geometry(landmarks, valid, GAINS)
+    g = landmark_geometry(landmarks, valid, GAINS)
     y = rng.normal(size=(6, 3)) * 2.0
     y[1] = np.nan  # invalid rows are never read
-    stats = law.frame_statistics(y, g)
+    stats = ref.frame_statistics(y, g)
     rows = np.flatnonzero(valid)
     k = GAINS.landmark_weight
     p_c = landmarks[rows].mean(axis=0)
@@ -450,19 +467,19 @@ def test_residual_kernel_matches_the_reference(seed):
     p, v, dv, dp = rng.normal(size=(4, 3))
     y = rng.normal(size=(4, 3))
     tau = rng.uniform(0.0, 0.05)
-    expected = law.landmark_residual(
-        R, p, law.predict_measurements(y, tau, dR, dv, dp, R, v,
+    expected = ref.landmark_residual(
+        R, p, ref.predict_measurements(y, tau, dR, dv, dp, R, v,
                                        rb.GRAVITY), g)
-    A, b = law.held_frame_map_floats(
+    A, b = kernel.held_frame_map(
         tuple(R.ravel()), tuple(p), (tau, tuple(dR.ravel()), tuple(dv),
                                      tuple(dp)), tuple(v), tuple(rb.GRAVITY))
     points = [tuple(q) for q in (g.centroid + g.offsets).tolist()]
-    got = law.landmark_residual_floats(A, b, points, g.weights.tolist(),
+    got = kernel.landmark_residual(A, b, points, g.weights.tolist(),
                                        [tuple(r) for r in y.tolist()],
                                        g.total_weight)
     assert got == pytest.approx(expected, rel=1e-12, abs=1e-14)
-    current = law.landmark_residual_floats(
+    current = kernel.landmark_residual(
         tuple(R.ravel()), tuple(p), points, g.weights.tolist(),
         [tuple(r) for r in y.tolist()], g.total_weight)
-    assert current == pytest.approx(law.landmark_residual(R, p, y, g),
+    assert current == pytest.approx(ref.landmark_residual(R, p, y, g),
                                     rel=1e-12)

@@ -8,12 +8,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
 from drake_vio.lie import rodrigues, rotation_angle
-from drake_vio.observer.law import (
-    P_HAT,
-    V_HAT,
-    ObserverGains,
-    landmark_geometry,
-)
+from drake_vio.observer.gains import ObserverGains, landmark_geometry
+from drake_vio.observer.kernel import P_HAT, V_HAT
 from drake_vio.observer.system import HybridObserver, ObserverConfig
 
 GEOMETRY = landmark_geometry(rb.LANDMARKS_6_1, [1] * 4,
@@ -258,7 +254,7 @@ def test_every_evaluation_sees_a_rotation_whatever_the_state():
     residual and the flow still use the rotation R(q̂/|q̂|) (the quaternion
     part of the flow scales with |q̂|, everything else is unchanged)."""
     from drake_vio.lie import orthonormality_error
-    from drake_vio.observer.law import Q_HAT
+    from drake_vio.observer.kernel import Q_HAT
     observer = _observer()
     y = rb.measurements(0.2, rb.LANDMARKS_6_1) + 0.03
     unit = _fixed_context(observer, y=y)

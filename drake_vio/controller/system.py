@@ -72,9 +72,8 @@ outputs at the same context share them; the controller plant's context is
 created once and its state set only when the encoder input changes. The
 SVD is skipped while the cheap bound 1/‖J_E⁻¹‖_F ≤ σ_min clears the
 threshold (then the ``sigma_min`` output computes σ_min on demand). The law is
-evaluated with ``law._Core``, the float-tuple implementation of the same
-formulas that ``law.simulate_rigid_body`` uses (about 3× faster than the
-numpy functions; the tests check it against ``law.commanded_twist_rate``).
+evaluated with ``kernel`` (plain floats, about 3× faster than the numpy
+``reference``, which tests/test_controller_kernel.py checks it against).
 """
 
 import math
@@ -94,24 +93,24 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from drake_vio.arm import (
-    Arm,
-    FrictionParams,
-    default_friction,
-    friction_torque_floats,
-)
-from drake_vio.controller import law
+from drake_vio.arm import Arm
 from drake_vio.controller.engagement import (
     Blend,
     blended_pose,
     blended_twists,
     start_blend,
 )
+from drake_vio.controller.gains import VARIANTS, ControllerGains
+from drake_vio.controller.kernel import make_law
+from drake_vio.friction import (
+    FrictionParams,
+    default_friction,
+    friction_torque_floats,
+)
 from drake_vio.lie import rotation_angle
 from drake_vio.scratch import declare_scratch
 from drake_vio.validation import require_positive
 
-VARIANTS = ("corrected", "paper_literal")
 STARTUPS = ("hold_until_observer_converged", "none")
 
 # Joint-space hold gains [N·m/rad, N·m·s/rad], slew … tool_roll: ω_n ≈ 5-9
@@ -127,7 +126,7 @@ class ControllerConfig:
     """Everything the controller needs besides its model and X_ST.
 
     Attributes:
-        gains: law.ControllerGains (docs/math.md §3.2-3.6).
+        gains: ControllerGains (docs/math.md §3.2-3.6).
         hybrid: False = the smooth law: θ ≡ 0, no jumps.
         variant: "corrected" (docs/math.md §3) or "paper_literal" (paper eqs.
             26-29, 37; kept to reproduce erratum E8: it does not converge).
@@ -165,7 +164,7 @@ class ControllerConfig:
         hold_kp, hold_kd: per-joint hold gains [N·m/rad], [N·m·s/rad].
     """
 
-    gains: law.ControllerGains = field(default_factory=law.ControllerGains)
+    gains: ControllerGains = field(default_factory=ControllerGains)
     hybrid: bool = True
     variant: str = "corrected"
     compensate_friction: bool = True
@@ -193,7 +192,7 @@ class ControllerConfig:
             ValueError: A one-line message naming the first bad field as
                 ``{prefix}.{field}``.
         """
-        if not isinstance(self.gains, law.ControllerGains):
+        if not isinstance(self.gains, ControllerGains):
             raise ValueError(f"{prefix}.gains must be a ControllerGains, got "
                              f"{type(self.gains).__name__}")
         # The gains are written flat in the scenario (controller.k_d).
@@ -371,22 +370,8 @@ class HybridTaskSpaceController(LeafSystem):
             self._friction = ([float(c) for c in config.friction.coulomb],
                               [float(b) for b in config.friction.viscous],
                               float(epsilon))
-        # The float-tuple law; the desired twist and its rate are passed in
-        # the argument that law._Core hands to its z_d / zdot_d signals
-        # (its "time"), so the core holds no per-call state.
-        self._core = law._Core(config.gains, config.variant, config.hybrid,
-                               True, lambda signal: signal[0],
-                               lambda signal: signal[1])
-        # The jump test of the corrected law over the 7 candidates of
-        # law.candidates, in their order (ties go to the first).
-        self._cand_s = [c[3] for c in self._core.cands]  # ½γθ_c²
-        self._cand_h = [(c[0], c[1] + 1) for c in self._core.cands]
-        if self._cand_h != [(0.0, 1)] + [
-                (sign * self._core.theta_bar, j) for j in (1, 2, 3)
-                for sign in (1.0, -1.0)]:
-            raise AssertionError("law.candidates changed its order")
-        self._cos_sin_bar = (math.cos(self._core.theta_bar),
-                             math.sin(self._core.theta_bar))
+        # The law on floats (``kernel``); it holds constants only.
+        self._law = make_law(config.gains, config.variant, config.hybrid)
         self._velocity_limits = [float(joint.velocity_upper_limits()[0])
                                  for joint in arm.joints]
 
@@ -640,8 +625,8 @@ class HybridTaskSpaceController(LeafSystem):
             mode.blend, context.get_time(),
             self._vector(self._desired_twist, context),
             self._vector(self._desired_twist_rate, context))
-        _, zdot, thetadot = self._core.flow(
-            R_e, p_e, _ZERO6, z, theta, mode.j - 1, (z_d, zdot_d))
+        zdot, thetadot, _ = self._law.flow(R_e, p_e, z, theta, mode.j, z_d,
+                                           zdot_d)
         value.set_value((np.array(zdot), thetadot))
 
     # ---------------------------------------------------------- callbacks
@@ -652,9 +637,8 @@ class HybridTaskSpaceController(LeafSystem):
         θ̇ depends on X_e and (θ, j) only. When the torque has just been
         computed at this context, the command cache holds θ̇ already;
         otherwise (e.g. a zero-order hold samples the torque at the
-        control rate) it is computed alone (``law._Core.theta_rate``, the
-        same formula as ``law.theta_rate``), which needs neither the
-        kinematics nor the full law.
+        control rate) it is computed alone (``kernel``'s ``theta_rate``),
+        which needs neither the kinematics nor the full law.
         """
         theta, mode = self._state(context)
         thetadot = 0.0
@@ -662,8 +646,8 @@ class HybridTaskSpaceController(LeafSystem):
             if not self._command_cache.is_out_of_date(context):
                 thetadot = self._command_cache.Eval(context)[1]
             else:
-                thetadot = self._core.theta_rate(
-                    self._error(context, mode)[0], theta, mode.j - 1)
+                thetadot = self._law.theta_rate(
+                    self._error(context, mode)[0], theta, mode.j)
         derivatives.get_mutable_vector().SetAtIndex(0, thetadot)
 
     def DoGetWitnessFunctions(self, context):
@@ -671,42 +655,6 @@ class HybridTaskSpaceController(LeafSystem):
         if not mode.engaged:
             return []
         return [self._jump_set_witness] if self._hybrid else []
-
-    def _margin(self, error, theta, j):
-        """(margin, best (θ, j 1-based)) of the jump test (docs/math.md §3.5) at
-        the error ``error`` = (R_e, p_e) of the error cache and the given
-        (θ, j)."""
-        R_e, p_e = error
-        if self._paper:
-            _, _, margin, best, _ = self._core.measure(
-                R_e, p_e, _ZERO6, theta, j - 1, (_ZERO6, _ZERO6))
-            return margin, (best[0], best[1] + 1)
-        # Φ(θ, j) = Σk − tr(K1 R_e R_θ) + ½k4‖p_e‖² + ½γθ² (docs/math.md §3.2),
-        # and about axis j, tr(K1 R_e R_θ) = A_j + B_j cos θ + C_j sin θ;
-        # the ½k4‖p_e‖² terms cancel in the margin.
-        k0, k1, k2 = self._core.k
-        r0, r1, r2, r3, r4, r5, r6, r7, r8 = R_e
-        abc = ((k0 * r0, k1 * r4 + k2 * r8, k1 * r5 - k2 * r7),
-               (k1 * r4, k0 * r0 + k2 * r8, k2 * r6 - k0 * r2),
-               (k2 * r8, k0 * r0 + k1 * r4, k0 * r1 - k1 * r3))
-        a, b, c = abc[j - 1]
-        trace_now = a + b * math.cos(theta) + c * math.sin(theta)
-        best, best_value = 0, -(k0 * r0 + k1 * r4 + k2 * r8)  # θ = 0
-        cos_bar, sin_bar = self._cos_sin_bar
-        index = 1
-        for a, b, c in abc:  # then (±θ̄, j) for j = 1, 2, 3
-            for sign in (1.0, -1.0):
-                value = self._cand_s[index] - (a + b * cos_bar
-                                               + sign * c * sin_bar)
-                if value < best_value:
-                    best, best_value = index, value
-                index += 1
-        margin = 0.5 * self._core.gamma * theta * theta - trace_now \
-            - best_value
-        theta_best, j_best = self._cand_h[best]
-        if theta_best == 0.0:  # Φ does not depend on j at θ = 0
-            j_best = j
-        return margin, (theta_best, j_best)
 
     def _calc_jump_test(self, context, value):
         """The jump test at the context's (θ, j). The last answer is kept
@@ -724,7 +672,7 @@ class HybridTaskSpaceController(LeafSystem):
                 key[1:]:
             value.set_value(last[1])
             return
-        result = self._margin(error, theta, mode.j)
+        result = self._law.jump_test(*error, theta, mode.j)
         scratch["last_jump_test"] = (key, result)
         value.set_value(result)
 
@@ -824,14 +772,14 @@ class HybridTaskSpaceController(LeafSystem):
                 # and shared with the witness at the start of the next step.
                 margin, best = self._jump_test_cache.Eval(context)
             else:  # engaged just now: X_e of the new transition
-                margin, best = self._margin(self._error_at(context, new_mode),
-                                            theta, j)
+                margin, best = self._law.jump_test(
+                    *self._error_at(context, new_mode), theta, j)
             for _ in range(_MAX_JUMPS_PER_UPDATE):
                 if margin < self._delta:
                     break
                 (theta, j), jumps = best, jumps + 1
-                margin, best = self._margin(
-                    self._error_at(context, new_mode), theta, j)
+                margin, best = self._law.jump_test(
+                    *self._error_at(context, new_mode), theta, j)
             if (j, jumps) != (new_mode.j, new_mode.jumps):
                 new_mode = replace(new_mode, j=j, jumps=jumps)
         if new_mode == mode and theta == self.get_theta(context):
@@ -896,10 +844,9 @@ class HybridTaskSpaceController(LeafSystem):
             return
         R_e, p_e = self._error(context)
         z = self._kinematics_cache.Eval(context)[1]
-        phi, V, _, _, _ = self._core.measure(
-            R_e, p_e, z, theta, mode.j - 1,
-            (blended_twists(mode.blend, context.get_time(), self._vector(
-                self._desired_twist, context), _ZERO6)[0], _ZERO6))
+        z_d = blended_twists(mode.blend, context.get_time(), self._vector(
+            self._desired_twist, context), _ZERO6)[0]
+        phi, V = self._law.lyapunov(R_e, p_e, z, z_d, theta, mode.j)
         output.SetFromVector([phi, V])
 
     def _calc_tracking_error(self, context, output):

@@ -20,7 +20,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from drake_vio.demos import rig
 from drake_vio.lie import rodrigues
-from drake_vio.observer.law import ObserverGains
+from drake_vio.observer.gains import ObserverGains
 from drake_vio.observer.system import HybridObserver, ObserverConfig
 from drake_vio.report import figures, measures, replay
 from drake_vio.report.output import staged_output_dir

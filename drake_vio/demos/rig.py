@@ -18,7 +18,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.primitives import Adder, Gain, TrajectorySource
 
-from drake_vio.arm import Friction, add_hydraulic_arm
+from drake_vio.arm import add_hydraulic_arm
+from drake_vio.friction import Friction
 from drake_vio.landmarks import DEFAULT_LANDMARKS_W
 from drake_vio.report.progress import progress_monitor
 from drake_vio.sensors.imu import ImuConfig, add_imu

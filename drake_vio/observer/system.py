@@ -8,17 +8,17 @@ Held camera frames. A stereo frame taken at t_c is held until the next one;
 using it unchanged while the IMU moves on biases the innovation. The
 observer therefore integrates the IMU increments (ΔR, Δv, Δp) since t_c
 beside X̂ and moves each held measurement to the present
-(``law.predict_measurements``). When a new frame arrives the increments are
-reset — 1 µs after the capture when the frame rate is known
+(``reference.predict_measurements``). When a new frame arrives the
+increments are reset — 1 µs after the capture when the frame rate is known
 (``frame_rate_hz``), else at the start of the next integration step — with
 the time between the capture and the reset extrapolated at constant ω, a
-(``law.extrapolated_increments``).
+(``reference.extrapolated_increments``).
 
 The jump test at t = 0 runs in the initialization event and again in the
 periodic event at t = 0 of the first step: a sensor that captures its first
 frame in its own initialization event is only visible to the latter.
 
-The attitudes R̂ and ΔR are kept as quaternions (``law.STATE_SIZE`` = 20
+The attitudes R̂ and ΔR are kept as quaternions (``kernel.STATE_SIZE`` = 20
 states: q̂, v̂, p̂, Δq, Δv, Δp) and read as R(q/|q|), so that every
 output, flow, witness, residual and jump test sees a rotation whatever the
 integrator does within a step (docs/observer.md, "The estimate lives on
@@ -54,12 +54,13 @@ from drake_vio.lie import (
     quaternion_from_rotation,
     quaternion_to_rotation,
 )
-from drake_vio.observer import law
+from drake_vio.observer import kernel, reference
+from drake_vio.observer.gains import ObserverGains, landmark_geometry
 from drake_vio.scratch import declare_scratch
 from drake_vio.validation import require_positive, require_shape
 
-_Q, _V, _P = law.Q_HAT, law.V_HAT, law.P_HAT
-_DQ, _DV, _DP = law.DELTA_Q, law.DELTA_V, law.DELTA_P
+_Q, _V, _P = kernel.Q_HAT, kernel.V_HAT, kernel.P_HAT
+_DQ, _DV, _DP = kernel.DELTA_Q, kernel.DELTA_V, kernel.DELTA_P
 _UNIT_Q = np.array([1.0, 0.0, 0.0, 0.0])
 # With a known frame rate, a new frame is picked up this long after capture.
 _FRAME_PICKUP_S = 1e-6
@@ -102,7 +103,7 @@ class ObserverConfig:
             None = detect new frames at every step.
     """
 
-    gains: law.ObserverGains = field(default_factory=law.ObserverGains)
+    gains: ObserverGains = field(default_factory=ObserverGains)
     initial_position: list[float] = field(
         default_factory=lambda: [3.6, 0.0, 1.0])
     initial_velocity: list[float] = field(
@@ -255,7 +256,7 @@ class HybridObserver(LeafSystem):
         """LandmarkGeometry of a validity mask (cached), or None."""
         key = np.asarray(valid, dtype=bool).tobytes()
         if key not in self._geometries:
-            self._geometries[key] = law.landmark_geometry(
+            self._geometries[key] = landmark_geometry(
                 self._p_W, np.frombuffer(key, dtype=bool), self._gains)
         return self._geometries[key]
 
@@ -294,7 +295,7 @@ class HybridObserver(LeafSystem):
             valid &= np.all(np.isfinite(y), axis=1)
         geometry = self.geometry(valid)
         # (frame_statistics reads the valid rows only)
-        stats = None if geometry is None else law.frame_statistics(
+        stats = None if geometry is None else reference.frame_statistics(
             y, geometry)
         floats = None if geometry is None else (
             tuple(stats.C.ravel().tolist()), tuple(stats.s.tolist()))
@@ -334,10 +335,10 @@ class HybridObserver(LeafSystem):
             return None
         if t_c != mode.frame_time:  # a new frame the increments do not know
             gyro, accel = self._imu(context)
-            dR, dv, dp = law.extrapolated_increments(gyro, accel, tau)
+            dR, dv, dp = reference.extrapolated_increments(gyro, accel, tau)
             return (tau, tuple(dR.ravel().tolist()), tuple(dv.tolist()),
                     tuple(dp.tolist()))
-        return (tau, law.rotation_floats(x[10:14]), tuple(x[14:17]),
+        return (tau, kernel.rotation(x[10:14]), tuple(x[14:17]),
                 tuple(x[17:20]))
 
     def _statistics_now(self, context, x, mode):
@@ -353,8 +354,8 @@ class HybridObserver(LeafSystem):
         if increments is None:
             return geometry, C, s, None
         tau, D, dv, dp = increments
-        R = law.rotation_floats(x[0:4])
-        C, s = law.predict_statistics_floats(
+        R = kernel.rotation(x[0:4])
+        C, s = kernel.predict_statistics(
             C, s, tau, R, x[4:7], D, dv, dp, self._g_floats,
             geometry.total_weight)
         return geometry, C, s, increments
@@ -362,7 +363,7 @@ class HybridObserver(LeafSystem):
     # ---------------------------------------------------------- callbacks
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        """docs/math.md §2.3 and the IMU increments (``law.flow_floats``)."""
+        """docs/math.md §2.3 and the IMU increments (``kernel.flow``)."""
         x = context.get_continuous_state_vector().CopyToVector().tolist()
         gyro, accel = self._imu(context)
         geometry, C, s, _ = self._now_cache.Eval(context)
@@ -370,7 +371,7 @@ class HybridObserver(LeafSystem):
             k_c = p_c = None
         else:
             k_c, p_c, _ = self._geometry_floats(geometry)
-        derivatives.get_mutable_vector().SetFromVector(law.flow_floats(
+        derivatives.get_mutable_vector().SetFromVector(kernel.flow(
             x, gyro, accel, C, s, k_c, p_c, self._k_R,
             self._gains.k_v2, self._gains.k_p, self._g_floats))
 
@@ -388,14 +389,14 @@ class HybridObserver(LeafSystem):
         geometry = now[0]
         if geometry is None:
             return 1.0
-        R_hat = law.rotation_floats(
+        R_hat = kernel.rotation(
             context.get_continuous_state_vector().CopyToVector()[_Q]
             .tolist())
         scratch = self._scratch.Eval(context)
         last = scratch.get("last_witness")
         if last is not None and last[0] is now and last[1] == R_hat:
             return last[2]
-        margin, _ = law.jump_margin_floats(
+        margin, _ = kernel.jump_margin(
             R_hat, now[1], self._geometry_floats(geometry)[2])
         value = geometry.delta - margin
         scratch["last_witness"] = (now, R_hat, value)
@@ -409,7 +410,7 @@ class HybridObserver(LeafSystem):
         if self._predict and t_c is not None and t_c != frame_time:
             gyro, accel = self._imu(context)
             tau = context.get_time() - t_c
-            _, dv, dp = law.extrapolated_increments(gyro, accel, tau)
+            _, dv, dp = reference.extrapolated_increments(gyro, accel, tau)
             x[_DQ] = quaternion_exp(np.asarray(gyro) * tau)
             x[_DV], x[_DP] = dv, dp
             frame_time = t_c
@@ -430,12 +431,12 @@ class HybridObserver(LeafSystem):
                 if geometry is None:
                     break
                 R_hat = quaternion_to_rotation(x[_Q])
-                margin, q = law.jump_margin_floats(
+                margin, q = kernel.jump_margin(
                     tuple(R_hat.ravel().tolist()), C,
                     self._geometry_floats(geometry)[2])
                 if margin < geometry.delta:
                     break
-                R_new, v_new, p_new = law.jump(R_hat, x[_V], x[_P], q,
+                R_new, v_new, p_new = reference.jump(R_hat, x[_V], x[_P], q,
                                                geometry)
                 x[_Q], x[_V], x[_P] = (quaternion_from_rotation(R_new),
                                        v_new, p_new)
@@ -452,7 +453,7 @@ class HybridObserver(LeafSystem):
 
     def _calc_pose(self, context, output):
         x = context.get_continuous_state_vector().CopyToVector()
-        R_hat = np.reshape(law.rotation_floats(x[_Q].tolist()), (3, 3))
+        R_hat = np.reshape(kernel.rotation(x[_Q].tolist()), (3, 3))
         output.set_value(RigidTransform(RotationMatrix(R_hat), x[_P]))
 
     def _calc_estimate(self, context, output):
@@ -465,7 +466,7 @@ class HybridObserver(LeafSystem):
 
     def _calc_residual(self, context, output):
         """√(Σ k_i‖p_i − p̂ − R̂ y_i‖²/k_c) over the valid landmarks, with
-        the held frame's y_i moved to the present (``law.
+        the held frame's y_i moved to the present (``reference.
         landmark_residual_floats``: from the residuals, never clipped)."""
         geometry, _, _, _, y = self._frame(context)
         if geometry is None:
@@ -473,12 +474,12 @@ class HybridObserver(LeafSystem):
             return
         x = context.get_continuous_state_vector().CopyToVector().tolist()
         mode = context.get_abstract_state(self._mode).get_value()
-        R = law.rotation_floats(x[0:4])
-        A, b = law.held_frame_map_floats(
+        R = kernel.rotation(x[0:4])
+        A, b = kernel.held_frame_map(
             R, x[7:10], self._increments_now(context, x, mode), x[4:7],
             self._g_floats)
         points, weights = self._landmark_floats(geometry)
-        output.SetAtIndex(0, law.landmark_residual_floats(
+        output.SetAtIndex(0, kernel.landmark_residual(
             A, b, points, weights, y, geometry.total_weight))
 
     def _landmark_floats(self, geometry):
