@@ -14,14 +14,18 @@ same machine:
    Python system in the loop;
 
 and reports the median real-time factor of each with its spread, the
-ratios, and the cost per call of the observer's derivative and of the
+ratios, the cost per call of the observer's derivative and of the
 controller's torque output, each timed alone with its inputs fixed at their
-values at the end of the paper run.
+values at the end of the paper run, and the cost per call of each
+formula's numpy reference against its float kernel.
 """
 
 import json
+import os
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
@@ -31,6 +35,14 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 
 from drake_vio.arm import add_hydraulic_arm
+from drake_vio.controller import reference
+from drake_vio.controller.gains import ControllerGains
+from drake_vio.controller.kernel import CorrectedLaw
+from drake_vio.landmarks import DEFAULT_LANDMARKS_W
+from drake_vio.lie import psi, quaternion_from_rotation, rodrigues
+from drake_vio.observer import kernel as observer_kernel
+from drake_vio.observer import reference as observer_reference
+from drake_vio.observer.gains import ObserverGains, landmark_geometry
 from drake_vio.scenario import load_scenario
 from drake_vio.simulate import simulate
 from drake_vio.trajectory import square_joint_path
@@ -127,6 +139,64 @@ def per_call_costs(handles):
             "controller_torque_us": _cost_per_call(controller_call)}
 
 
+def kernel_costs(calls=2000):
+    """µs per call of each formula's numpy reference and of its float
+    kernel on the same random inputs, and their ratio (docs/performance.md,
+    "Kernels")."""
+    rng = np.random.default_rng(0)
+    gains = ControllerGains.paper()
+    law = CorrectedLaw(gains)
+    R_e = rodrigues(2.0, rng.normal(size=3))
+    p_e, z, z_d, zdot_d = (rng.normal(size=n) for n in (3, 6, 6, 6))
+    X_e = psi(R_e, p_e)
+    Rt, pt = tuple(R_e.ravel().tolist()), tuple(p_e.tolist())
+    zt, z_dt, zdot_dt = (tuple(v.tolist()) for v in (z, z_d, zdot_d))
+
+    geometry = landmark_geometry(DEFAULT_LANDMARKS_W, [True] * 6,
+                                 ObserverGains())
+    y = (DEFAULT_LANDMARKS_W - [3.3, 0.0, 1.0]) @ R_e
+    stats = observer_reference.frame_statistics(y, geometry)
+    gravity = np.array([0.0, 0.0, -9.81])
+    gyro, accel = rng.normal(size=3), rng.normal(size=3)
+    k_R = ObserverGains().attitude_gain(gravity)
+    x = np.zeros(observer_kernel.STATE_SIZE)
+    x[observer_kernel.Q_HAT] = quaternion_from_rotation(R_e)
+    x[observer_kernel.DELTA_Q] = [1.0, 0.0, 0.0, 0.0]
+    x = x.tolist()
+    C = tuple(stats.C.ravel().tolist())
+    s = tuple(stats.s.tolist())
+    p_c = tuple(geometry.centroid.tolist())
+    candidates = [tuple(R.ravel().tolist()) for R in geometry.candidates]
+    pairs = {
+        "controller_flow": (
+            lambda: (reference.commanded_twist_rate(
+                X_e, z, z_d, zdot_d, 0.1, 2, gains),
+                reference.theta_rate(X_e, 0.1, 2, gains)),
+            lambda: law.flow(Rt, pt, zt, 0.1, 2, z_dt, zdot_dt)),
+        "controller_jump_test": (
+            lambda: reference.jump_target(X_e, 0.1, 2, gains),
+            lambda: law.jump_test(Rt, pt, 0.1, 2)),
+        "observer_flow": (
+            lambda: observer_reference.flow(
+                R_e, p_e, p_e, gyro, accel, stats, geometry, ObserverGains(),
+                gravity),
+            lambda: observer_kernel.flow(
+                x, gyro.tolist(), accel.tolist(), C, s,
+                geometry.total_weight, p_c, k_R, 25.0, 6.0,
+                gravity.tolist())),
+        "observer_jump_test": (
+            lambda: observer_reference.jump_margin(R_e, stats, geometry),
+            lambda: observer_kernel.jump_margin(Rt, C, candidates)),
+    }
+    out = {}
+    for name, (slow, fast) in pairs.items():
+        reference_us = _cost_per_call(slow, calls)
+        kernel_us = _cost_per_call(fast, calls)
+        out[name] = {"reference_us": reference_us, "kernel_us": kernel_us,
+                     "reference_over_kernel": reference_us / kernel_us}
+    return out
+
+
 # The loops timed, by name: (scenario, YAML merged over it). The last two
 # are the same scenarios on the integrators they used before (error-
 # controlled RK3; RK2 on the 1 ms grid), to show what the scenarios' own
@@ -181,6 +251,7 @@ def run(duration=None, repeat=3):
                          "realtime_factor_min_max": [factors[0],
                                                      factors[-1]]}
     results["per_call"] = per_call
+    results["kernels"] = kernel_costs()
     results["cpp_inverse_dynamics"] = {
         "simulated_s": length, "realtime_factor": float(np.median(cpp)),
         "realtime_factor_min_max": [min(cpp), max(cpp)]}
@@ -199,6 +270,77 @@ def run(duration=None, repeat=3):
     return results
 
 
+# Run in a fresh interpreter on the checkout under test: the wall time of
+# one closed loop (building excluded), as a line of JSON.
+_ONE_LOOP = """
+import json, sys
+from drake_vio.scenario import load_scenario
+from drake_vio.simulate import simulate
+scenario = load_scenario(name=sys.argv[1])
+if sys.argv[2] != "none":
+    scenario.duration = float(sys.argv[2])
+_, _, wall, status = simulate(scenario, progress=False)
+print(json.dumps({"wall_s": wall, "simulated_s": scenario.duration,
+                  "status": status.status}))
+"""
+
+
+def _loop_in_checkout(checkout, name, duration):
+    env = dict(os.environ, PYTHONPATH=str(checkout))
+    done = subprocess.run(
+        [sys.executable, "-c", _ONE_LOOP, name, str(duration or "none")],
+        env=env, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"bench --against: the run in {checkout} "
+                           f"failed: {tail}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def against(other, duration=None, repeat=3):
+    """Real-time factors of the ``paper`` and ``realistic`` loops of this
+    checkout and of the checkout ``other`` (a source tree with a
+    ``drake_vio`` package, e.g. a ``git worktree`` of an older commit),
+    each run in a fresh interpreter, interleaved; medians and the ratio
+    this / other."""
+    here = Path(__file__).resolve().parent.parent
+    other = Path(other).resolve()
+    if not (other / "drake_vio" / "__init__.py").is_file():
+        raise ValueError(f"--against: {other} has no drake_vio package; "
+                         f"give the root of a checkout (git worktree add)")
+    walls = {(side, name): [] for side in ("this", "other")
+             for name in ("paper", "realistic")}
+    for round_ in range(repeat):
+        for name in ("paper", "realistic"):
+            for side, checkout in (("this", here), ("other", other)):
+                print(f"bench --against {round_ + 1}/{repeat}: {name}, "
+                      f"{side} ({checkout}) …", file=sys.stderr)
+                run = _loop_in_checkout(checkout, name, duration)
+                walls[side, name].append(run["simulated_s"] / run["wall_s"])
+    results = {"this": str(here), "other": str(other), "repeat": repeat}
+    for name in ("paper", "realistic"):
+        this = float(np.median(walls["this", name]))
+        that = float(np.median(walls["other", name]))
+        results[name] = {"this_realtime_factor": this,
+                         "other_realtime_factor": that,
+                         "this_over_other": this / that,
+                         "this_all": sorted(walls["this", name]),
+                         "other_all": sorted(walls["other", name])}
+    return results
+
+
+def main_against(other, duration=None, repeat=3):
+    results = against(other, duration, repeat)
+    print(json.dumps(results, indent=2))
+    print(f"\nreal-time factor, median of {repeat}, this checkout against "
+          f"{results['other']}:")
+    for name in ("paper", "realistic"):
+        entry = results[name]
+        print(f"  {name:10s} {entry['this_realtime_factor']:7.2f}×  "
+              f"{entry['other_realtime_factor']:7.2f}×   this/other "
+              f"{entry['this_over_other']:.3f}")
+
+
 def main(duration=None, repeat=3):
     results = run(duration, repeat)
     print(json.dumps(results, indent=2))
@@ -215,3 +357,8 @@ def main(duration=None, repeat=3):
               f"[{low:.2f} – {high:.2f}]")
     for key, value in results["per_call"].items():
         print(f"  {key:24s} {value:8.1f} µs")
+    print("\nper call, numpy reference against float kernel:")
+    for key, entry in results["kernels"].items():
+        print(f"  {key:24s} {entry['reference_us']:8.1f} µs  "
+              f"{entry['kernel_us']:8.1f} µs  "
+              f"{entry['reference_over_kernel']:5.1f}×")

@@ -110,6 +110,11 @@ def _diagram(args):
 
 
 def _bench(args):
+    if args.against is not None:
+        from drake_vio.bench import main_against
+        main_against(args.against, duration=args.duration,
+                     repeat=args.repeat)
+        return
     from drake_vio.bench import main as bench_main
     bench_main(duration=args.duration, repeat=args.repeat)
 
@@ -231,6 +236,11 @@ def make_parser():
     bench.add_argument("--repeat", type=_positive_int, default=3,
                        help="runs of each loop, interleaved; the median is "
                             "reported (default: %(default)s)")
+    bench.add_argument("--against", metavar="CHECKOUT", default=None,
+                       help="instead: the paper and realistic loops of this "
+                            "checkout against those of another source tree "
+                            "(e.g. `git worktree add /tmp/old HEAD~3`), "
+                            "each in a fresh interpreter, interleaved")
     bench.set_defaults(func=_bench)
 
     demo = _demo_parser(

@@ -10,6 +10,8 @@ This is the only module that knows how the blocks connect::
       └── friction ◀── q̇          (zero-order hold at the control rate) ◀─┘
 """
 
+from dataclasses import replace
+
 import numpy as np
 from pydrake.multibody.plant import (
     AddMultibodyPlantSceneGraph,
@@ -19,15 +21,12 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 
 from drake_vio.arm import add_hydraulic_arm, solve_tool_pose_ik
-from drake_vio.controller.gains import ControllerGains
 from drake_vio.controller.model import make_controller_plant
 from drake_vio.controller.system import (
-    ControllerConfig,
     HybridTaskSpaceController,
 )
-from drake_vio.friction import Friction, FrictionParams, default_friction
-from drake_vio.observer.gains import ObserverGains
-from drake_vio.observer.system import HybridObserver, ObserverConfig
+from drake_vio.friction import Friction, FrictionParams
+from drake_vio.observer.system import HybridObserver
 from drake_vio.sensors.encoders import add_encoders
 from drake_vio.sensors.imu import add_imu
 from drake_vio.sensors.stereo import add_stereo_landmark_sensor
@@ -44,54 +43,24 @@ _OBSERVER_INPUTS = {"gyro": "imu", "accel": "imu", "landmarks": "stereo",
 
 
 def observer_config(scenario):
-    o = scenario.observer
-    return ObserverConfig(
-        gains=ObserverGains(k_R=o.k_R, k_v1=o.k_v1, k_v2=o.k_v2, k_p=o.k_p,
-                            landmark_weight=o.landmark_weight,
-                            jump_angle=o.jump_angle,
-                            delta_fraction=o.delta_fraction,
-                            hybrid=o.hybrid),
-        initial_position=list(o.initial_position),
-        initial_velocity=list(o.initial_velocity),
-        initial_rpy_deg=list(o.initial_rpy_deg),
-        # Continuous measurements need no prediction (nor its per-step
-        # update).
-        predict_held_measurements=(o.predict_held_measurements
-                                   and scenario.stereo.rate_hz > 0),
-        frame_rate_hz=scenario.stereo.rate_hz or None)
+    """The scenario's observer section, with the held-frame prediction off
+    for a continuous camera (nothing is held, and its per-step update would
+    cost for nothing)."""
+    config = scenario.observer
+    return replace(config, predict_held_measurements=(
+        config.predict_held_measurements and scenario.stereo.rate_hz > 0))
 
 
 def controller_config(scenario):
-    c = scenario.controller
-    plant_friction = default_friction()
-    scale = 1.0 + c.friction_error
-    friction = FrictionParams(
-        coulomb=[scale * f for f in plant_friction.coulomb],
-        viscous=[scale * b for b in plant_friction.viscous],
-        epsilon=plant_friction.epsilon)
-    return ControllerConfig(
-        gains=ControllerGains(k_c=list(c.k_c), k_d=c.k_d,
-                              theta_bar=c.theta_bar, gamma=c.gamma,
-                              k_theta=c.k_theta, delta=c.delta),
-        hybrid=c.hybrid, variant=c.variant,
-        compensate_friction=c.compensate_friction, friction=friction,
-        friction_compensation_epsilon=c.friction_compensation_epsilon,
-        startup=c.startup, engage_residual_m=c.engage_residual_m,
-        engage_dwell_s=c.engage_dwell_s,
-        engage_min_landmarks=c.engage_min_landmarks,
-        engage_blend=c.engage_blend,
-        engage_speed_fraction=c.engage_speed_fraction,
-        engage_blend_min_s=c.engage_blend_min_s,
-        fallback_lost_s=c.fallback_lost_s,
-        fallback_residual_m=c.fallback_residual_m,
-        startup_check_hz=c.startup_check_hz)
-
-
-def trajectory_system(scenario):
-    t = scenario.trajectory
-    return SquareTrajectory(center=t.center, side=t.side, plane=t.plane,
-                            seconds_per_side=t.seconds_per_side,
-                            start_s=t.start_s, rpy_deg=t.rpy_deg)
+    """The scenario's controller section, compensating its friction model
+    scaled by 1 + ``friction_error``."""
+    config = scenario.controller
+    scale = 1.0 + config.friction_error
+    friction = config.friction
+    return replace(config, friction=FrictionParams(
+        coulomb=[scale * f for f in friction.coulomb],
+        viscous=[scale * b for b in friction.viscous],
+        epsilon=friction.epsilon))
 
 
 def build_closed_loop(scenario, visualize=None, log=True, geometry=None):
@@ -157,14 +126,15 @@ def _build_closed_loop(scenario, visualize, log, geometry):
                                       scenario.encoders)
 
     observer = builder.AddNamedSystem("observer", HybridObserver(
-        scenario.landmarks, gravity, observer_config(scenario)))
+        scenario.landmarks, gravity, observer_config(scenario),
+        frame_rate_hz=scenario.stereo.rate_hz or None))
     for port, source in _OBSERVER_INPUTS.items():
         builder.Connect(blocks[source].GetOutputPort(port),
                         observer.GetInputPort(port))
     blocks["observer"] = observer
 
-    trajectory = builder.AddNamedSystem("trajectory",
-                                        trajectory_system(scenario))
+    trajectory = builder.AddNamedSystem(
+        "trajectory", SquareTrajectory(scenario.trajectory))
     blocks["trajectory"] = trajectory
 
     controller_plant, controller_arm = make_controller_plant(

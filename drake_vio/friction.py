@@ -15,8 +15,13 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import LeafSystem
 
 from drake_vio.arm import JOINT_NAMES
+from drake_vio.validation import (
+    require_nonnegative,
+    require_positive,
+    require_shape,
+)
 
-# Joint-level friction (see the URDF comment and arm-and-scenario.md §2).
+# Joint-level friction (see the URDF comment and docs/arm.md §2).
 _DEFAULT_COULOMB = (500.0, 1300.0, 1300.0, 50.0, 50.0, 20.0)  # N·m
 _DEFAULT_VISCOUS = (200.0, 330.0, 330.0, 20.0, 20.0, 10.0)  # N·m·s/rad
 
@@ -43,30 +48,21 @@ class FrictionParams:
     def __post_init__(self):
         self.validate()
 
-    def validate(self, num_joints: int = len(JOINT_NAMES)) -> None:
+    def validate(self, num_joints: int = len(JOINT_NAMES),
+                 prefix: str = "FrictionParams") -> None:
         """Checks shapes, finiteness and signs.
 
         Args:
             num_joints: The expected number of per-joint values.
+            prefix: The name of these parameters in error messages.
 
         Raises:
             ValueError: Naming the first offending field.
         """
         for name in ("coulomb", "viscous"):
-            value = np.asarray(getattr(self, name), dtype=float)
-            if value.shape != (num_joints,):
-                raise ValueError(
-                    f"FrictionParams.{name} must have {num_joints} values, "
-                    f"got shape {value.shape}")
-            if not np.all(np.isfinite(value)) or np.any(value < 0):
-                raise ValueError(
-                    f"FrictionParams.{name} must be finite and >= 0, "
-                    f"got {value.tolist()}")
-        epsilon = float(self.epsilon)
-        if not np.isfinite(epsilon) or epsilon <= 0:
-            raise ValueError(
-                f"FrictionParams.epsilon must be finite and > 0, "
-                f"got {self.epsilon}")
+            require_nonnegative(f"{prefix}.{name}", require_shape(
+                f"{prefix}.{name}", getattr(self, name), (num_joints,)))
+        require_positive(f"{prefix}.epsilon", self.epsilon)
 
 
 def default_friction() -> FrictionParams:

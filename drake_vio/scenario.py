@@ -9,6 +9,7 @@ with its full name (``controller.k_d``) in one line.
 """
 
 import dataclasses
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,14 +19,15 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from drake_vio.arm import MODELS_DIR
-from drake_vio.controller.system import STARTUPS, VARIANTS
+from drake_vio.controller.system import ControllerConfig
 from drake_vio.landmarks import DEFAULT_LANDMARKS_W, validate_landmarks
+from drake_vio.observer.system import ObserverConfig
 from drake_vio.run_status import FailureConfig
 from drake_vio.sensors.encoders import EncoderConfig
 from drake_vio.sensors.imu import ImuConfig
 from drake_vio.sensors.stereo import StereoConfig
+from drake_vio.trajectory import SquareConfig
 from drake_vio.validation import (
-    require_nonnegative,
     require_positive,
     require_shape,
     scenario_errors,
@@ -36,78 +38,6 @@ SCENARIO_DIR = MODELS_DIR / "scenarios"
 MAX_RATE_HZ = 10_000.0
 MIN_PERIOD_S = 1e-4
 MAX_DURATION_S = 3600.0
-
-
-@dataclass
-class TrajectoryScenario:
-    """The desired square (arm-and-scenario.md §3)."""
-
-    center: list[float] = field(default_factory=lambda: [3.25, 0.0, 1.0])
-    side: float = 0.5
-    plane: str = "xz"
-    seconds_per_side: float = 5.0
-    start_s: float = 3.0
-    rpy_deg: list[float] = field(default_factory=lambda: [0.0, 90.0, 0.0])
-
-
-@dataclass
-class ObserverScenario:
-    """The hybrid observer (docs/math.md §2; docs/observer.md). ``k_R`` null =
-    ḡ²."""
-
-    initial_position: list[float] = field(
-        default_factory=lambda: [3.6, 0.0, 1.0])
-    initial_rpy_deg: list[float] = field(
-        default_factory=lambda: [0.0, 0.0, 0.0])
-    initial_velocity: list[float] = field(
-        default_factory=lambda: [0.0, 0.0, 0.0])
-    hybrid: bool = True
-    k_R: typing.Optional[float] = None
-    k_v1: float = 9.0
-    k_v2: float = 25.0
-    k_p: float = 6.0
-    landmark_weight: float = 1.0
-    jump_angle: float = 2.5132741228718345  # 0.8π
-    delta_fraction: float = 0.3
-    predict_held_measurements: bool = True
-
-
-@dataclass
-class ControllerScenario:
-    """The hybrid task-space controller (docs/math.md §3–4).
-
-    ``rate_hz`` 0 = continuous; otherwise the torque is held by a
-    zero-order hold at that rate. ``friction_compensation_epsilon`` null =
-    the model's own ε (exact compensation); a wider ε keeps the compensation
-    from chattering when noisy encoder velocities cross zero.
-    ``mass_error`` and ``friction_error`` are the relative errors of the
-    controller's own model (0.05 = 5 % heavier / more friction than the
-    plant). ``delta`` null = gap*/2.
-    """
-
-    hybrid: bool = True
-    variant: str = "corrected"
-    k_c: list[float] = field(default_factory=lambda: [300.0] * 4)
-    k_d: float = 5.0
-    theta_bar: float = 0.3141592653589793  # π/10
-    gamma: float = 100.0
-    k_theta: float = 0.1
-    delta: typing.Optional[float] = None
-    rate_hz: float = 0.0
-    compensate_friction: bool = True
-    friction_compensation_epsilon: typing.Optional[float] = None
-    mass_error: float = 0.0
-    friction_error: float = 0.0
-    startup: str = "hold_until_observer_converged"
-    engage_residual_m: float = 0.002
-    engage_dwell_s: float = 0.25
-    engage_min_landmarks: int = 3
-    engage_blend: bool = True
-    engage_speed_fraction: float = 0.6
-    engage_blend_min_s: float = 0.5
-    fallback_lost_s: float = 0.5
-    fallback_residual_m: float = 0.05
-    startup_check_hz: float = 100.0
 
 
 @dataclass
@@ -129,8 +59,7 @@ class Scenario:
     log_period_s: float = 0.01
     landmarks: list[list[float]] = field(
         default_factory=lambda: DEFAULT_LANDMARKS_W.tolist())
-    trajectory: TrajectoryScenario = field(
-        default_factory=TrajectoryScenario)
+    trajectory: SquareConfig = field(default_factory=SquareConfig)
     # The defaults are the paper scenario's (models/scenarios/paper.yaml):
     # ideal, continuous sensors, so that a file with only a few fields is
     # a consistent scenario.
@@ -139,9 +68,10 @@ class Scenario:
         default_factory=lambda: StereoConfig(ideal=True, rate_hz=0.0))
     encoders: EncoderConfig = field(
         default_factory=lambda: EncoderConfig(ideal=True))
-    observer: ObserverScenario = field(default_factory=ObserverScenario)
-    controller: ControllerScenario = field(
-        default_factory=ControllerScenario)
+    # The blocks' own configs, as they are (their defaults are the paper
+    # scenario's too).
+    observer: ObserverConfig = field(default_factory=ObserverConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
     arm: ArmScenario = field(default_factory=ArmScenario)
     failure: FailureConfig = field(default_factory=FailureConfig)
     simulator: SimulatorConfig = field(
@@ -183,39 +113,12 @@ class Scenario:
                 "controller: set controller.rate_hz > 0 (e.g. the encoders' "
                 "rate) or encoders: {ideal: true}")
         validate_landmarks(self.landmarks)
-        t = self.trajectory
-        require_shape("trajectory.center", t.center, (3,))
-        require_shape("trajectory.rpy_deg", t.rpy_deg, (3,))
-        require_positive("trajectory.side", t.side)
-        require_positive("trajectory.seconds_per_side", t.seconds_per_side)
-        require_nonnegative("trajectory.start_s", t.start_s)
-        if t.plane not in ("xz", "xy", "yz"):
-            raise ValueError(f"trajectory.plane must be xz, xy or yz (got "
-                             f"{t.plane!r})")
+        self.trajectory.validate("trajectory")
         self.imu.validate()
         self.stereo.validate()
         self.encoders.validate()
-        o = self.observer
-        for name in ("initial_position", "initial_rpy_deg",
-                     "initial_velocity"):
-            require_shape(f"observer.{name}", getattr(o, name), (3,))
-        c = self.controller
-        if c.variant not in VARIANTS:
-            raise ValueError(f"controller.variant must be one of "
-                             f"{', '.join(VARIANTS)} (got {c.variant!r})")
-        if c.startup not in STARTUPS:
-            raise ValueError(f"controller.startup must be one of "
-                             f"{', '.join(STARTUPS)} (got {c.startup!r})")
-        require_shape("controller.k_c", c.k_c, (4,))
-        require_nonnegative("controller.rate_hz", c.rate_hz)
-        require_positive("controller.engage_residual_m",
-                         c.engage_residual_m)
-        for name in ("mass_error", "friction_error"):
-            value = float(require_shape(f"controller.{name}",
-                                        getattr(c, name), ()))
-            if value <= -1.0:
-                raise ValueError(f"controller.{name} must be > -1 (got "
-                                 f"{value})")
+        self.observer.validate("observer")
+        self.controller.validate("controller")
         require_shape("arm.initial_joint_offset_deg",
                       self.arm.initial_joint_offset_deg, (6,))
         self.failure.validate()
@@ -259,7 +162,7 @@ def _check_value(value, kind, name):
     origin = typing.get_origin(kind)
     if kind is typing.Any:
         return
-    if origin is typing.Union:  # Optional[...]
+    if origin in (typing.Union, types.UnionType):  # Optional[...], X | None
         if value is None:
             return
         kind = next(k for k in typing.get_args(kind) if k is not type(None))

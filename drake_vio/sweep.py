@@ -429,7 +429,9 @@ def wilson_interval(successes, n, z=1.959963984540054):
     denominator = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / denominator
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denominator
-    return [max(0.0, centre - half), min(1.0, centre + half)]
+    # The interval holds p; rounding can put an end a few ulp past it
+    # (at p = 1, centre + half < 1 for some n).
+    return [min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half))]
 
 
 _WORST_BY = ("observer.attitude_converged_s", "observer.position_converged_s",

@@ -1,4 +1,6 @@
-"""Desired paths for the tool (arm-and-scenario.md §3)."""
+"""Desired paths for the tool (docs/arm.md §3)."""
+
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -8,11 +10,15 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_vio.arm import solve_tool_pose_ik
 from drake_vio.scratch import declare_scratch
-from drake_vio.validation import require_positive, require_shape
+from drake_vio.validation import (
+    require_nonnegative,
+    require_positive,
+    require_shape,
+)
 
 _PLANES = {"xz": (0, 2), "xy": (0, 1), "yz": (1, 2)}
 
-# The tool x-axis points to world −z (R_d = R_y(π/2), arm-and-scenario.md §3).
+# The tool x-axis points to world −z (R_d = R_y(π/2), docs/arm.md §3).
 R_W_TOOL_DOWN = RotationMatrix.MakeYRotation(np.pi / 2)
 
 
@@ -76,8 +82,43 @@ def square_position(t, center=(3.25, 0.0, 1.0), side=0.5,
             dds / seconds_per_side**2 * delta)
 
 
+@dataclass
+class SquareConfig:
+    """The desired square: the scenario's ``trajectory`` section. The
+    defaults are the paper scenario's (docs/arm.md §3: a 50 cm square in
+    the x-z plane, 5 s per side, the tool pointing down).
+
+    Attributes:
+        center, side, plane: the square (``square_corners``).
+        seconds_per_side: duration of each side [s].
+        start_s: rest at the first corner before the lap [s].
+        rpy_deg: R_WTd as roll-pitch-yaw in degrees; [0, 90, 0] points the
+            tool x-axis to world −z.
+    """
+
+    center: list[float] = field(default_factory=lambda: [3.25, 0.0, 1.0])
+    side: float = 0.5
+    plane: str = "xz"
+    seconds_per_side: float = 5.0
+    start_s: float = 3.0
+    rpy_deg: list[float] = field(default_factory=lambda: [0.0, 90.0, 0.0])
+
+    def validate(self, prefix="trajectory"):
+        """Raises ValueError naming the first bad field; returns ``self``."""
+        require_shape(f"{prefix}.center", self.center, (3,))
+        require_shape(f"{prefix}.rpy_deg", self.rpy_deg, (3,))
+        require_positive(f"{prefix}.side", self.side)
+        require_positive(f"{prefix}.seconds_per_side", self.seconds_per_side)
+        require_nonnegative(f"{prefix}.start_s", require_shape(
+            f"{prefix}.start_s", self.start_s, ()))
+        if self.plane not in _PLANES:
+            raise ValueError(f"{prefix}.plane must be one of "
+                             f"{', '.join(_PLANES)} (got {self.plane!r})")
+        return self
+
+
 class SquareTrajectory(LeafSystem):
-    """The desired tool motion (paper §V; arm-and-scenario.md §3): rest at
+    """The desired tool motion (paper §V; docs/arm.md §3): rest at
     the first corner for ``start_s``, one lap of the square with
     rest-to-rest time scaling on each side, then rest.
 
@@ -87,29 +128,21 @@ class SquareTrajectory(LeafSystem):
     is constant, so ω_d = 0, v_d = R_dᵀ ṗ_d and ż_d = [0; R_dᵀ p̈_d].
 
     Args:
-        center, side, plane: the square (``square_corners``).
-        seconds_per_side: duration of each side.
-        start_s: rest before the lap.
-        rpy_deg: R_WTd as roll-pitch-yaw in degrees; the default [0, 90, 0]
-            points the tool x-axis to world −z.
+        config: SquareConfig (None = the paper's square).
     """
 
-    def __init__(self, center=(3.25, 0.0, 1.0), side=0.5, plane="xz",
-                 seconds_per_side=5.0, start_s=0.0, rpy_deg=(0.0, 90.0, 0.0)):
+    def __init__(self, config: SquareConfig | None = None):
         super().__init__()
-        self._center = require_shape("trajectory.center", center, (3,))
-        self._side = require_positive("trajectory.side", side)
-        self._T = require_positive("trajectory.seconds_per_side",
-                                   seconds_per_side)
-        self._start = float(require_shape("trajectory.start_s", start_s, ()))
-        if self._start < 0:
-            raise ValueError(
-                f"trajectory.start_s must not be negative (got {start_s})")
-        square_corners(self._center, self._side, plane)  # checks the plane
-        self._plane = plane
-        self._R = RollPitchYaw(np.radians(require_shape(
-            "trajectory.rpy_deg", rpy_deg, (3,)))).ToRotationMatrix()
-        self._corners = square_corners(self._center, self._side, plane)
+        config = (SquareConfig() if config is None else config).validate()
+        self._center = np.asarray(config.center, dtype=float)
+        self._side = float(config.side)
+        self._T = float(config.seconds_per_side)
+        self._start = float(config.start_s)
+        self._plane = config.plane
+        self._R = RollPitchYaw(np.radians(
+            config.rpy_deg)).ToRotationMatrix()
+        self._corners = square_corners(self._center, self._side,
+                                       self._plane)
         self._R_T = self._R.matrix().T
         self._deltas = np.roll(self._corners, -1, axis=0) - self._corners
         self._deltas_T = [tuple(d) for d in

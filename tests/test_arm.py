@@ -1,6 +1,6 @@
 """Tests of the hydraulic arm model, its frames, IK and friction.
 
-Expected values come from the design tables (arm-and-scenario.md §2, §3),
+Expected values come from the design tables (docs/arm.md §2, §3),
 copied here, not from the code under test.
 """
 

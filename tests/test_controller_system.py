@@ -67,8 +67,7 @@ def _X_ST(plant, arm):
 
 def _controller(**config):
     plant, arm = make_controller_plant()
-    config.setdefault("gains", GAINS)
-    config.setdefault("startup", "none")
+    config = {**vars(GAINS), "startup": "none", **config}
     controller = HybridTaskSpaceController(
         plant, arm, _X_ST(plant, arm), ControllerConfig(**config))
     return controller, plant, arm
@@ -517,7 +516,7 @@ def _X_e(angle_deg, axis, p):
 @pytest.mark.slow
 def test_closed_loop_converges_on_the_arm(hybrid, z_d):
     X_e0 = _X_e(15.0, AXIS_111, [0.03, -0.02, 0.01])
-    config = ControllerConfig(gains=GAINS, hybrid=hybrid, startup="none",
+    config = ControllerConfig(**vars(GAINS), hybrid=hybrid, startup="none",
                               compensate_friction=False)
     simulator, controller, _ = _closed_loop(config, X_e0, z_d)
     log = _run(simulator, controller, 3.0)
@@ -548,7 +547,7 @@ def test_paper_literal_law_does_not_converge_where_the_corrected_does():
     X_e0 = _X_e(60.0, AXIS_RANDOM, [0.05, -0.02, 0.01])
     finals = {}
     for variant in ("corrected", "paper_literal"):
-        config = ControllerConfig(gains=GAINS, variant=variant,
+        config = ControllerConfig(**vars(GAINS), variant=variant,
                                   startup="none", compensate_friction=False)
         simulator, controller, _ = _closed_loop(config, X_e0)
         log = _run(simulator, controller, 3.0)
@@ -562,7 +561,7 @@ def test_paper_literal_law_does_not_converge_where_the_corrected_does():
 
 def test_jumps_at_initialization_from_180_degrees():
     X_e0 = _X_e(180.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])
-    config = ControllerConfig(gains=GAINS, startup="none",
+    config = ControllerConfig(**vars(GAINS), startup="none",
                               compensate_friction=False)
     simulator, controller, _ = _closed_loop(config, X_e0)
     context = controller.GetMyContextFromRoot(simulator.get_context())
@@ -594,7 +593,7 @@ def test_jump_at_t0_when_the_pose_source_changes_at_its_initialization():
                                        arm.imu_frame)
     flipped = X_WS.multiply(RigidTransform(RotationMatrix.MakeZRotation(
         math.pi), [0.0, 0.0, 0.0]))
-    config = ControllerConfig(gains=GAINS, startup="none",
+    config = ControllerConfig(**vars(GAINS), startup="none",
                               compensate_friction=False)
     simulator, controller, _ = _closed_loop(
         config, np.eye(4), pose_at_init=(X_WS, flipped))
@@ -625,7 +624,7 @@ class _StepResidual(LeafSystem):
 
 def test_startup_holds_until_the_residual_is_small():
     X_e0 = _X_e(180.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])  # in the jump set
-    config = ControllerConfig(gains=GAINS)
+    config = ControllerConfig(**vars(GAINS))
     simulator, controller, plant = _closed_loop(
         config, X_e0, residual=ConstantVectorSource([0.05]))
     context = controller.GetMyContextFromRoot(simulator.get_context())
@@ -649,7 +648,8 @@ def test_hold_torque_away_from_q_hold():
     """τ = −τ_g(q) + K_p (q_hold − q) − K_d q̇ + F̂(q̇) (wide ε)."""
     params = default_friction()
     controller, plant, _ = _controller(
-        startup="hold_until_observer_converged", friction=params)
+        startup="hold_until_observer_converged", friction=params,
+        friction_compensation_epsilon=0.05)
     context = controller.CreateDefaultContext()
     controller.GetInputPort("observer_residual").FixValue(context, [1.0])
     controller.GetInputPort("joint_state").FixValue(context, np.r_[Q0,
@@ -686,7 +686,7 @@ class _Schedule(LeafSystem):
 def test_a_brief_dip_of_the_residual_does_not_engage():
     """Below the threshold for 0.1 s, less than the 0.25 s dwell."""
     X_e0 = _X_e(180.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])
-    config = ControllerConfig(gains=GAINS, compensate_friction=False)
+    config = ControllerConfig(**vars(GAINS), compensate_friction=False)
     simulator, controller, _ = _closed_loop(
         config, X_e0, residual=_StepResidual(0.05, 0.001, 0.2, 0.3))
     log = _run(simulator, controller, 0.6)
@@ -701,7 +701,7 @@ def test_engages_after_the_dwell(blend):
     desired pose starts at the estimate (X_e = I), so no jump is needed
     and the error stays small while the desired pose moves to the path."""
     X_e0 = _X_e(180.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])
-    config = ControllerConfig(gains=GAINS, compensate_friction=False,
+    config = ControllerConfig(**vars(GAINS), compensate_friction=False,
                               engage_blend=blend)
     simulator, controller, _ = _closed_loop(
         config, X_e0, residual=_StepResidual(0.05, 0.001, 0.2, 10.0))
@@ -726,7 +726,7 @@ def test_falls_back_to_the_hold_and_re_engages():
     """Residual above fallback_residual_m at 0.8 s: hold at the current q;
     consistent again from 1.0 s: re-engaged after the dwell."""
     X_e0 = _X_e(20.0, AXIS_111, [0.02, 0.0, 0.0])
-    config = ControllerConfig(gains=GAINS, compensate_friction=False)
+    config = ControllerConfig(**vars(GAINS), compensate_friction=False)
     residual = _Schedule([(0.0, 0.001), (0.8, 0.2), (1.0, 0.001)])
     simulator, controller, plant = _closed_loop(config, X_e0,
                                                 residual=residual)
@@ -745,7 +745,7 @@ def test_falls_back_to_the_hold_and_re_engages():
 @pytest.mark.slow
 def test_falls_back_when_landmarks_are_lost():
     X_e0 = _X_e(20.0, AXIS_111, [0.02, 0.0, 0.0])
-    config = ControllerConfig(gains=GAINS, compensate_friction=False,
+    config = ControllerConfig(**vars(GAINS), compensate_friction=False,
                               fallback_lost_s=0.3)
     simulator, controller, _ = _closed_loop(
         config, X_e0, residual=ConstantVectorSource([0.001]),
@@ -758,7 +758,7 @@ def test_falls_back_when_landmarks_are_lost():
 
 
 def test_engaged_from_the_start_without_a_residual_input():
-    config = ControllerConfig(gains=GAINS, compensate_friction=False)
+    config = ControllerConfig(**vars(GAINS), compensate_friction=False)
     simulator, controller, _ = _closed_loop(
         config, _X_e(10.0, AXIS_111, [0.01, 0.0, 0.0]))
     simulator.Initialize()
@@ -778,7 +778,9 @@ def _bad_friction():
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    (dict(gains=ControllerGains(k_d=-1.0)), "controller.k_d"),
+    (dict(k_d=-1.0), "controller.k_d"),
+    (dict(rate_hz=-1.0), "controller.rate_hz"),
+    (dict(mass_error=-1.0), "controller.mass_error"),
     (dict(hybrid="yes"), "controller.hybrid"),
     (dict(variant="literal"), "controller.variant"),
     (dict(compensate_friction=1), "controller.compensate_friction"),
@@ -805,7 +807,7 @@ def test_bad_config_raises_naming_the_field(kwargs, field):
 
 def test_default_config_is_valid():
     config = ControllerConfig().validate()
-    assert config.friction_compensation_epsilon > default_friction().epsilon
+    assert config.friction_compensation_epsilon is None  # the plant's ε
     assert config.startup == "hold_until_observer_converged"
 
 
@@ -818,7 +820,7 @@ def test_only_the_hybrid_law_leaves_a_180_degree_error_on_the_arm():
     X_e0 = _X_e(180.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])
     final = {}
     for hybrid in (False, True):
-        config = ControllerConfig(gains=GAINS, hybrid=hybrid, startup="none",
+        config = ControllerConfig(**vars(GAINS), hybrid=hybrid, startup="none",
                                   compensate_friction=False)
         simulator, controller, _ = _closed_loop(config, X_e0)
         log = _run(simulator, controller, 1.5)

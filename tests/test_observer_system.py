@@ -17,10 +17,8 @@ GEOMETRY = landmark_geometry(rb.LANDMARKS_6_1, [1] * 4,
 
 
 def _observer(**kwargs):
-    gains = ObserverGains(landmark_weight=0.25,
-                          hybrid=kwargs.pop("hybrid", True))
     return HybridObserver(rb.LANDMARKS_6_1, rb.GRAVITY,
-                          ObserverConfig(gains=gains, **kwargs))
+                          ObserverConfig(landmark_weight=0.25, **kwargs))
 
 
 def _run(R_err, p_hat=None, v_hat=None, duration=3.0, frame_rate_hz=None,
@@ -219,10 +217,9 @@ def test_pose_output_is_the_estimate():
     ("delta_fraction", 1.0, "observer.delta_fraction"),
     ("k_R", float("nan"), "observer.k_R")])
 def test_bad_gains_are_rejected(field, value, match):
-    gains = ObserverGains(**{field: value})
     with pytest.raises(ValueError, match=match):
         HybridObserver(rb.LANDMARKS_6_1, rb.GRAVITY,
-                       ObserverConfig(gains=gains))
+                       ObserverConfig(**{field: value}))
 
 
 def test_only_valid_landmarks_count():
@@ -235,8 +232,8 @@ def test_only_valid_landmarks_count():
     context = _fixed_context(full, y=y, valid=[1, 1, 1, 0])
     R = rodrigues(0.5, [1, 0, 1])
     full.set_estimate(context, R, [0.1, 0, 0], [0.2, 0.1, 0.9])
-    three = HybridObserver(rb.LANDMARKS_6_1[:3], rb.GRAVITY, ObserverConfig(
-        gains=ObserverGains(landmark_weight=0.25)))
+    three = HybridObserver(rb.LANDMARKS_6_1[:3], rb.GRAVITY,
+                           ObserverConfig(landmark_weight=0.25))
     context3 = three.CreateDefaultContext()
     for name in ("gyro", "accel", "capture_time"):
         three.GetInputPort(name).FixValue(

@@ -6,6 +6,7 @@ from pydrake.math import RollPitchYaw
 
 from drake_vio.lie import se3_log
 from drake_vio.trajectory import (
+    SquareConfig,
     SquareTrajectory,
     square_corners,
     square_position,
@@ -20,7 +21,7 @@ def test_corners_are_the_papers():
 
 
 def test_timing_rest_lap_rest():
-    traj = SquareTrajectory(seconds_per_side=5.0, start_s=2.0)
+    traj = SquareTrajectory(SquareConfig(seconds_per_side=5.0, start_s=2.0))
     corners = square_corners()
     for t, k in ((0.0, 0), (2.0, 0), (7.0, 1), (12.0, 2), (17.0, 3),
                  (22.0, 0), (30.0, 0)):
@@ -36,7 +37,7 @@ def test_timing_rest_lap_rest():
 
 @pytest.mark.parametrize("t", [2.7, 6.1, 9.9, 13.3, 19.2])
 def test_twist_and_rate_match_finite_differences(t):
-    traj = SquareTrajectory(seconds_per_side=5.0, start_s=2.0)
+    traj = SquareTrajectory(SquareConfig(seconds_per_side=5.0, start_s=2.0))
     h = 1e-5
     X_minus, z_minus, _ = traj.motion(t - h)
     X_plus, z_plus, _ = traj.motion(t + h)
@@ -51,9 +52,9 @@ def test_twist_and_rate_match_finite_differences(t):
 
 @pytest.mark.parametrize("t", [0.0, 1.3, 4.0, 6.5, 12.2, 19.0, 25.0])
 def test_motion_matches_square_position_in_another_plane(t):
-    traj = SquareTrajectory(center=(1.0, 2.0, 0.5), side=0.3, plane="xy",
-                            seconds_per_side=2.0, start_s=1.0,
-                            rpy_deg=(10.0, -20.0, 30.0))
+    traj = SquareTrajectory(SquareConfig(
+        center=[1.0, 2.0, 0.5], side=0.3, plane="xy", seconds_per_side=2.0,
+        start_s=1.0, rpy_deg=[10.0, -20.0, 30.0]))
     p, v, a = square_position(t - 1.0, (1.0, 2.0, 0.5), 0.3, 2.0, "xy")
     R = RollPitchYaw(np.radians([10.0, -20.0, 30.0])).ToRotationMatrix()
     X, z, zdot = traj.motion(t)
@@ -66,7 +67,7 @@ def test_motion_matches_square_position_in_another_plane(t):
 
 
 def test_output_ports_follow_time():
-    traj = SquareTrajectory(start_s=1.0)
+    traj = SquareTrajectory(SquareConfig(start_s=1.0))
     context = traj.CreateDefaultContext()
     context.SetTime(3.5)
     X = traj.GetOutputPort("desired_pose").Eval(context)
@@ -82,7 +83,15 @@ def test_output_ports_follow_time():
     ({"seconds_per_side": -1.0}, "trajectory.seconds_per_side"),
     ({"plane": "xw"}, "trajectory.plane"),
     ({"center": [1, 2]}, "trajectory.center"),
-    ({"start_s": -1.0}, "trajectory.start_s")])
+    ({"start_s": -1.0}, "trajectory.start_s"),
+    ({"rpy_deg": [0.0, 90.0]}, "trajectory.rpy_deg")])
 def test_bad_parameters(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        SquareTrajectory(**kwargs)
+        SquareTrajectory(SquareConfig(**kwargs))
+
+
+def test_the_default_square_is_the_papers_scenario():
+    """The block's default config is the paper scenario's trajectory
+    (docs/arm.md §3), read from the shipped scenario file."""
+    from drake_vio.scenario import load_scenario
+    assert load_scenario(name="paper").trajectory == SquareConfig()

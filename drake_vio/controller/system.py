@@ -109,7 +109,11 @@ from drake_vio.friction import (
 )
 from drake_vio.lie import rotation_angle
 from drake_vio.scratch import declare_scratch
-from drake_vio.validation import require_positive
+from drake_vio.validation import (
+    require_nonnegative,
+    require_positive,
+    require_shape,
+)
 
 STARTUPS = ("hold_until_observer_converged", "none")
 
@@ -122,29 +126,42 @@ _MAX_JUMPS_PER_UPDATE = 100  # a guard: each jump lowers Φ by ≥ δ
 
 
 @dataclass
-class ControllerConfig:
-    """Everything the controller needs besides its model and X_ST.
+class ControllerConfig(ControllerGains):
+    """Everything the controller needs besides its model and X_ST: its gains
+    (``ControllerGains``, docs/math.md §3.2-3.6, whose fields it has) and
+    the following. The defaults are the paper scenario's. It is the
+    scenario's ``controller`` section as it is.
 
     Attributes:
-        gains: ControllerGains (docs/math.md §3.2-3.6).
         hybrid: False = the smooth law: θ ≡ 0, no jumps.
-        variant: "corrected" (docs/math.md §3) or "paper_literal" (paper eqs.
-            26-29, 37; kept to reproduce erratum E8: it does not converge).
+        variant: one of ``gains.VARIANTS``: "corrected" (docs/math.md §3) or
+            "paper_literal" (paper eqs. 26-29, 37; kept to reproduce
+            erratum E8: it does not converge).
+        rate_hz: 0 = continuous; otherwise the diagram holds the torque by
+            a zero-order hold at this rate [Hz].
+        mass_error, friction_error: relative errors of the controller's own
+            model, > -1 (0.05 = 5 % heavier / more friction than the
+            plant): the diagram builds the controller's plant with masses
+            and inertias × (1 + mass_error) and compensates
+            ``friction`` × (1 + friction_error).
         compensate_friction: add F̂(q̇) to the torque.
-        friction: the friction model used for compensation (may differ
-            from the plant's).
+        friction: the friction model used for compensation (default: the
+            plant's).
         friction_compensation_epsilon: ε_c of the compensation's tanh
-            [rad/s]; wider than the plant's ε so that noisy encoder
-            velocities crossing zero do not make it chatter. None = use
-            ``friction.epsilon``.
+            [rad/s]; a wider one than the plant's ε keeps noisy encoder
+            velocities crossing zero from making it chatter. None = use
+            ``friction.epsilon`` (exact compensation).
         singular_value_threshold: σ_min of J_E below which damped least
             squares starts.
         max_damping: λ_max of the damped least squares (reached at
             σ_min = 0), > 0.
-        startup: "hold_until_observer_converged" = joint-space hold at the
-            encoder q of t = 0 until the estimate has been consistent
-            (``engagement`` module); "none" = task-space law from t = 0.
-        engage_residual_m: the residual threshold [m].
+        startup: one of ``STARTUPS``: "hold_until_observer_converged" =
+            joint-space hold at the encoder q of t = 0 until the estimate
+            has been consistent (``engagement`` module); "none" =
+            task-space law from t = 0.
+        engage_residual_m: the residual threshold [m] (2 mm: with the
+            paper's landmarks, an attitude error below 0.6°;
+            docs/controller.md, "Start-up").
         engage_dwell_s: how long the estimate must stay consistent before
             the controller engages [s].
         engage_min_landmarks: landmarks the observer must use, at least
@@ -164,16 +181,18 @@ class ControllerConfig:
         hold_kp, hold_kd: per-joint hold gains [N·m/rad], [N·m·s/rad].
     """
 
-    gains: ControllerGains = field(default_factory=ControllerGains)
     hybrid: bool = True
     variant: str = "corrected"
+    rate_hz: float = 0.0
+    mass_error: float = 0.0
+    friction_error: float = 0.0
     compensate_friction: bool = True
     friction: FrictionParams = field(default_factory=default_friction)
-    friction_compensation_epsilon: float | None = 0.05
+    friction_compensation_epsilon: float | None = None
     singular_value_threshold: float = 0.05
     max_damping: float = 0.05
     startup: str = "hold_until_observer_converged"
-    engage_residual_m: float = 0.01
+    engage_residual_m: float = 0.002
     engage_dwell_s: float = 0.25
     engage_min_landmarks: int = 3
     engage_blend: bool = True
@@ -192,31 +211,33 @@ class ControllerConfig:
             ValueError: A one-line message naming the first bad field as
                 ``{prefix}.{field}``.
         """
-        if not isinstance(self.gains, ControllerGains):
-            raise ValueError(f"{prefix}.gains must be a ControllerGains, got "
-                             f"{type(self.gains).__name__}")
-        # The gains are written flat in the scenario (controller.k_d).
-        self.gains.validate(prefix)
+        super().validate(prefix)
         for name in ("hybrid", "compensate_friction", "engage_blend"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{prefix}.{name} must be true or false, "
                                  f"got {getattr(self, name)!r}")
-        if self.variant not in VARIANTS:
-            raise ValueError(f"{prefix}.variant must be one of {VARIANTS}, "
-                             f"got {self.variant!r}")
-        if self.startup not in STARTUPS:
-            raise ValueError(f"{prefix}.startup must be one of {STARTUPS}, "
-                             f"got {self.startup!r}")
+        for name, known in (("variant", VARIANTS), ("startup", STARTUPS)):
+            if getattr(self, name) not in known:
+                raise ValueError(f"{prefix}.{name} must be one of "
+                                 f"{', '.join(known)} (got "
+                                 f"{getattr(self, name)!r})")
+        require_nonnegative(f"{prefix}.rate_hz",
+                            require_shape(f"{prefix}.rate_hz", self.rate_hz,
+                                          ()))
+        for name in ("mass_error", "friction_error"):
+            value = float(require_shape(f"{prefix}.{name}",
+                                        getattr(self, name), ()))
+            if value <= -1.0:
+                raise ValueError(f"{prefix}.{name} must be > -1 (got "
+                                 f"{value})")
         if not isinstance(self.friction, FrictionParams):
             raise ValueError(f"{prefix}.friction must be a FrictionParams, "
                              f"got {type(self.friction).__name__}")
-        try:
-            self.friction.validate(num_joints=num_joints)
-        except ValueError as error:
-            raise ValueError(f"{prefix}.friction: {error}") from None
+        self.friction.validate(num_joints=num_joints,
+                               prefix=f"{prefix}.friction")
         if self.friction_compensation_epsilon is not None:
             require_positive(f"{prefix}.friction_compensation_epsilon",
-                      self.friction_compensation_epsilon)
+                             self.friction_compensation_epsilon)
         for name in ("singular_value_threshold", "max_damping",
                      "engage_residual_m", "engage_speed_fraction",
                      "engage_blend_min_s", "fallback_lost_s",
@@ -231,10 +252,8 @@ class ControllerConfig:
                 f"{prefix}.engage_residual_m, got "
                 f"{self.fallback_residual_m!r} <= "
                 f"{self.engage_residual_m!r}")
-        dwell = float(self.engage_dwell_s)
-        if not math.isfinite(dwell) or dwell < 0.0:
-            raise ValueError(f"{prefix}.engage_dwell_s must be a finite "
-                             f"number >= 0, got {self.engage_dwell_s!r}")
+        require_nonnegative(f"{prefix}.engage_dwell_s", require_shape(
+            f"{prefix}.engage_dwell_s", self.engage_dwell_s, ()))
         if (isinstance(self.engage_min_landmarks, bool)
                 or not isinstance(self.engage_min_landmarks, int)
                 or self.engage_min_landmarks < 3):
@@ -242,16 +261,8 @@ class ControllerConfig:
                              f"whole number >= 3, got "
                              f"{self.engage_min_landmarks!r}")
         for name in ("hold_kp", "hold_kd"):
-            value = getattr(self, name)
-            try:
-                array = np.asarray(value, dtype=float)
-            except (TypeError, ValueError):
-                array = None
-            if (array is None or array.shape != (num_joints,)
-                    or not np.all(np.isfinite(array)) or np.any(array < 0)):
-                raise ValueError(
-                    f"{prefix}.{name} must be {num_joints} finite numbers "
-                    f">= 0, got {value!r}")
+            require_nonnegative(f"{prefix}.{name}", require_shape(
+                f"{prefix}.{name}", getattr(self, name), (num_joints,)))
         return self
 
 
@@ -341,8 +352,7 @@ class HybridTaskSpaceController(LeafSystem):
             raise ValueError("HybridTaskSpaceController: the controller "
                              "plant's actuation matrix must be the identity")
         self._config = config
-        self._gains = config.gains
-        self._delta = config.gains.delta_value
+        self._delta = config.delta_value
         self._paper = config.variant == "paper_literal"
         self._hybrid = config.hybrid
         self._nq = nq
@@ -371,7 +381,7 @@ class HybridTaskSpaceController(LeafSystem):
                               [float(b) for b in config.friction.viscous],
                               float(epsilon))
         # The law on floats (``kernel``); it holds constants only.
-        self._law = make_law(config.gains, config.variant, config.hybrid)
+        self._law = make_law(config, config.variant, config.hybrid)
         self._velocity_limits = [float(joint.velocity_upper_limits()[0])
                                  for joint in arm.joints]
 

@@ -12,7 +12,7 @@ Three observers share the diagram:
 """
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
@@ -20,7 +20,6 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from drake_vio.demos import rig
 from drake_vio.lie import rodrigues
-from drake_vio.observer.gains import ObserverGains
 from drake_vio.observer.system import HybridObserver, ObserverConfig
 from drake_vio.report import figures, measures, replay
 from drake_vio.report.output import staged_output_dir
@@ -44,8 +43,8 @@ class ObserverDemoConfig(rig.RigConfig):
     # frame's depth noise less (lap RMS 4.3 mm / 0.17° against 5.5 mm /
     # 0.22° for k_i = 1, seed 0), at the price of a slower attitude
     # convergence (0.9 s against 0.47 s); see docs/observer.md.
-    observer: ObserverConfig = field(default_factory=lambda: ObserverConfig(
-        gains=ObserverGains(landmark_weight=0.5)))
+    observer: ObserverConfig = field(
+        default_factory=lambda: ObserverConfig(landmark_weight=0.5))
 
 
 def _add_observer(builder, name, sensors, suffix, landmarks, gravity,
@@ -61,11 +60,9 @@ def _add_observer(builder, name, sensors, suffix, landmarks, gravity,
 
 
 def _contrast_configs(config):
-    gains = config.observer.gains
-    return {f"observer_{kind}_180": ObserverConfig(
-        gains=ObserverGains(**{**vars(gains), "hybrid": kind == "hybrid"}),
-        predict_held_measurements=config.observer.predict_held_measurements)
-        for kind in ("hybrid", "flow")}
+    return {f"observer_{kind}_180": replace(config.observer,
+                                            hybrid=kind == "hybrid")
+            for kind in ("hybrid", "flow")}
 
 
 def build(config, meshcat=None):

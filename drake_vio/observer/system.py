@@ -85,11 +85,13 @@ class ObserverMode:
 
 
 @dataclass
-class ObserverConfig:
-    """Everything the observer needs besides the landmarks.
+class ObserverConfig(ObserverGains):
+    """Everything the observer needs besides the landmarks and the camera's
+    frame rate: its gains (``ObserverGains``, docs/math.md §2.2, whose
+    fields it has) and the following. The defaults are the paper
+    scenario's. It is the scenario's ``observer`` section as it is.
 
     Attributes:
-        gains: ObserverGains (docs/math.md §2.2).
         initial_position, initial_velocity: p̂(0), v̂(0) in world.
         initial_rpy_deg: R̂(0) as roll-pitch-yaw in degrees.
         predict_held_measurements: move held frames to the present with
@@ -97,13 +99,8 @@ class ObserverConfig:
         reorthonormalize_hz: rate of the periodic housekeeping update
             (rescales the quaternions to unit norm; R̂ is a rotation at
             every evaluation regardless).
-        frame_rate_hz: the camera's frame rate, if known: new frames are
-            then picked up by a periodic update 1 µs after each capture
-            instead of a per-step update (much cheaper on a 1 ms step grid).
-            None = detect new frames at every step.
     """
 
-    gains: ObserverGains = field(default_factory=ObserverGains)
     initial_position: list[float] = field(
         default_factory=lambda: [3.6, 0.0, 1.0])
     initial_velocity: list[float] = field(
@@ -112,17 +109,20 @@ class ObserverConfig:
         default_factory=lambda: [0.0, 0.0, 0.0])
     predict_held_measurements: bool = True
     reorthonormalize_hz: float = 10.0
-    frame_rate_hz: float | None = None
 
     def validate(self, prefix="observer"):
-        self.gains.validate(prefix)
+        """Raises ValueError naming the first bad field; returns ``self``."""
+        super().validate(prefix)
         for name in ("initial_position", "initial_velocity",
                      "initial_rpy_deg"):
             require_shape(f"{prefix}.{name}", getattr(self, name), (3,))
+        if not isinstance(self.predict_held_measurements, bool):
+            raise ValueError(f"{prefix}.predict_held_measurements must be "
+                             f"true or false (got "
+                             f"{self.predict_held_measurements!r})")
         require_positive(f"{prefix}.reorthonormalize_hz",
                          self.reorthonormalize_hz)
-        if self.frame_rate_hz is not None:
-            require_positive(f"{prefix}.frame_rate_hz", self.frame_rate_hz)
+        return self
 
     def initial_rotation(self):
         return RollPitchYaw(np.radians(self.initial_rpy_deg)).ToRotationMatrix()
@@ -148,17 +148,24 @@ class HybridObserver(LeafSystem):
         landmarks_W: n×3 known landmark positions p_i.
         gravity: g in world (the plant's gravity vector).
         config: ObserverConfig.
+        frame_rate_hz: the camera's frame rate, if known: new frames are
+            then picked up by a periodic update 1 µs after each capture
+            instead of a per-step update (much cheaper on a 1 ms step grid).
+            None = detect new frames at every step.
     """
 
-    def __init__(self, landmarks_W, gravity, config: ObserverConfig):
+    def __init__(self, landmarks_W, gravity, config: ObserverConfig,
+                 frame_rate_hz=None):
         super().__init__()
         config.validate()
+        if frame_rate_hz is not None:
+            frame_rate_hz = require_positive("frame_rate_hz", frame_rate_hz)
         self._p_W = validate_landmarks(landmarks_W)
         n = self._p_W.shape[0]
         self._n = n
         self._g = require_shape("gravity", gravity, (3,))
-        self._gains = config.gains
-        self._k_R = config.gains.attitude_gain(self._g)
+        self._gains = config
+        self._k_R = config.attitude_gain(self._g)
         self._predict = config.predict_held_measurements
         self._geometries = {}
         self._floats = {}
@@ -232,9 +239,9 @@ class HybridObserver(LeafSystem):
         self.DeclareInitializationUnrestrictedUpdateEvent(self._housekeeping)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             1.0 / config.reorthonormalize_hz, 0.0, self._housekeeping)
-        if self._predict and config.frame_rate_hz:
+        if self._predict and frame_rate_hz:
             self.DeclarePeriodicUnrestrictedUpdateEvent(
-                1.0 / config.frame_rate_hz, _FRAME_PICKUP_S,
+                1.0 / frame_rate_hz, _FRAME_PICKUP_S,
                 self._housekeeping)
         elif self._predict:
             self.DeclarePerStepUnrestrictedUpdateEvent(self._housekeeping)

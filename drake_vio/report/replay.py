@@ -1,9 +1,10 @@
 """Meshcat scene helpers and the standalone replay file.
 
-Uses Drake's own Meshcat (drake-style.md §7): the arm comes from a
-``MeshcatVisualizer`` recording; landmarks, the camera frustum, paths and
-extra frames are added here, animated with ``time_in_recording`` and
-saved by ``StaticHtml()`` as one offline HTML file.
+Uses Drake's own Meshcat (not the separate, unmaintained meshcat
+package): the arm comes from a ``MeshcatVisualizer`` recording;
+landmarks, the camera frustum, paths and extra frames are added here,
+animated with ``time_in_recording`` and saved by ``StaticHtml()`` as one
+offline HTML file.
 """
 
 import numpy as np

@@ -31,7 +31,7 @@ from drake_vio.validation import require_nonnegative, require_positive
 
 @dataclass
 class ImuConfig:
-    """IMU parameters (defaults: arm-and-scenario.md §4, "realistic").
+    """IMU parameters (defaults: docs/arm.md §4, "realistic").
 
     Attributes:
         ideal: exact continuous-time readings, no noise, no sampling.

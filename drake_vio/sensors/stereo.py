@@ -8,7 +8,7 @@ triangulates, and outputs the paper's measurement (eq. 12; docs/math.md §2.1)
 
     y_i = R_WSᵀ (p_i − p_WS)          (expressed in the IMU frame S).
 
-Pixel model (arm-and-scenario.md §4): left pixel (u, v) with noise σ_uv,
+Pixel model (docs/arm.md §4): left pixel (u, v) with noise σ_uv,
 disparity d = u_L − u_R = f·b/z with noise σ_d; triangulation
 z = f·b/d, x = (u − c_x)·z/f, y = (v − c_y)·z/f. To first order the depth
 error is σ_z ≈ z²·σ_d/(f·b) and the lateral error ≈ z·σ_uv/f.
@@ -38,7 +38,7 @@ from drake_vio.validation import (
 
 @dataclass
 class StereoConfig:
-    """Stereo camera parameters (defaults: arm-and-scenario.md §4, a
+    """Stereo camera parameters (defaults: docs/arm.md §4, a
     ZED-class 1280×720 rig).
 
     Attributes:

@@ -1,4 +1,4 @@
-# The paper's scenario (Hashemi & Mattila 2023, §V; arm-and-scenario.md §3):
+# The paper's scenario (Hashemi & Mattila 2023, §V; docs/arm.md §3):
 # ideal sensors (continuous, noise-free), the paper's gains, the paper's
 # initial estimate, an exact controller model. Fields not given here take
 # the defaults of drake_vio/scenario.py.

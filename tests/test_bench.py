@@ -1,0 +1,23 @@
+"""``drake-vio bench``'s pieces that run fast: the kernel timings and the
+--against guard (the loops themselves are timed by the command, not in
+tests)."""
+
+import math
+
+import pytest
+
+from drake_vio.bench import against, kernel_costs
+
+
+def test_kernel_costs_time_every_formula_pair():
+    costs = kernel_costs(calls=3)
+    assert set(costs) == {"controller_flow", "controller_jump_test",
+                          "observer_flow", "observer_jump_test"}
+    for entry in costs.values():
+        for key in ("reference_us", "kernel_us", "reference_over_kernel"):
+            assert math.isfinite(entry[key]) and entry[key] > 0
+
+
+def test_against_needs_a_checkout(tmp_path):
+    with pytest.raises(ValueError, match="has no drake_vio package"):
+        against(tmp_path, repeat=1)
