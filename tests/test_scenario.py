@@ -2,7 +2,10 @@
 
 import pytest
 
+from drake_vio.controller.system import ControllerConfig
+from drake_vio.observer.system import ObserverConfig
 from drake_vio.scenario import SCENARIO_DIR, Scenario, load_scenario
+from drake_vio.trajectory import SquareConfig
 
 
 def test_builtin_scenarios_load_and_differ_where_documented():
@@ -72,3 +75,46 @@ def test_unreadable_file_and_unknown_name(tmp_path):
         load_scenario(name="nope")
     with pytest.raises(ValueError, match="not both"):
         load_scenario(filename="x.yaml", name="paper")
+
+
+def test_the_blocks_defaults_are_the_paper_scenario():
+    """The scenario's sections are the blocks' own configs, and their code
+    defaults are what models/scenarios/paper.yaml states."""
+    paper = load_scenario(name="paper")
+    assert paper.observer == ObserverConfig()
+    assert paper.controller == ControllerConfig()
+    assert paper.trajectory == SquareConfig()
+    assert Scenario().observer == paper.observer
+    assert Scenario().controller == paper.controller
+
+
+@pytest.mark.parametrize("text, path, value", [
+    ("controller: {k_d: 7.5}", ("controller", "k_d"), 7.5),
+    ("controller: {delta: 1.5}", ("controller", "delta"), 1.5),
+    ("controller: {friction_compensation_epsilon: 0.03}",
+     ("controller", "friction_compensation_epsilon"), 0.03),
+    ("controller: {friction: {epsilon: 0.04}}",
+     ("controller", "friction", "epsilon"), 0.04),
+    ("controller: {hold_kp: [1, 2, 3, 4, 5, 6]}", ("controller", "hold_kp"),
+     [1, 2, 3, 4, 5, 6]),
+    ("observer: {initial_rpy_deg: [0, 0, 90]}",
+     ("observer", "initial_rpy_deg"), [0, 0, 90]),
+    ("observer: {k_R: 50.0}", ("observer", "k_R"), 50.0),
+    ("observer: {reorthonormalize_hz: 20}",
+     ("observer", "reorthonormalize_hz"), 20.0),
+    ("stereo: {rate_hz: 20}", ("stereo", "rate_hz"), 20.0),
+    ("trajectory: {start_s: 4}", ("trajectory", "start_s"), 4.0),
+])
+def test_yaml_paths_reach_the_blocks_configs(text, path, value):
+    scenario = load_scenario(text=text)
+    node = scenario
+    for name in path:
+        node = getattr(node, name)
+    assert node == value
+
+
+def test_a_bad_nested_field_is_named_in_full():
+    with pytest.raises(ValueError,
+                       match=r"controller\.friction\.coulomb") as info:
+        load_scenario(text="controller: {friction: {coulomb: [1, 2]}}")
+    assert "\n" not in str(info.value)

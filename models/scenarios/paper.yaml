@@ -1,7 +1,8 @@
 # The paper's scenario (Hashemi & Mattila 2023, §V; docs/arm.md §3):
 # ideal sensors (continuous, noise-free), the paper's gains, the paper's
 # initial estimate, an exact controller model. Fields not given here take
-# the defaults of drake_vio/scenario.py.
+# the defaults of the blocks' own configs (drake_vio/scenario.py nests them),
+# which are this scenario's values.
 duration: 24.0          # 3 s start-up hold + 20 s lap + 1 s rest
 seed: 0
 landmarks:              # six points below the square, in the camera's view
