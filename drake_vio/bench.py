@@ -271,12 +271,17 @@ def run(duration=None, repeat=3):
 
 
 # Run in a fresh interpreter on the checkout under test: the wall time of
-# one closed loop (building excluded), as a line of JSON.
+# one closed loop (building excluded), as a line of JSON. A 1 s run first
+# takes the one-off costs of a process's first simulation (lazy imports,
+# first-call set-up), which a sweep worker pays once, out of the timing.
 _ONE_LOOP = """
 import json, sys
 from drake_vio.scenario import load_scenario
 from drake_vio.simulate import simulate
 scenario = load_scenario(name=sys.argv[1])
+warm_up = load_scenario(name=sys.argv[1])
+warm_up.duration = 1.0
+simulate(warm_up, progress=False)
 if sys.argv[2] != "none":
     scenario.duration = float(sys.argv[2])
 _, _, wall, status = simulate(scenario, progress=False)
@@ -310,9 +315,11 @@ def against(other, duration=None, repeat=3):
                          f"give the root of a checkout (git worktree add)")
     walls = {(side, name): [] for side in ("this", "other")
              for name in ("paper", "realistic")}
+    sides = [("this", here), ("other", other)]
     for round_ in range(repeat):
         for name in ("paper", "realistic"):
-            for side, checkout in (("this", here), ("other", other)):
+            # Alternate which goes first, so that neither gains from order.
+            for side, checkout in sides[::1 - 2 * (round_ % 2)]:
                 print(f"bench --against {round_ + 1}/{repeat}: {name}, "
                       f"{side} ({checkout}) …", file=sys.stderr)
                 run = _loop_in_checkout(checkout, name, duration)

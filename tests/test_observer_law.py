@@ -384,9 +384,9 @@ def _rotation_rate(q, qdot):
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**31 - 1))
 def test_float_forms_match_numpy_forms(seed):
-    """flow_floats, predict_statistics_floats and jump_margin_floats (the
-    hot path, on the quaternion state) equal flow, predict_statistics and
-    jump_margin (on matrices)."""
+    """The kernel's frame_statistics, flow, predict_statistics and
+    jump_margin (the hot path, on the quaternion state) equal the
+    reference's (on matrices)."""
     rng = np.random.default_rng(seed)
     geometry = _geometry()
     q, dq = rng.normal(size=(2, 4))
@@ -400,6 +400,11 @@ def test_float_forms_match_numpy_forms(seed):
     np.testing.assert_allclose(kernel.rotation(x[0:4]), R.ravel(),
                                atol=1e-15)
     C, s = tuple(stats.C.ravel()), tuple(stats.s)
+    C_k, s_k = kernel.frame_statistics(
+        [tuple(row) for row in y[geometry.index]], tuple(geometry.weights),
+        [tuple(w) for w in geometry.weighted_offsets])
+    np.testing.assert_allclose(C_k, C, rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(s_k, s, rtol=1e-13, atol=1e-14)
     g = tuple(rb.GRAVITY)
 
     for landmarks in (True, False):
@@ -433,6 +438,33 @@ def test_float_forms_match_numpy_forms(seed):
         tuple(R.ravel()), C, [tuple(c.ravel()) for c in geometry.candidates])
     assert q_f == q_star
     assert margin_f == pytest.approx(margin, abs=1e-12)
+
+
+def test_kernel_jump_test_matches_the_reference_in_and_out_of_the_jump_set():
+    """Margin, candidate and membership (margin ≥ δ) of the kernel's jump
+    test against the reference's, half of the estimates within 0.3 rad of
+    an undesired critical point ℜ(π, u_k), where the jump set is."""
+    rng = np.random.default_rng(7)
+    geometry = _geometry()
+    candidates = [tuple(c.ravel()) for c in geometry.candidates]
+    inside = 0
+    for k in range(600):
+        R = lie.rodrigues(rng.uniform(0, np.pi), rng.normal(size=3))
+        y = (rb.LANDMARKS_6_1 - rng.normal(size=3)) @ R + rng.normal(
+            scale=0.01, size=(4, 3))
+        R_err = (lie.rodrigues(np.pi - abs(rng.normal(scale=0.3)),
+                               geometry.eigenvectors[:, k % 3])
+                 if k % 2 == 0 else lie.rodrigues(rng.uniform(0, np.pi),
+                                                  rng.normal(size=3)))
+        R_hat = R_err.T @ R
+        stats = ref.frame_statistics(y, geometry)
+        margin, q = ref.jump_margin(R_hat, stats, geometry)
+        margin_k, q_k = kernel.jump_margin(
+            tuple(R_hat.ravel()), tuple(stats.C.ravel()), candidates)
+        assert margin_k == pytest.approx(margin, rel=1e-12, abs=1e-12)
+        assert q_k == q
+        inside += margin_k >= geometry.delta
+    assert 50 < inside < 550
 
 
 def test_frame_statistics_are_the_defining_sums():

@@ -198,3 +198,27 @@ def jump_margin(R, C, candidates):
         if value > best:
             best, best_q = value, q
     return best, best_q
+
+
+def frame_statistics(y, weights, weighted_offsets):
+    """``reference.frame_statistics``'s (C, s) on floats: C = Σ k_i y_i o_iᵀ
+    (row-major 9-tuple) and s = Σ k_i y_i, for the measurements ``y`` of
+    the valid landmarks (3-tuples, in the geometry's order), their weights
+    k_i and weighted offsets k_i o_i = k_i (p_i − p_c)."""
+    c0 = c1 = c2 = c3 = c4 = c5 = c6 = c7 = c8 = 0.0
+    s0 = s1 = s2 = 0.0
+    for (y0, y1, y2), k, (w0, w1, w2) in zip(y, weights, weighted_offsets,
+                                             strict=True):
+        c0 += y0 * w0
+        c1 += y0 * w1
+        c2 += y0 * w2
+        c3 += y1 * w0
+        c4 += y1 * w1
+        c5 += y1 * w2
+        c6 += y2 * w0
+        c7 += y2 * w1
+        c8 += y2 * w2
+        s0 += k * y0
+        s1 += k * y1
+        s2 += k * y2
+    return (c0, c1, c2, c3, c4, c5, c6, c7, c8), (s0, s1, s2)

@@ -294,21 +294,21 @@ class HybridObserver(LeafSystem):
         return gyro, accel
 
     def _calc_frame(self, context, value):
-        """(geometry, statistics at capture, valid mask) of the held frame;
-        non-finite rows are rejected as invalid."""
+        """(geometry, valid mask, (C, s) at capture, the valid rows y_i) of
+        the held frame, on floats; non-finite rows are rejected as
+        invalid."""
         y = np.reshape(self._landmarks.Eval(context), (self._n, 3))
         valid = self._valid.Eval(context) > 0.5
         if not np.isfinite(y.sum()):
             valid &= np.all(np.isfinite(y), axis=1)
         geometry = self.geometry(valid)
-        # (frame_statistics reads the valid rows only)
-        stats = None if geometry is None else reference.frame_statistics(
-            y, geometry)
-        floats = None if geometry is None else (
-            tuple(stats.C.ravel().tolist()), tuple(stats.s.tolist()))
-        rows = None if geometry is None else [
-            tuple(row) for row in y[geometry.index].tolist()]
-        value.set_value((geometry, stats, valid, floats, rows))
+        if geometry is None:
+            value.set_value((None, valid, None, None))
+            return
+        rows = [tuple(row) for row in y[geometry.index].tolist()]
+        _, _, _, weights, weighted_offsets = self._geometry_floats(geometry)
+        value.set_value((geometry, valid, kernel.frame_statistics(
+            rows, weights, weighted_offsets), rows))
 
     def _frame(self, context):
         return self._frame_cache.Eval(context)
@@ -322,12 +322,16 @@ class HybridObserver(LeafSystem):
         return t_c if np.isfinite(t_c) else None
 
     def _geometry_floats(self, geometry):
-        """(k_c, p_c, the candidates R_q) of ``geometry`` as floats."""
+        """(k_c, p_c, the candidates R_q, the weights k_i, the weighted
+        offsets k_i o_i) of ``geometry`` as floats (constants of the
+        landmark subset, shared by every context)."""
         key = id(geometry)  # geometries live as long as this system
         if key not in self._floats:
             self._floats[key] = (
                 geometry.total_weight, tuple(geometry.centroid.tolist()),
-                [tuple(R.ravel().tolist()) for R in geometry.candidates])
+                [tuple(R.ravel().tolist()) for R in geometry.candidates],
+                tuple(geometry.weights.tolist()),
+                [tuple(w) for w in geometry.weighted_offsets.tolist()])
         return self._floats[key]
 
     def _increments_now(self, context, x, mode):
@@ -353,7 +357,7 @@ class HybridObserver(LeafSystem):
         present (module docstring), C and s as float tuples (row-major C),
         for the state list ``x``; geometry None = too few valid landmarks.
         """
-        geometry, _, _, floats, _ = self._frame(context)
+        geometry, _, floats, _ = self._frame(context)
         if geometry is None:
             return None, None, None, None
         C, s = floats
@@ -377,7 +381,7 @@ class HybridObserver(LeafSystem):
         if geometry is None:
             k_c = p_c = None
         else:
-            k_c, p_c, _ = self._geometry_floats(geometry)
+            k_c, p_c = self._geometry_floats(geometry)[:2]
         derivatives.get_mutable_vector().SetFromVector(kernel.flow(
             x, gyro, accel, C, s, k_c, p_c, self._k_R,
             self._gains.k_v2, self._gains.k_p, self._g_floats))
@@ -473,9 +477,9 @@ class HybridObserver(LeafSystem):
 
     def _calc_residual(self, context, output):
         """√(Σ k_i‖p_i − p̂ − R̂ y_i‖²/k_c) over the valid landmarks, with
-        the held frame's y_i moved to the present (``reference.
-        landmark_residual_floats``: from the residuals, never clipped)."""
-        geometry, _, _, _, y = self._frame(context)
+        the held frame's y_i moved to the present (``kernel.
+        landmark_residual``: from the residuals, never clipped)."""
+        geometry, _, _, y = self._frame(context)
         if geometry is None:
             output.SetAtIndex(0, np.inf)
             return
