@@ -133,7 +133,7 @@ def _is_dataclass_type(kind):
         dataclasses.is_dataclass(kind) or hasattr(kind, "__fields__"))
 
 
-def _schema_fields(kind):
+def schema_fields(kind):
     """name → type of a dataclass or a Drake serializable class."""
     if dataclasses.is_dataclass(kind):
         return {f.name: f.type for f in dataclasses.fields(kind)}
@@ -148,7 +148,7 @@ def check_fields(data, kind=Scenario, path=""):
     if not isinstance(data, dict):
         raise ValueError(f"{path.rstrip('.') or 'scenario'} must be a "
                          f"mapping of fields (got {type(data).__name__})")
-    fields = _schema_fields(kind)
+    fields = schema_fields(kind)
     for key, value in data.items():
         name = f"{path}{key}"
         if key not in fields:

@@ -13,14 +13,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from drake_vio.diagram import build_closed_loop
-from drake_vio.scenario import Scenario, _schema_fields, load_scenario
+from drake_vio.scenario import Scenario, schema_fields, load_scenario
 from drake_vio.validation import ScenarioError
 
 
 def _field_tree(kind, prefix=""):
     """dotted name → type for every field of the schema."""
     out = {}
-    for name, sub in _schema_fields(kind).items():
+    for name, sub in schema_fields(kind).items():
         dotted = prefix + name
         out[dotted] = sub
         if dataclasses.is_dataclass(sub) or hasattr(sub, "__fields__"):
