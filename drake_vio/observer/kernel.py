@@ -15,6 +15,9 @@ the witness, the residual and the outputs see is a rotation
 """
 
 import math
+from operator import mul
+
+from drake_vio.lie_floats import mat_mul, transpose
 
 STATE_SIZE = 20
 Q_HAT, V_HAT, P_HAT = slice(0, 4), slice(4, 7), slice(7, 10)
@@ -62,9 +65,9 @@ _ZERO3 = (0.0, 0.0, 0.0)
 
 
 def flow(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
-    """The observer's 20 state derivatives: ``flow`` (docs/math.md §2.3) for
+    """The observer's 20 state derivatives: ``reference.flow`` (§2.3) for
     X̂ = (q̂, v̂, p̂) with the statistics (C, s) now, then the IMU
-    increments (Δq, Δv, Δp) of ``predict_measurements``:
+    increments (Δq, Δv, Δp) of ``reference.predict_measurements``:
     dΔR/dt = ΔR hat(ω), dΔv/dt = ΔR a, dΔp/dt = Δv.
 
     dR̂/dt = R̂ hat(ω) + Δ_R R̂ with Δ_R = k_R skew(M3 − R̂C)
@@ -114,8 +117,9 @@ def flow(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
 
 
 def predict_statistics(C, s, tau, R, v, D, dv, dp, gravity, k_c):
-    """``predict_statistics`` on floats: (C(t), s(t)) from the statistics
-    at capture, the estimate (R̂, v̂) and the increments (ΔR, Δv, Δp)."""
+    """``reference.predict_statistics`` on floats: (C(t), s(t)) from the
+    statistics at capture, the estimate (R̂, v̂) and the increments (ΔR,
+    Δv, Δp)."""
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
     v0, v1, v2 = v
     d0, d1, d2, d3, d4, d5, d6, d7, d8 = D
@@ -144,19 +148,13 @@ def predict_statistics(C, s, tau, R, v, D, dv, dp, gravity, k_c):
 
 def held_frame_map(R, p, increments, v, gravity):
     """(A, b) with R̂ y_i(t) + p̂ = A y_i(t_c) + b for the held frame moved
-    to the present (``predict_measurements``):
+    to the present (``reference.predict_measurements``):
     A = R̂ΔRᵀ, b = p̂ + R̂ΔRᵀ(τΔv − Δp) − (τv̂ − ½τ²g); (R̂, p̂) for
     ``increments`` None (a current frame)."""
     if increments is None:
         return R, p
     tau, D, dv, dp = increments
-    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
-    d0, d1, d2, d3, d4, d5, d6, d7, d8 = D
-    A = (r0 * d0 + r1 * d1 + r2 * d2, r0 * d3 + r1 * d4 + r2 * d5,
-         r0 * d6 + r1 * d7 + r2 * d8, r3 * d0 + r4 * d1 + r5 * d2,
-         r3 * d3 + r4 * d4 + r5 * d5, r3 * d6 + r4 * d7 + r5 * d8,
-         r6 * d0 + r7 * d1 + r8 * d2, r6 * d3 + r7 * d4 + r8 * d5,
-         r6 * d6 + r7 * d7 + r8 * d8)
+    A = mat_mul(R, transpose(D))
     w0, w1, w2 = (tau * dv[0] - dp[0], tau * dv[1] - dp[1],
                   tau * dv[2] - dp[2])
     half = 0.5 * tau * tau
@@ -166,9 +164,10 @@ def held_frame_map(R, p, increments, v, gravity):
 
 
 def landmark_residual(A, b, points, weights, y, k_c):
-    """``landmark_residual`` on floats: √(Σ k_i‖p_i − b − A y_i‖²/k_c),
-    each residual formed and squared (A = R̂, b = p̂ for a current frame;
-    ``held_frame_map`` for a held one)."""
+    """``reference.landmark_residual`` on floats:
+    √(Σ k_i‖p_i − b − A y_i‖²/k_c), each residual formed and squared
+    (A = R̂, b = p̂ for a current frame; ``held_frame_map`` for a held
+    one)."""
     a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
     b0, b1, b2 = b
     total = 0.0
@@ -182,15 +181,9 @@ def landmark_residual(A, b, points, weights, y, k_c):
 
 
 def jump_margin(R, C, candidates):
-    """``jump_margin`` on floats: R and C row-major 9-tuples, candidates
-    the three R_q as 9-tuples. Returns (margin, q*)."""
-    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
-    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
-    RC = (r0 * c0 + r1 * c3 + r2 * c6, r0 * c1 + r1 * c4 + r2 * c7,
-          r0 * c2 + r1 * c5 + r2 * c8, r3 * c0 + r4 * c3 + r5 * c6,
-          r3 * c1 + r4 * c4 + r5 * c7, r3 * c2 + r4 * c5 + r5 * c8,
-          r6 * c0 + r7 * c3 + r8 * c6, r6 * c1 + r7 * c4 + r8 * c7,
-          r6 * c2 + r7 * c5 + r8 * c8)
+    """``reference.jump_margin`` on floats: R and C row-major 9-tuples,
+    candidates the three R_q as 9-tuples. Returns (margin, q*)."""
+    RC = mat_mul(R, C)
     trace = RC[0] + RC[4] + RC[8]
     best, best_q = -float("inf"), 0
     for q, W in enumerate(candidates):
@@ -205,20 +198,9 @@ def frame_statistics(y, weights, weighted_offsets):
     (row-major 9-tuple) and s = Σ k_i y_i, for the measurements ``y`` of
     the valid landmarks (3-tuples, in the geometry's order), their weights
     k_i and weighted offsets k_i o_i = k_i (p_i − p_c)."""
-    c0 = c1 = c2 = c3 = c4 = c5 = c6 = c7 = c8 = 0.0
-    s0 = s1 = s2 = 0.0
-    for (y0, y1, y2), k, (w0, w1, w2) in zip(y, weights, weighted_offsets,
-                                             strict=True):
-        c0 += y0 * w0
-        c1 += y0 * w1
-        c2 += y0 * w2
-        c3 += y1 * w0
-        c4 += y1 * w1
-        c5 += y1 * w2
-        c6 += y2 * w0
-        c7 += y2 * w1
-        c8 += y2 * w2
-        s0 += k * y0
-        s1 += k * y1
-        s2 += k * y2
-    return (c0, c1, c2, c3, c4, c5, c6, c7, c8), (s0, s1, s2)
+    # columns of the n×3 Y and W; C = YᵀW, s = Yᵀk
+    Y = tuple(zip(*y, strict=True))
+    W = tuple(zip(*weighted_offsets, strict=True))
+    C = tuple(sum(map(mul, Y_a, W_b)) for Y_a in Y for W_b in W)
+    s = tuple(sum(map(mul, weights, Y_a)) for Y_a in Y)
+    return C, s
