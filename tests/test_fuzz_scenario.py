@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from drake_vio.diagram import build_closed_loop
-from drake_vio.scenario import Scenario, schema_fields, load_scenario
+from drake_vio.scenario import Scenario, load_scenario, schema_fields
 from drake_vio.validation import ScenarioError
 
 
