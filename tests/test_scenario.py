@@ -31,7 +31,7 @@ def test_text_is_merged_over_the_file():
 
 
 def test_hand_written_field_names_exist():
-    """The issue's field names, so scenarios can be written by hand."""
+    """The documented field names, so scenarios can be written by hand."""
     s = load_scenario(text="""
 duration: 5.0
 seed: 2

@@ -219,7 +219,7 @@ def test_sweep_cli_rejects_a_bad_spec_and_an_unwritable_out(tmp_path):
 
 
 # --------------------------------------------------------------------------
-# what the sweeps show (issue: global convergence)
+# what the sweeps show (docs/sweep.md)
 
 
 def _summary_rows(tmp_path, spec):
