@@ -392,7 +392,8 @@ def quaternion_exp(w):
 
 
 def orthonormality_error(R):
-    """max |RᵀR − I|, the distance from O(3) (``observer.max_orthonormality_error``)."""
+    """max |RᵀR − I|, the distance from O(3) (metrics.json's
+    ``observer.max_orthonormality_error``)."""
     R = _matrix(R, 3, "R")
     return float(np.abs(R.T @ R - np.eye(3)).max())
 
