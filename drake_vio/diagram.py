@@ -53,9 +53,9 @@ def observer_config(scenario):
 
 def controller_config(scenario):
     """The scenario's controller section, compensating its friction model
-    scaled by 1 + ``friction_error``."""
+    scaled by 1 + ``model_errors.friction_error``."""
     config = scenario.controller
-    scale = 1.0 + config.friction_error
+    scale = 1.0 + config.model_errors.friction_error
     friction = config.friction
     return replace(config, friction=FrictionParams(
         coulomb=[scale * f for f in friction.coulomb],
@@ -137,19 +137,25 @@ def _build_closed_loop(scenario, visualize, log, geometry):
         "trajectory", SquareTrajectory(scenario.trajectory))
     blocks["trajectory"] = trajectory
 
+    errors = scenario.controller.model_errors
     controller_plant, controller_arm = make_controller_plant(
-        mass_scale=1.0 + scenario.controller.mass_error)
+        mass_scale=1.0 + errors.mass_error,
+        link_scales=errors.link_scales())
     X_ST = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
         arm.pose_in_gripper(plant, arm.tool_frame))
     controller = builder.AddNamedSystem("controller", HybridTaskSpaceController(
         controller_plant, controller_arm, X_ST, controller_config(scenario)))
     blocks["controller"] = controller
-    builder.Connect(observer.GetOutputPort("pose"),
-                    controller.GetInputPort("estimated_pose"))
-    builder.Connect(observer.GetOutputPort("residual"),
-                    controller.GetInputPort("observer_residual"))
-    builder.Connect(observer.GetOutputPort("landmark_count"),
-                    controller.GetInputPort("observer_landmark_count"))
+    if scenario.controller.feedback == "visual_inertial":
+        builder.Connect(observer.GetOutputPort("pose"),
+                        controller.GetInputPort("estimated_pose"))
+        builder.Connect(observer.GetOutputPort("residual"),
+                        controller.GetInputPort("observer_residual"))
+        builder.Connect(observer.GetOutputPort("landmark_count"),
+                        controller.GetInputPort("observer_landmark_count"))
+    # (proprioceptive: the controller's pose is its model's forward
+    # kinematics of the encoders; it engages at once, and the observer
+    # runs beside it for the estimate's figures only)
     builder.Connect(blocks["encoders"].GetOutputPort("joint_state"),
                     controller.GetInputPort("joint_state"))
     for port in ("desired_pose", "desired_twist", "desired_twist_rate"):

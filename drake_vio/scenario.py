@@ -233,10 +233,46 @@ def load_yaml(text, source):
                          f"{getattr(e, 'problem', e)}") from None
 
 
+# Fields that moved, by their old spelling: they are still read.
+MOVED_FIELDS = {
+    ("controller", "mass_error"): ("controller", "model_errors",
+                                   "mass_error"),
+    ("controller", "friction_error"): ("controller", "model_errors",
+                                       "friction_error"),
+}
+
+
+def _move_old_fields(data, source):
+    """Rewrites the old spellings of ``MOVED_FIELDS`` in the parsed YAML
+    ``data`` to their new place; returns whether anything moved."""
+    moved = False
+    for (section, key), path in MOVED_FIELDS.items():
+        node = data.get(section) if isinstance(data, dict) else None
+        if not isinstance(node, dict) or key not in node:
+            continue
+        target = data
+        for name in path[:-1]:
+            target = target.setdefault(name, {})
+            if not isinstance(target, dict):
+                raise ValueError(f"{source}: {'.'.join(path[:-1])} must be "
+                                 f"a mapping of fields")
+        if path[-1] in target:
+            raise ValueError(
+                f"{source}: give {'.'.join(path)} or its old spelling "
+                f"{section}.{key}, not both")
+        target[path[-1]] = node.pop(key)
+        moved = True
+    return moved
+
+
 def _parse(text, source):
+    """(the YAML text for Drake's loader, the parsed data): checked field by
+    field, with old spellings moved to their new place."""
     data = load_yaml(text, source)
+    if _move_old_fields(data, source):
+        text = yaml.safe_dump(data, sort_keys=False)
     check_fields(data)
-    return data
+    return text, data
 
 
 def scenario_file(name):
@@ -283,7 +319,8 @@ def _load_scenario(filename, name, text, allow_long):
                          ("--scenario-text", text)):
         if data is None:
             continue
-        if _parse(data, source) is None:
+        data, parsed = _parse(data, source)
+        if parsed is None:
             continue
         try:
             scenario = yaml_load_typed(schema=Scenario, data=data,

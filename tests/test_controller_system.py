@@ -27,7 +27,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from drake_vio.arm import add_hydraulic_arm
 from drake_vio.controller import reference
 from drake_vio.controller.gains import ControllerGains
-from drake_vio.controller.model import make_controller_plant
+from drake_vio.controller.model import ModelErrors, make_controller_plant
 from drake_vio.controller.paper_literal import (
     paper_literal_twist_rate,
 )
@@ -780,7 +780,13 @@ def _bad_friction():
 @pytest.mark.parametrize("kwargs, field", [
     (dict(k_d=-1.0), "controller.k_d"),
     (dict(rate_hz=-1.0), "controller.rate_hz"),
-    (dict(mass_error=-1.0), "controller.mass_error"),
+    (dict(model_errors=ModelErrors(mass_error=-1.0)),
+     "controller.model_errors.mass_error"),
+    (dict(model_errors=ModelErrors(link_length_fraction=[0.1, 0.2])),
+     "controller.model_errors.link_length_fraction"),
+    (dict(model_errors=ModelErrors(joint_offset_deg=[1.0])),
+     "controller.model_errors.joint_offset_deg"),
+    (dict(feedback="encoders"), "controller.feedback"),
     (dict(hybrid="yes"), "controller.hybrid"),
     (dict(variant="literal"), "controller.variant"),
     (dict(compensate_friction=1), "controller.compensate_friction"),

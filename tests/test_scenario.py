@@ -16,8 +16,8 @@ def test_builtin_scenarios_load_and_differ_where_documented():
     assert paper.controller.k_d == 5.0 and paper.controller.k_c == [300.0] * 4
     assert not realistic.stereo.ideal and realistic.stereo.rate_hz == 30.0
     assert realistic.controller.rate_hz == 1000.0
-    assert realistic.controller.mass_error == 0.05
-    assert realistic.controller.friction_error == 0.05
+    assert realistic.controller.model_errors.mass_error == 0.05
+    assert realistic.controller.model_errors.friction_error == 0.05
     assert realistic.encoders.position_noise_rad == 1e-4
     assert {p.stem for p in SCENARIO_DIR.glob("*.yaml")} >= {
         "paper", "realistic"}
@@ -118,3 +118,13 @@ def test_a_bad_nested_field_is_named_in_full():
                        match=r"controller\.friction\.coulomb") as info:
         load_scenario(text="controller: {friction: {coulomb: [1, 2]}}")
     assert "\n" not in str(info.value)
+
+
+def test_the_old_spelling_of_the_model_errors_is_still_read():
+    old = load_scenario(text="controller: {mass_error: 0.03, "
+                             "friction_error: 0.02}")
+    assert old.controller.model_errors.mass_error == 0.03
+    assert old.controller.model_errors.friction_error == 0.02
+    with pytest.raises(ValueError, match="not both"):
+        load_scenario(text="controller: {mass_error: 0.03, model_errors: "
+                           "{mass_error: 0.01}}")

@@ -102,6 +102,7 @@ from drake_vio.controller.engagement import (
 )
 from drake_vio.controller.gains import VARIANTS, ControllerGains
 from drake_vio.controller.kernel import make_law
+from drake_vio.controller.model import ModelErrors
 from drake_vio.friction import (
     FrictionParams,
     default_friction,
@@ -116,6 +117,10 @@ from drake_vio.validation import (
 )
 
 STARTUPS = ("hold_until_observer_converged", "none")
+# Where the pose X_WT the law acts on comes from: the observer's estimate
+# (the paper's scheme), or the encoders through the controller's own
+# (possibly erroneous) model's forward kinematics.
+FEEDBACKS = ("visual_inertial", "proprioceptive")
 
 # Joint-space hold gains [N·m/rad, N·m·s/rad], slew … tool_roll: ω_n ≈ 5-9
 # rad/s, ζ ≈ 0.6-0.9 with the arm's mass matrix near the square.
@@ -137,13 +142,18 @@ class ControllerConfig(ControllerGains):
         variant: one of ``gains.VARIANTS``: "corrected" (docs/math.md §3) or
             "paper_literal" (paper eqs. 26-29, 37; kept to reproduce
             erratum E8: it does not converge).
+        feedback: one of ``FEEDBACKS``: "visual_inertial" = X_WT from the
+            ``estimated_pose`` input (the observer); "proprioceptive" = X_WT
+            from the ``joint_state`` input through the controller plant's
+            forward kinematics (its model errors included); the observer's
+            inputs are then not used, and the controller engages at once.
         rate_hz: 0 = continuous; otherwise the diagram holds the torque by
             a zero-order hold at this rate [Hz].
-        mass_error, friction_error: relative errors of the controller's own
-            model, > -1 (0.05 = 5 % heavier / more friction than the
-            plant): the diagram builds the controller's plant with masses
-            and inertias × (1 + mass_error) and compensates
-            ``friction`` × (1 + friction_error).
+        model_errors: the controller's model's calibration errors
+            (``model.ModelErrors``): the diagram builds the controller's
+            plant with them and compensates ``friction`` × (1 +
+            friction_error); this system adds ``joint_offset_deg`` to the
+            encoder angles it reads.
         compensate_friction: add F̂(q̇) to the torque.
         friction: the friction model used for compensation (default: the
             plant's).
@@ -183,9 +193,9 @@ class ControllerConfig(ControllerGains):
 
     hybrid: bool = True
     variant: str = "corrected"
+    feedback: str = "visual_inertial"
     rate_hz: float = 0.0
-    mass_error: float = 0.0
-    friction_error: float = 0.0
+    model_errors: ModelErrors = field(default_factory=ModelErrors)
     compensate_friction: bool = True
     friction: FrictionParams = field(default_factory=default_friction)
     friction_compensation_epsilon: float | None = None
@@ -216,7 +226,8 @@ class ControllerConfig(ControllerGains):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{prefix}.{name} must be true or false, "
                                  f"got {getattr(self, name)!r}")
-        for name, known in (("variant", VARIANTS), ("startup", STARTUPS)):
+        for name, known in (("variant", VARIANTS), ("startup", STARTUPS),
+                            ("feedback", FEEDBACKS)):
             if getattr(self, name) not in known:
                 raise ValueError(f"{prefix}.{name} must be one of "
                                  f"{', '.join(known)} (got "
@@ -224,12 +235,10 @@ class ControllerConfig(ControllerGains):
         require_nonnegative(f"{prefix}.rate_hz",
                             require_shape(f"{prefix}.rate_hz", self.rate_hz,
                                           ()))
-        for name in ("mass_error", "friction_error"):
-            value = float(require_shape(f"{prefix}.{name}",
-                                        getattr(self, name), ()))
-            if value <= -1.0:
-                raise ValueError(f"{prefix}.{name} must be > -1 (got "
-                                 f"{value})")
+        if not isinstance(self.model_errors, ModelErrors):
+            raise ValueError(f"{prefix}.model_errors must be a ModelErrors, "
+                             f"got {type(self.model_errors).__name__}")
+        self.model_errors.validate(f"{prefix}.model_errors")
         if not isinstance(self.friction, FrictionParams):
             raise ValueError(f"{prefix}.friction must be a FrictionParams, "
                              f"got {type(self.friction).__name__}")
@@ -365,6 +374,10 @@ class HybridTaskSpaceController(LeafSystem):
         self._W = plant.world_frame()
         self._T = arm.tool_frame
         self._X_ST = RigidTransform(X_ST)
+        self._X_TS = self._X_ST.inverse()
+        self._proprioceptive = config.feedback == "proprioceptive"
+        offsets = np.radians(config.model_errors.joint_offset_deg)
+        self._joint_offsets = offsets if np.any(offsets) else None
         self._threshold = float(config.singular_value_threshold)
         self._threshold_sq = self._threshold**2
         self._origin = np.zeros(3)
@@ -405,8 +418,10 @@ class HybridTaskSpaceController(LeafSystem):
             "observer_landmark_count", 1)
 
         mode_ticket = self.abstract_state_ticket(self._mode)
-        poses = {self._estimated_pose.ticket(), self._desired_pose.ticket()}
         encoders = {self._joint_state.ticket()}
+        poses = {self._desired_pose.ticket()} | (
+            encoders if self._proprioceptive
+            else {self._estimated_pose.ticket()})
         twists = {self._desired_twist.ticket(),
                   self._desired_twist_rate.ticket()}
         # X_e of the desired pose, and (only during the transition after
@@ -516,8 +531,9 @@ class HybridTaskSpaceController(LeafSystem):
 
     def _sync_plant(self, context, x):
         """The controller plant's context of ``context``, holding the
-        encoder state x (set only when it changed: that keeps Drake's
-        kinematics cache)."""
+        encoder state x as the model reads it (plus
+        ``model_errors.joint_offset_deg``; set only when it changed: that
+        keeps Drake's kinematics cache)."""
         scratch = self._scratch.Eval(context)
         key = x.tobytes()
         if key != scratch["plant_x"]:
@@ -526,6 +542,9 @@ class HybridTaskSpaceController(LeafSystem):
                     "HybridTaskSpaceController: the joint_state input is not "
                     "finite (a sampled encoder before its first sample, or "
                     "a diverged simulation)")
+            if self._joint_offsets is not None:
+                x = x.copy()
+                x[:self._nq] += self._joint_offsets
             self._plant.SetPositionsAndVelocities(scratch["plant_context"], x)
             scratch["plant_x"] = key
         return scratch["plant_context"]
@@ -548,12 +567,22 @@ class HybridTaskSpaceController(LeafSystem):
 
     # -------------------------------------------------------- cache entries
 
+    def _pose_source(self, context):
+        """X_WS the law acts on: the observer's estimate, or (proprioceptive
+        feedback) the model's forward kinematics of the encoder angles,
+        X_WT(q) X_STᵀ."""
+        if not self._proprioceptive:
+            return self._estimated_pose.Eval(context)
+        plant_context = self._sync_plant(
+            context, self._joint_state.Eval(context))
+        return self._plant.CalcRelativeTransform(
+            plant_context, self._W, self._T).multiply(self._X_TS)
+
     def _calc_raw_error(self, context, value):
         """X_e = X_WTd⁻¹ X̂_WS X_ST (docs/math.md §3.1) as (R_e, p_e) tuples,
         R_e row-major."""
         value.set_value(self._error_between(
-            self._desired_pose.Eval(context),
-            self._estimated_pose.Eval(context)))
+            self._desired_pose.Eval(context), self._pose_source(context)))
 
     def _calc_blended_error(self, context, value):
         """X_e of the transition's desired pose
@@ -562,7 +591,7 @@ class HybridTaskSpaceController(LeafSystem):
         value.set_value(self._error_between(
             blended_pose(mode.blend, context.get_time(),
                          self._desired_pose.Eval(context)),
-            self._estimated_pose.Eval(context)))
+            self._pose_source(context)))
 
     def _error(self, context, mode=None):
         """X_e the law acts on: of the desired pose, or of the transition
@@ -724,8 +753,7 @@ class HybridTaskSpaceController(LeafSystem):
                 return dict(consistent_since=since)
             blend = None
             if config.engage_blend:
-                X_WT_hat = self._estimated_pose.Eval(context).multiply(
-                    self._X_ST)
+                X_WT_hat = self._pose_source(context).multiply(self._X_ST)
                 blend = start_blend(
                     t, self._desired_pose.Eval(context), X_WT_hat,
                     self._kinematics_cache.Eval(context)[0],
@@ -806,7 +834,7 @@ class HybridTaskSpaceController(LeafSystem):
             return self._error(context, mode)
         X_WTd = blended_pose(mode.blend, context.get_time(),
                              self._desired_pose.Eval(context))
-        return self._error_between(X_WTd, self._estimated_pose.Eval(context))
+        return self._error_between(X_WTd, self._pose_source(context))
 
     # ------------------------------------------------------------ outputs
 
@@ -869,6 +897,7 @@ class HybridTaskSpaceController(LeafSystem):
 __all__ = [
     "ControllerConfig",
     "ControllerMode",
+    "FEEDBACKS",
     "HybridTaskSpaceController",
     "STARTUPS",
     "VARIANTS",

@@ -48,8 +48,12 @@ controller:
   rate_hz: 0.0                # continuous, like the paper's law
   compensate_friction: true
   friction_compensation_epsilon: null   # exact model: the plant's own tanh
-  mass_error: 0.0
-  friction_error: 0.0
+  model_errors:               # an exact model
+    link_length_fraction: [0.0]
+    joint_offset_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    mass_error: 0.0
+    friction_error: 0.0
+  feedback: visual_inertial
   startup: hold_until_observer_converged
   # Engage once the landmark residual has stayed below 2 mm for 0.25 s.
   # With these landmarks a residual r bounds the attitude error by

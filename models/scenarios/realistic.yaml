@@ -61,8 +61,7 @@ controller:
   k_theta: 0.25
   engage_residual_m: 0.005
   rate_hz: 1000.0
-  mass_error: 0.05
-  friction_error: 0.05
+  model_errors: {mass_error: 0.05, friction_error: 0.05}
   friction_compensation_epsilon: 0.02
 # The 1 kHz zero-order hold fixes a 1 ms step grid anyway (error control
 # only shrank steps below 1 ms on the friction's stiffness near zero
