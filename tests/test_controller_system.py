@@ -27,7 +27,11 @@ from pydrake.systems.primitives import ConstantVectorSource
 from drake_vio.arm import add_hydraulic_arm
 from drake_vio.controller import reference
 from drake_vio.controller.gains import ControllerGains
-from drake_vio.controller.model import ModelErrors, make_controller_plant
+from drake_vio.controller.model import (
+    LINK_OFFSET_JOINTS,
+    ModelErrors,
+    make_controller_plant,
+)
 from drake_vio.controller.paper_literal import (
     paper_literal_twist_rate,
 )
@@ -37,7 +41,7 @@ from drake_vio.controller.system import (
     HybridTaskSpaceController,
 )
 from drake_vio.friction import Friction, FrictionParams, default_friction
-from drake_vio.lie import psi, rodrigues, se3_exp
+from drake_vio.lie import psi, rodrigues, rotation_angle, se3_exp
 
 # A configuration near the paper's square (tool roughly pointing down),
 # well inside the joint limits and away from singularities (σ_min ≈ 0.54).
@@ -146,7 +150,69 @@ def test_inertia_scale_matches_drakes_parameter_api():
         _X_ST(nominal, arm).GetAsMatrix4(), atol=1e-15)
 
 
+def test_link_scales_lengthen_each_joint_to_joint_offset():
+    """Each origin of LINK_OFFSET_JOINTS, read from Drake's plant, is the
+    nominal one times its factor; the other joints and the masses are
+    unchanged."""
+    factors = [1.01, 0.98, 1.02, 1.0, 0.99, 1.05]
+    nominal, _ = make_controller_plant()
+    scaled, _ = make_controller_plant(link_scales=factors)
+
+    def offset(plant, name):
+        return plant.GetJointByName(name).frame_on_parent() \
+            .GetFixedPoseInBodyFrame().translation()
+
+    for name, factor in zip(LINK_OFFSET_JOINTS, factors, strict=True):
+        np.testing.assert_allclose(offset(scaled, name),
+                                   factor * offset(nominal, name),
+                                   rtol=1e-15)
+        assert np.linalg.norm(offset(nominal, name)) > 0.1
+    for name in ("slew", "imu_weld", "camera_weld"):
+        np.testing.assert_array_equal(offset(scaled, name),
+                                      offset(nominal, name))
+    context_n, context_s = (p.CreateDefaultContext()
+                            for p in (nominal, scaled))
+    assert scaled.CalcTotalMass(context_s) == nominal.CalcTotalMass(
+        context_n)
+    assert ModelErrors(link_length_fraction=[0.01]).link_scales() == \
+        [1.01] * 6
+
+
+def test_joint_offsets_and_proprioceptive_feedback_read_the_model():
+    """With proprioceptive feedback the controller's pose is its model's
+    forward kinematics at q + joint_offset_deg: the tracking error output
+    equals X_WTd⁻¹ X_WT(model, q + offset) computed here with Drake."""
+    offsets = [0.5, -0.3, 0.2, 0.0, 0.4, -0.1]
+    controller, plant, arm = _controller(
+        feedback="proprioceptive", engage_blend=False,
+        model_errors=ModelErrors(joint_offset_deg=offsets))
+    context = controller.CreateDefaultContext()
+    x = np.r_[Q0, [0.0] * 6]
+    controller.GetInputPort("joint_state").FixValue(context, x)
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, Q0)
+    X_WTd = plant.CalcRelativeTransform(
+        plant_context, plant.world_frame(), arm.tool_frame)
+    controller.GetInputPort("desired_pose").FixValue(context, X_WTd)
+    for port in ("desired_twist", "desired_twist_rate"):
+        controller.GetInputPort(port).FixValue(context, np.zeros(6))
+    controller.ExecuteInitializationEvents(context)  # engages at once
+    assert controller.get_mode(context).engaged
+    plant.SetPositions(plant_context, Q0 + np.radians(offsets))
+    X_e = X_WTd.InvertAndCompose(plant.CalcRelativeTransform(
+        plant_context, plant.world_frame(), arm.tool_frame))
+    attitude, position = controller.GetOutputPort("tracking_error").Eval(
+        context)
+    assert position == pytest.approx(np.linalg.norm(X_e.translation()),
+                                     rel=1e-9)
+    assert attitude == pytest.approx(
+        rotation_angle(X_e.rotation().matrix()), rel=1e-9)
+    assert position > 1e-3  # the offsets move the tool by millimetres
+
+
 @pytest.mark.parametrize("kwargs, field", [
+    (dict(link_scales=[1.0] * 5), "link_scales"),
+    (dict(link_scales=[1.0] * 5 + [0.0]), "link_scales"),
     (dict(mass_scale=0.0), "mass_scale"),
     (dict(mass_scale=float("nan")), "mass_scale"),
     (dict(inertia_scale=-1.0), "inertia_scale"),

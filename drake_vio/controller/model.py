@@ -151,7 +151,7 @@ def _scaled_urdf(text, mass_scale, inertia_scale, link_scales=None):
     ``LINK_OFFSET_JOINTS`` by ``link_scales``."""
     root = ET.fromstring(text)
     if link_scales is not None:
-        joints = {j.get("name"): j for j in root.iter("joint")}
+        joints = {j.get("name"): j for j in root.findall("joint")}
         for name, factor in zip(LINK_OFFSET_JOINTS, link_scales,
                                 strict=True):
             origin = joints[name].find("origin")

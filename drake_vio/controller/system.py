@@ -399,7 +399,7 @@ class HybridTaskSpaceController(LeafSystem):
                                  for joint in arm.joints]
 
         self.DeclareContinuousState(BasicVector([0.0]))
-        engaged = config.startup == "none"
+        engaged = config.startup == "none" and not self._proprioceptive
         self._mode = self.DeclareAbstractState(AbstractValue.Make(
             ControllerMode(engaged=engaged,
                            engage_time=0.0 if engaged else float("nan"))))
@@ -736,6 +736,12 @@ class HybridTaskSpaceController(LeafSystem):
         fields of the mode it changes."""
         config = self._config
         t = context.get_time()
+        if self._proprioceptive:
+            # No estimate to wait for: engage once the encoders have their
+            # first sample (the pose is their forward kinematics).
+            if mode.engaged or q_now is None:
+                return {}
+            return self._engage(context, t, t)
         if config.startup == "none" or not self._residual.HasValue(context):
             if mode.engaged:
                 return {}
@@ -751,16 +757,7 @@ class HybridTaskSpaceController(LeafSystem):
                 since = t
             if t - since < config.engage_dwell_s:
                 return dict(consistent_since=since)
-            blend = None
-            if config.engage_blend:
-                X_WT_hat = self._pose_source(context).multiply(self._X_ST)
-                blend = start_blend(
-                    t, self._desired_pose.Eval(context), X_WT_hat,
-                    self._kinematics_cache.Eval(context)[0],
-                    self._velocity_limits, config.engage_speed_fraction,
-                    config.engage_blend_min_s)
-            return dict(engaged=True, engage_time=t, consistent_since=since,
-                        lost_since=math.nan, blend=blend)
+            return self._engage(context, t, since)
         lost_since = mode.lost_since
         if enough:
             lost_since = math.nan
@@ -777,6 +774,21 @@ class HybridTaskSpaceController(LeafSystem):
         return ({} if lost_since == mode.lost_since
                 or (math.isnan(lost_since) and math.isnan(mode.lost_since))
                 else dict(lost_since=lost_since))
+
+    def _engage(self, context, t, since):
+        """The mode's changes at engagement: the transition from the pose
+        the law acts on to the path (``engage_blend``)."""
+        config = self._config
+        blend = None
+        if config.engage_blend:
+            X_WT_hat = self._pose_source(context).multiply(self._X_ST)
+            blend = start_blend(
+                t, self._desired_pose.Eval(context), X_WT_hat,
+                self._kinematics_cache.Eval(context)[0],
+                self._velocity_limits, config.engage_speed_fraction,
+                config.engage_blend_min_s)
+        return dict(engaged=True, engage_time=t, consistent_since=since,
+                    lost_since=math.nan, blend=blend)
 
     def _on_check_time(self, t):
         """t is a multiple of 1/``startup_check_hz`` (to rounding)."""
