@@ -21,6 +21,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 
 from drake_vio.arm import add_hydraulic_arm, solve_tool_pose_ik
+from drake_vio.calibration import perturbed_landmarks
 from drake_vio.controller.model import make_controller_plant
 from drake_vio.controller.system import (
     HybridTaskSpaceController,
@@ -119,14 +120,22 @@ def _build_closed_loop(scenario, visualize, log, geometry):
                     plant.get_applied_generalized_force_input_port())
     blocks["friction"] = friction
     blocks["imu"] = add_imu(builder, plant, arm.imu_frame, scenario.imu)
+    X_err = scenario.observer.extrinsic_error.transform()
+    X_SC = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
+        arm.pose_in_gripper(plant, arm.camera_frame))
     blocks["stereo"] = add_stereo_landmark_sensor(
         builder, plant, arm.camera_frame, arm.imu_frame, scenario.landmarks,
-        scenario.stereo)
+        scenario.stereo, miscalibration=None
+        if scenario.observer.extrinsic_error.is_zero()
+        else X_SC.multiply(X_err).multiply(X_SC.inverse()))
     blocks["encoders"] = add_encoders(builder, plant, arm.model_instance,
                                       scenario.encoders)
 
     observer = builder.AddNamedSystem("observer", HybridObserver(
-        scenario.landmarks, gravity, observer_config(scenario),
+        perturbed_landmarks(scenario.landmarks,
+                            scenario.observer.landmark_map_error_m,
+                            scenario.seed),
+        gravity, observer_config(scenario),
         frame_rate_hz=scenario.stereo.rate_hz or None))
     for port, source in _OBSERVER_INPUTS.items():
         builder.Connect(blocks[source].GetOutputPort(port),
@@ -144,7 +153,8 @@ def _build_closed_loop(scenario, visualize, log, geometry):
     X_ST = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
         arm.pose_in_gripper(plant, arm.tool_frame))
     controller = builder.AddNamedSystem("controller", HybridTaskSpaceController(
-        controller_plant, controller_arm, X_ST, controller_config(scenario)))
+        controller_plant, controller_arm, X_ST.multiply(X_err),
+        controller_config(scenario)))
     blocks["controller"] = controller
     if scenario.controller.feedback == "visual_inertial":
         builder.Connect(observer.GetOutputPort("pose"),

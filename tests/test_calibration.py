@@ -2,8 +2,11 @@
 inherits its kinematic model's calibration errors, the visual-inertial one
 does not (docs/controller.md, "Model errors and feedback")."""
 
+import numpy as np
 import pytest
 
+from drake_vio.calibration import perturbed_landmarks
+from drake_vio.diagram import build_closed_loop
 from drake_vio.scenario import load_scenario
 from drake_vio.simulate import metrics, series, simulate
 
@@ -35,3 +38,55 @@ def test_calibration_errors_reach_only_the_proprioceptive_scheme(errors):
         f"model_errors: {{{errors}}}}}")
     assert proprioceptive > 0.01  # > 1 cm RMS
     assert vi < 1e-3 and vi < proprioceptive / 20
+
+
+def test_the_landmark_map_error_is_seeded_with_the_given_rms():
+    landmarks = np.zeros((2000, 3))
+    moved = perturbed_landmarks(landmarks, 0.002, seed=3)
+    rms = np.sqrt(np.mean(np.sum(moved**2, axis=1)))
+    assert rms == pytest.approx(0.002, rel=0.05)
+    np.testing.assert_array_equal(moved,
+                                  perturbed_landmarks(landmarks, 0.002, 3))
+    assert not np.array_equal(moved, perturbed_landmarks(landmarks, 0.002, 4))
+    assert perturbed_landmarks(landmarks, 0.0, 3) is not None
+    np.testing.assert_array_equal(perturbed_landmarks(landmarks, 0.0, 3),
+                                  landmarks)
+
+
+def test_an_extrinsic_error_moves_the_measurements():
+    """On the built diagram, the stereo sensor's y_i become
+    X_SC X_err X_SC⁻¹ y_i, X_SC from Drake's plant (the controller's
+    X_ST X_err shows in the closed-loop test below)."""
+    error = "{position_m: [0.001, -0.002, 0.0005], rpy_deg: [0.1, -0.2, 0.3]}"
+    exact = load_scenario(name="paper")
+    wrong = load_scenario(name="paper",
+                          text=f"observer: {{extrinsic_error: {error}}}")
+    X_err = wrong.observer.extrinsic_error.transform()
+    frames = {}
+    for key, scenario in (("exact", exact), ("wrong", wrong)):
+        handles = build_closed_loop(scenario, log=False)
+        context = handles["diagram"].CreateDefaultContext()
+        plant, arm = handles["plant"], handles["arm"]
+        plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
+                           handles["q0"])
+        stereo = handles["stereo"]
+        y = stereo.GetOutputPort("landmarks").Eval(
+            stereo.GetMyContextFromRoot(context)).reshape(-1, 3)
+        plant_context = plant.GetMyContextFromRoot(context)
+        X_SC = plant.CalcRelativeTransform(plant_context, arm.imu_frame,
+                                           arm.camera_frame)
+        frames[key] = (y, X_SC)
+    y, X_SC = frames["exact"]
+    y_wrong = frames["wrong"][0]
+    moved = X_SC.multiply(X_err).multiply(X_SC.inverse()).multiply(y.T).T
+    np.testing.assert_allclose(y_wrong, moved, atol=1e-12)
+    assert np.abs(y_wrong - y).max() > 1e-3
+
+
+@pytest.mark.slow
+def test_the_vi_schemes_own_calibration_costs_about_its_size():
+    """1 mm / 0.1° of extrinsic error moves the VI tracking by about that
+    much (not by a centimetre, not by nothing)."""
+    tracking = _tracking("observer: {extrinsic_error: {position_m: "
+                         "[0.001, 0.0, 0.0], rpy_deg: [0.1, 0.0, 0.0]}}")
+    assert 5e-4 < tracking < 5e-3

@@ -10,7 +10,8 @@ import pytest
 import drake_vio
 
 PACKAGE = Path(drake_vio.__file__).parent
-BASE = {"lie", "lie_floats", "arm", "validation", "scratch", "landmarks"}
+BASE = {"lie", "lie_floats", "arm", "validation", "scratch", "landmarks",
+        "calibration"}
 BLOCKS = {"friction", "sensors", "observer", "controller", "trajectory",
           "run_status"}
 WIRING = {"scenario", "diagram"}

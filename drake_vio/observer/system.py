@@ -47,6 +47,7 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
+from drake_vio.calibration import ExtrinsicError
 from drake_vio.landmarks import validate_landmarks
 from drake_vio.lie import (
     project_to_so3,
@@ -57,7 +58,11 @@ from drake_vio.lie import (
 from drake_vio.observer import kernel, reference
 from drake_vio.observer.gains import ObserverGains, landmark_geometry
 from drake_vio.scratch import declare_scratch
-from drake_vio.validation import require_positive, require_shape
+from drake_vio.validation import (
+    require_nonnegative,
+    require_positive,
+    require_shape,
+)
 
 _Q, _V, _P = kernel.Q_HAT, kernel.V_HAT, kernel.P_HAT
 _DQ, _DV, _DP = kernel.DELTA_Q, kernel.DELTA_V, kernel.DELTA_P
@@ -99,6 +104,13 @@ class ObserverConfig(ObserverGains):
         reorthonormalize_hz: rate of the periodic housekeeping update
             (rescales the quaternions to unit norm; R̂ is a rotation at
             every evaluation regardless).
+        extrinsic_error: the VI scheme's extrinsic calibration error
+            (``calibration.ExtrinsicError``); the diagram applies it to the
+            stereo sensor's camera-to-IMU transform and to the controller's
+            IMU-to-tool transform (this block only sees its measurements).
+        landmark_map_error_m: RMS of a seeded per-landmark error in the map
+            the diagram gives this block [m] (``calibration.
+            perturbed_landmarks``, seeded by the scenario's seed).
     """
 
     initial_position: list[float] = field(
@@ -109,6 +121,8 @@ class ObserverConfig(ObserverGains):
         default_factory=lambda: [0.0, 0.0, 0.0])
     predict_held_measurements: bool = True
     reorthonormalize_hz: float = 10.0
+    extrinsic_error: ExtrinsicError = field(default_factory=ExtrinsicError)
+    landmark_map_error_m: float = 0.0
 
     def validate(self, prefix="observer"):
         """Raises ValueError naming the first bad field; returns ``self``."""
@@ -122,6 +136,9 @@ class ObserverConfig(ObserverGains):
                              f"{self.predict_held_measurements!r})")
         require_positive(f"{prefix}.reorthonormalize_hz",
                          self.reorthonormalize_hz)
+        self.extrinsic_error.validate(f"{prefix}.extrinsic_error")
+        require_nonnegative(f"{prefix}.landmark_map_error_m", require_shape(
+            f"{prefix}.landmark_map_error_m", self.landmark_map_error_m, ()))
         return self
 
     def initial_rotation(self):

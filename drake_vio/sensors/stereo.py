@@ -156,6 +156,11 @@ class StereoLandmarkCamera(LeafSystem):
     where invalid), ``landmark_valid`` (n of 0/1), ``capture_time`` (1: the
     time the held frame was taken).
 
+    ``miscalibration``: None, or the transform X_SC_assumed X_SC⁻¹ applied
+    to every y_i: the sensor expresses its camera-frame points in the IMU
+    frame with a wrong camera-to-IMU transform X_SC_assumed (an extrinsic
+    calibration error, ``observer.extrinsic_error``).
+
     The first frame is captured by an initialization event, so the outputs
     hold a real frame from the start of the simulation and depend on the
     discrete state only (downstream caches stay valid between frames).
@@ -166,7 +171,7 @@ class StereoLandmarkCamera(LeafSystem):
     """
 
     def __init__(self, camera_body_index, X_BC, imu_body_index, X_BS,
-                 landmarks_W, config: StereoConfig):
+                 landmarks_W, config: StereoConfig, miscalibration=None):
         super().__init__()
         config.validate()
         self._p_W = validate_landmarks(landmarks_W)
@@ -177,6 +182,8 @@ class StereoLandmarkCamera(LeafSystem):
         self._imu_body = int(imu_body_index)
         self._X_BC = RigidTransform(X_BC)
         self._X_BS = RigidTransform(X_BS)
+        self._miscalibration = (None if miscalibration is None
+                                else RigidTransform(miscalibration))
         self._sigma = np.array([config.pixel_noise_px,
                                 config.pixel_noise_px,
                                 config.disparity_noise_px])
@@ -257,6 +264,9 @@ class StereoLandmarkCamera(LeafSystem):
         X_WS = poses[self._imu_body].multiply(self._X_BS)
         noise = None if self._noise is None else self._noise.Eval(context)
         y_S, valid = self.measure(X_WC, X_WS, noise)
+        if self._miscalibration is not None:
+            y_S = self._miscalibration.multiply(y_S.T).T
+            y_S[~valid] = 0.0
         return np.concatenate([y_S.ravel(), valid.astype(float),
                                [context.get_time()]])
 
@@ -284,13 +294,13 @@ class StereoLandmarkSensor(Diagram):
     """
 
     def __init__(self, camera_frame, imu_frame, landmarks_W,
-                 config: StereoConfig):
+                 config: StereoConfig, miscalibration=None):
         super().__init__()
         builder = DiagramBuilder()
         camera = builder.AddNamedSystem("stereo_camera", StereoLandmarkCamera(
             camera_frame.body().index(), camera_frame.GetFixedPoseInBodyFrame(),
             imu_frame.body().index(), imu_frame.GetFixedPoseInBodyFrame(),
-            landmarks_W, config))
+            landmarks_W, config, miscalibration))
         builder.ExportInput(camera.GetInputPort("body_poses"), "body_poses")
         if not config.ideal:  # (then rate_hz > 0, see validate)
             source = builder.AddNamedSystem("stereo_noise_source", RandomSource(
@@ -311,10 +321,11 @@ class StereoLandmarkSensor(Diagram):
 
 def add_stereo_landmark_sensor(builder, plant, camera_frame, imu_frame,
                                landmarks_W, config: StereoConfig,
-                               name="stereo"):
-    """Adds a StereoLandmarkSensor to ``builder``, wired to ``plant``."""
+                               name="stereo", miscalibration=None):
+    """Adds a StereoLandmarkSensor to ``builder``, wired to ``plant``
+    (``miscalibration``: see StereoLandmarkCamera)."""
     sensor = builder.AddNamedSystem(name, StereoLandmarkSensor(
-        camera_frame, imu_frame, landmarks_W, config))
+        camera_frame, imu_frame, landmarks_W, config, miscalibration))
     builder.Connect(plant.get_body_poses_output_port(),
                     sensor.GetInputPort("body_poses"))
     return sensor
