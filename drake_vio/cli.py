@@ -103,6 +103,27 @@ def _sweep(args):
           f"{args.out}/", file=sys.stderr)
 
 
+def _compare(args):
+    from drake_vio.compare import load_experiment, run_compare, table_markdown
+    from drake_vio.report.output import check_output_dir
+
+    experiment = load_experiment(args.experiment, quick=args.quick)
+    out = check_output_dir(args.out)
+    if not os.access(out.resolve().parent, os.W_OK):
+        raise ValueError(f"--out: {out.resolve().parent} is not writable")
+    try:
+        table = run_compare(experiment, out, jobs=args.jobs,
+                            scheduler=args.scheduler)
+    except KeyboardInterrupt:
+        print(f"drake-vio: interrupted; the finished samples are kept in "
+              f"{out}/cells: rerun the same command to continue",
+              file=sys.stderr)
+        raise SystemExit(130) from None
+    print(table_markdown(table))
+    print(f"table.md, table.csv and report.html written to {args.out}/",
+          file=sys.stderr)
+
+
 def _diagram(args):
     from drake_vio.block_diagram import write_block_diagram
     write_block_diagram(args.out)
@@ -220,6 +241,21 @@ def make_parser():
     sweep.add_argument("--samples", type=_positive_int, default=None,
                        help="number of samples (default: the spec's)")
     sweep.set_defaults(func=_sweep)
+
+    compare = commands.add_parser(
+        "compare", help="a grid of methods × conditions × seeds through the "
+                        "sweep engine: table.md, table.csv, report.html")
+    compare.add_argument("experiment", metavar="EXPERIMENT.yaml",
+                         help="experiment (models/experiments/)")
+    compare.add_argument("--out", required=True, help="output folder")
+    compare.add_argument("--jobs", type=_positive_int, default=None,
+                         help="worker processes (default: all cores)")
+    compare.add_argument("--scheduler", default=None,
+                         metavar="local|ADDRESS",
+                         help="run on Dask instead (see sweep)")
+    compare.add_argument("--quick", action="store_true",
+                         help="2 seeds per cell (a smoke run)")
+    compare.set_defaults(func=_compare)
 
     diagram = commands.add_parser(
         "diagram", help="render the closed-loop block diagram (Graphviz)")

@@ -40,7 +40,7 @@ from drake_vio.scenario import dump_scenario
 from drake_vio.validation import require_finite
 
 DISTRIBUTIONS = ("uniform_so3", "uniform_box", "integers", "uniform",
-                 "choice")
+                 "choice", "random_signs")
 SPEC_FIELDS = ("scenario", "overrides", "samples", "seed", "vary",
                "success")
 BOUNDS = ("max", "min")
@@ -196,6 +196,16 @@ def _check_distribution(name, distribution):
         elif kind == "choice":
             if not isinstance(args, list) or not args:
                 raise ValueError("choice needs a non-empty list")
+        elif kind == "random_signs":
+            if not isinstance(args, dict) or set(args) != {"magnitude",
+                                                          "size"}:
+                raise ValueError("random_signs needs magnitude and size")
+            require_finite("magnitude", args["magnitude"])
+            size = args["size"]
+            if isinstance(size, bool) or not isinstance(size, int) or \
+                    size <= 0:
+                raise ValueError("random_signs: size must be a whole "
+                                 "number > 0")
     except ValueError as e:
         raise SpecError(f"{name}: {e}") from None
 
@@ -218,6 +228,9 @@ def _draw(rng, distribution):
         return int(rng.integers(args[0], args[1], endpoint=True))
     if kind == "uniform":
         return float(rng.uniform(args[0], args[1]))
+    if kind == "random_signs":  # ±magnitude, each sign a fair coin
+        signs = rng.choice([-1.0, 1.0], size=args["size"])
+        return [float(args["magnitude"]) * float(x) for x in signs]
     return copy.deepcopy(args[int(rng.integers(len(args)))])
 
 

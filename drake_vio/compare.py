@@ -1,0 +1,319 @@
+"""``drake-vio compare``: a grid of methods × conditions × seeds through
+the sweep engine, and the tables and report that compare them
+(docs/compare.md).
+
+An experiment (YAML) names a scenario and overrides, like a sweep spec,
+then ``methods`` (name → scenario fields merged over it: what a user would
+pick) and ``conditions`` (name → ``group``, ``level``, and fixed
+``overrides`` and/or sweep-style ``vary`` distributions: the calibration
+errors). Every cell (method, condition) is one sweep of ``seeds`` samples in
+DIR/cells/<method>__<condition>/; sample i of every cell draws the same
+seed and the same condition values (the cells share the sweep seed), so
+the methods are compared on the same noise and the same errors.
+"""
+
+import base64
+import csv
+import html
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from drake_vio.sweep import SpecError, parse_spec, run_sweep
+
+EXPERIMENT_FIELDS = ("scenario", "overrides", "seeds", "seed", "methods",
+                     "conditions", "success")
+CONDITION_FIELDS = ("group", "level", "overrides", "vary")
+# What the table reports per cell: (column, metric, scale, unit).
+MEASURES = (
+    ("tracking_position", "tracking.rms_position_error_m", 1e3, "mm"),
+    ("tracking_attitude", "tracking.rms_attitude_error_deg", 1.0, "°"),
+    ("estimate_position", "observer.rms_position_error_m", 1e3, "mm"),
+    ("peak_demand", "torque.peak_demand_fraction", 1.0, ""),
+)
+
+
+@dataclass
+class Condition:
+    groups: list
+    level: float
+    overrides: dict = field(default_factory=dict)
+    vary: dict = field(default_factory=dict)
+
+
+@dataclass
+class Experiment:
+    scenario: str = "paper"
+    overrides: dict = field(default_factory=dict)
+    seeds: int = 20
+    seed: int = 0
+    methods: dict = field(default_factory=dict)
+    conditions: dict = field(default_factory=dict)
+    success: dict = field(default_factory=dict)
+    source: str = ""
+    text: str = ""
+
+
+def _mapping(value, name, source):
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise SpecError(f"{source}: {name} must be a mapping, got "
+                        f"{value!r}")
+    return value
+
+
+def load_experiment(path, quick=False):
+    """Reads and checks an experiment; ``quick`` keeps 2 seeds per cell.
+
+    Raises:
+        SpecError: one line naming the file and the field at fault.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise SpecError(f"{path}: cannot read the experiment: "
+                        f"{getattr(e, 'strerror', None) or e}") from None
+    from drake_vio.scenario import load_yaml
+    try:
+        data = load_yaml(text, str(path))
+    except ValueError as e:
+        raise SpecError(str(e)) from None
+    experiment = parse_experiment(data, str(path), base=path.parent)
+    experiment.text = text
+    if quick:
+        experiment.seeds = min(experiment.seeds, 2)
+    return experiment
+
+
+def parse_experiment(data, source="experiment", base=None):
+    if not isinstance(data, dict):
+        raise SpecError(f"{source}: an experiment must be a mapping of "
+                        f"{', '.join(EXPERIMENT_FIELDS)}")
+    for key in data:
+        if key not in EXPERIMENT_FIELDS:
+            raise SpecError(f"{source}: unknown experiment field '{key}'; "
+                            f"known fields: {', '.join(EXPERIMENT_FIELDS)}")
+    seeds = data.get("seeds", 20)
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds <= 0:
+        raise SpecError(f"{source}: seeds must be a whole number > 0, got "
+                        f"{seeds!r}")
+    experiment = Experiment(
+        scenario=data.get("scenario", "paper"),
+        overrides=_mapping(data.get("overrides"), "overrides", source),
+        seeds=seeds, seed=data.get("seed", 0),
+        success=_mapping(data.get("success"), "success", source),
+        source=source, text=yaml.safe_dump(data, sort_keys=False))
+    methods = _mapping(data.get("methods"), "methods", source)
+    conditions = _mapping(data.get("conditions"), "conditions", source)
+    if not methods or not conditions:
+        raise SpecError(f"{source}: give at least one method and one "
+                        f"condition")
+    for name, fields in methods.items():
+        experiment.methods[str(name)] = _mapping(fields, f"methods.{name}",
+                                                 source)
+    for name, fields in conditions.items():
+        fields = _mapping(fields, f"conditions.{name}", source)
+        for key in fields:
+            if key not in CONDITION_FIELDS:
+                raise SpecError(
+                    f"{source}: unknown field 'conditions.{name}.{key}'; "
+                    f"known fields: {', '.join(CONDITION_FIELDS)}")
+        level = fields.get("level", 0.0)
+        if isinstance(level, bool) or not isinstance(level, (int, float)):
+            raise SpecError(f"{source}: conditions.{name}.level must be a "
+                            f"number, got {level!r}")
+        groups = fields.get("group", str(name))
+        groups = [groups] if isinstance(groups, str) else groups
+        if not isinstance(groups, list) or not groups or not all(
+                isinstance(g, str) for g in groups):
+            raise SpecError(f"{source}: conditions.{name}.group must be a "
+                            f"name or a list of names, got {groups!r}")
+        experiment.conditions[str(name)] = Condition(
+            groups=groups, level=float(level),
+            overrides=_mapping(fields.get("overrides"),
+                               f"conditions.{name}.overrides", source),
+            vary=_mapping(fields.get("vary"), f"conditions.{name}.vary",
+                          source))
+    # Every cell is a valid sweep: checked (its first sample loaded) now.
+    for method in experiment.methods:
+        for condition in experiment.conditions:
+            cell_spec(experiment, method, condition, base)
+    return experiment
+
+
+def _merged(base, extra):
+    out = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def cell_spec(experiment, method, condition, base=None):
+    """The sweep spec of one cell."""
+    c = experiment.conditions[condition]
+    overrides = _merged(_merged(experiment.overrides,
+                                experiment.methods[method]), c.overrides)
+    data = {"scenario": experiment.scenario, "overrides": overrides,
+            "samples": experiment.seeds, "seed": experiment.seed,
+            "vary": {"seed": {"integers": [0, 2**31 - 1]}, **c.vary},
+            "success": experiment.success}
+    return parse_spec(data, f"{experiment.source}: {method} × {condition}",
+                      base=base)
+
+
+def _quantile(values, q):
+    values = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.quantile(values, q)) if values else None
+
+
+def cell_rows(summary_rows, method, condition, experiment):
+    """One table row of a cell from its sweep rows."""
+    c = experiment.conditions[condition]
+    row = {"method": method, "condition": condition,
+           "group": "; ".join(c.groups), "groups": c.groups,
+           "level": c.level, "samples": len(summary_rows),
+           "success_rate": sum(bool(r["success"]) for r in summary_rows)
+           / len(summary_rows)}
+    for column, metric, scale, _ in MEASURES:
+        values = [r.get(metric) for r in summary_rows]
+        values = [None if v is None else scale * float(v) for v in values]
+        row[f"{column}_median"] = _quantile(values, 0.5)
+        row[f"{column}_p90"] = _quantile(values, 0.9)
+    return row
+
+
+def run_compare(experiment, out, jobs=None, scheduler=None, progress=True):
+    """Runs every cell (resuming what is done) and writes table.csv,
+    table.md, report.html and the experiment; returns the table rows."""
+    out = Path(out)
+    table = []
+    for method in experiment.methods:
+        for condition in experiment.conditions:
+            spec = cell_spec(experiment, method, condition)
+            cell = out / "cells" / f"{method}__{condition}"
+            if progress:
+                print(f"compare: {method} × {condition} "
+                      f"({experiment.seeds} seeds)", flush=True)
+            run_sweep(spec, cell, jobs=jobs, scheduler=scheduler,
+                      progress=progress)
+            rows = _read_rows(cell / "rows", experiment.seeds)
+            table.append(cell_rows(rows, method, condition, experiment))
+    write_outputs(experiment, table, out)
+    return table
+
+
+def _read_rows(folder, count):
+    rows = [json.loads((folder / f"{i}.json").read_text())
+            for i in range(count)]
+    return rows
+
+
+def _columns():
+    names = ["method", "condition", "group", "level", "samples",
+             "success_rate"]
+    for column, *_ in MEASURES:
+        names += [f"{column}_median", f"{column}_p90"]
+    return names
+
+
+def _fmt(value, digits=3):
+    if value is None:
+        return "—"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}"
+    return str(value)
+
+
+def table_markdown(table):
+    head = ["method", "condition", "success"] + [
+        f"{column.replace('_', ' ')} [{unit or '1'}] median / p90"
+        for column, _, _, unit in MEASURES]
+    lines = ["| " + " | ".join(head) + " |",
+             "|" + "---|" * len(head)]
+    for r in table:
+        cells = [r["method"], r["condition"],
+                 f"{100 * r['success_rate']:.0f} %"] + [
+            f"{_fmt(r[f'{c}_median'])} / {_fmt(r[f'{c}_p90'])}"
+            for c, *_ in MEASURES]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def compare_figure(table, filename=None):
+    """Median tracking RMS against the error level, one panel per group of
+    conditions and one line per method, log scale; PNG bytes."""
+    from matplotlib.figure import Figure
+    groups = list(dict.fromkeys(g for r in table for g in r["groups"]))
+    fig = Figure(figsize=(5 * len(groups), 4))
+    axes = fig.subplots(1, len(groups), squeeze=False)[0]
+    for ax, group in zip(axes, groups, strict=True):
+        for method in dict.fromkeys(r["method"] for r in table):
+            points = sorted((r["level"], r["tracking_position_median"])
+                            for r in table
+                            if group in r["groups"] and r["method"] == method
+                            and r["tracking_position_median"] is not None)
+            if points:
+                x, y = np.array(points).T
+                ax.plot(x, y, "o-", label=method)
+        ax.set_yscale("log")
+        ax.set_xlabel(f"{group}: error level")
+        ax.set_ylabel("tracking RMS position error, median [mm]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    if filename is not None:
+        Path(filename).write_bytes(buffer.getvalue())
+    return buffer.getvalue()
+
+
+def report_html(experiment, table, png):
+    """One self-contained page: the figure (embedded), the table and the
+    experiment as given."""
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in _columns())
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(_fmt(r[c]))}</td>"
+                         for c in _columns()) + "</tr>" for r in table)
+    image = base64.b64encode(png).decode("ascii")
+    return f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>drake-vio compare</title>
+<style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:
+collapse}}td,th{{border:1px solid #999;padding:2px 6px;font-size:12px}}
+</style></head><body>
+<h1>drake-vio compare: {html.escape(experiment.source)}</h1>
+<p>{len(experiment.methods)} methods × {len(experiment.conditions)}
+conditions × {experiment.seeds} seeds on <code>{html.escape(
+        experiment.scenario)}</code>. Lengths in mm, angles in degrees;
+median and 90th percentile over the seeds.</p>
+<img alt="tracking against error level" src="data:image/png;base64,{image}">
+<h2>Table</h2><table><tr>{head}</tr>{body}</table>
+<h2>Experiment</h2><pre>{html.escape(experiment.text)}</pre>
+</body></html>
+"""
+
+
+def write_outputs(experiment, table, out):
+    out.mkdir(parents=True, exist_ok=True)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=_columns(),
+                            extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for r in table:
+        writer.writerow({k: ("" if v is None else v) for k, v in r.items()})
+    (out / "table.csv").write_text(buffer.getvalue(), encoding="utf-8")
+    (out / "table.md").write_text(table_markdown(table), encoding="utf-8")
+    png = compare_figure(table, out / "tracking.png")
+    (out / "report.html").write_text(report_html(experiment, table, png),
+                                     encoding="utf-8")
+    (out / "experiment.yaml").write_text(experiment.text, encoding="utf-8")

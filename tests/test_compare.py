@@ -1,0 +1,102 @@
+"""``drake-vio compare``: experiments are checked, every cell is a sweep on
+the same seeds, and the table, figure and report say what the cells hold."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from drake_vio.compare import (
+    load_experiment,
+    parse_experiment,
+    run_compare,
+)
+from drake_vio.sweep import SpecError, parse_spec, sample_values
+from drake_vio.validation import ScenarioError
+
+TINY = {
+    "scenario": "paper",
+    "overrides": {"duration": 3.5, "trajectory": {"start_s": 0.5}},
+    "seeds": 2,
+    "methods": {"vi": {},
+                "proprioceptive": {"controller": {
+                    "feedback": "proprioceptive"}}},
+    "conditions": {
+        "exact": {"group": ["links"], "level": 0.0},
+        "links_1pct": {"group": "links", "level": 1.0, "vary": {
+            "controller.model_errors.link_length_fraction": {
+                "random_signs": {"magnitude": 0.01, "size": 6}}}},
+    },
+}
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"colour": 1}, "unknown experiment field 'colour'"),
+    ({"methods": {}}, "at least one method"),
+    ({"seeds": 0}, "seeds must be a whole number"),
+    ({"conditions": {"x": {"lvl": 1}}}, "unknown field 'conditions.x.lvl'"),
+    ({"conditions": {"x": {"group": 3}}}, "conditions.x.group"),
+    ({"conditions": {"x": {"level": "high"}}}, "conditions.x.level"),
+    ({"conditions": {"x": {"vary": {"controller.k_q": {"uniform": [1, 2]}}}}},
+     "controller.k_q"),
+    ({"methods": {"m": {"controller": {"feedback": "sonar"}}}},
+     "controller.feedback"),
+])
+def test_experiment_errors_name_the_field(change, match):
+    with pytest.raises((SpecError, ScenarioError), match=match) as info:
+        parse_experiment({**TINY, **change})
+    assert "\n" not in str(info.value)
+
+
+def test_random_signs_draw_plus_or_minus_the_magnitude():
+    spec = parse_spec({"scenario": "paper", "samples": 50, "vary": {
+        "controller.model_errors.joint_offset_deg": {
+            "random_signs": {"magnitude": 0.25, "size": 6}}}})
+    values = np.array([sample_values(spec, i)[
+        "controller.model_errors.joint_offset_deg"] for i in range(50)])
+    assert set(np.unique(values)) == {-0.25, 0.25}
+    with pytest.raises(SpecError, match="random_signs needs magnitude"):
+        parse_spec({"vary": {"seed": {"random_signs": {"size": 2}}}})
+
+
+def test_the_shipped_experiments_load():
+    experiment = load_experiment("models/experiments/calibration.yaml")
+    assert experiment.seeds >= 20 and len(experiment.conditions) >= 8
+    assert load_experiment("models/experiments/calibration.yaml",
+                           quick=True).seeds == 2
+
+
+@pytest.mark.slow
+def test_a_small_comparison_end_to_end(tmp_path):
+    experiment = parse_experiment(TINY)
+    table = run_compare(experiment, tmp_path, jobs=2, progress=False)
+    assert len(table) == 4
+    with open(tmp_path / "table.csv") as f:
+        csv_rows = list(csv.DictReader(f))
+    assert [(r["method"], r["condition"]) for r in csv_rows] == [
+        ("vi", "exact"), ("vi", "links_1pct"),
+        ("proprioceptive", "exact"), ("proprioceptive", "links_1pct")]
+    seeds = {}
+    for entry, row in zip(table, csv_rows, strict=True):
+        cell = tmp_path / "cells" / f"{entry['method']}__{entry['condition']}"
+        rows = [json.loads((cell / "rows" / f"{i}.json").read_text())
+                for i in range(2)]
+        seeds[entry["method"], entry["condition"]] = [r["seed"]
+                                                      for r in rows]
+        errors = [1e3 * r["tracking.rms_position_error_m"] for r in rows]
+        assert entry["tracking_position_median"] == pytest.approx(
+            float(np.median(errors)))
+        assert float(row["tracking_position_median"]) == pytest.approx(
+            float(np.median(errors)))
+        assert entry["success_rate"] == 1.0
+    # Every cell ran the same seeds.
+    assert len({tuple(v) for v in seeds.values()}) == 1
+    by_cell = {(r["method"], r["condition"]): r for r in table}
+    assert (by_cell["proprioceptive", "links_1pct"]
+            ["tracking_position_median"]
+            > 2 * by_cell["vi", "links_1pct"]["tracking_position_median"])
+    report = (tmp_path / "report.html").read_text()
+    assert "data:image/png;base64," in report and "http" not in report
+    assert "links_1pct" in report
+    assert (tmp_path / "table.md").read_text().count("\n") == 6
