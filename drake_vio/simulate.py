@@ -27,6 +27,7 @@ from drake_vio.report.measures import (
 from drake_vio.report.output import staged_output_dir
 from drake_vio.report.progress import progress_monitor
 from drake_vio.report.provenance import provenance
+from drake_vio.report.tum import write_tum
 from drake_vio.run_status import (
     RunMonitor,
     RunStatus,
@@ -387,6 +388,9 @@ def write_results(scenario, out_dir, meshcat=None, progress=True,
                                  "estimation_position_m",
                                  "tracking_attitude_deg",
                                  "tracking_position_m")})
+        # The IMU frame's true and estimated poses, for evo and others.
+        write_tum(stage / "truth.tum", s["t"], s["X_WS"])
+        write_tum(stage / "estimate.tum", s["t"], s["X_WS_hat"])
         figures.closed_loop_figures(scenario, data, s, result, stage)
         if meshcat is not None and replay_file:
             handles["states"] = data["state"][1]
