@@ -54,8 +54,7 @@ def cpp_loop_realtime_factor(scenario, duration):
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     arm = add_hydraulic_arm(plant)
     plant.Finalize()
-    t = scenario.trajectory
-    path = square_joint_path(plant, arm, t.seconds_per_side, t.start_s)
+    path = square_joint_path(plant, arm, scenario.trajectory)
     nq = plant.num_positions()
     controller = builder.AddSystem(InverseDynamicsController(
         plant, kp=np.full(nq, 400.0), ki=np.zeros(nq), kd=np.full(nq, 40.0),

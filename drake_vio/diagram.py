@@ -22,6 +22,7 @@ from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 
 from drake_vio.arm import add_hydraulic_arm, solve_tool_pose_ik
 from drake_vio.calibration import perturbed_landmarks
+from drake_vio.controller.joint_space import JointSpaceIkController
 from drake_vio.controller.model import make_controller_plant
 from drake_vio.controller.system import (
     HybridTaskSpaceController,
@@ -152,25 +153,36 @@ def _build_closed_loop(scenario, visualize, log, geometry):
         link_scales=errors.link_scales())
     X_ST = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
         arm.pose_in_gripper(plant, arm.tool_frame))
-    controller = builder.AddNamedSystem("controller", HybridTaskSpaceController(
-        controller_plant, controller_arm, X_ST.multiply(X_err),
-        controller_config(scenario)))
-    blocks["controller"] = controller
-    if scenario.controller.feedback == "visual_inertial":
-        builder.Connect(observer.GetOutputPort("pose"),
-                        controller.GetInputPort("estimated_pose"))
-        builder.Connect(observer.GetOutputPort("residual"),
-                        controller.GetInputPort("observer_residual"))
-        builder.Connect(observer.GetOutputPort("landmark_count"),
-                        controller.GetInputPort("observer_landmark_count"))
-    # (proprioceptive: the controller's pose is its model's forward
-    # kinematics of the encoders; it engages at once, and the observer
-    # runs beside it for the estimate's figures only)
-    builder.Connect(blocks["encoders"].GetOutputPort("joint_state"),
-                    controller.GetInputPort("joint_state"))
-    for port in ("desired_pose", "desired_twist", "desired_twist_rate"):
-        builder.Connect(trajectory.GetOutputPort(port),
-                        controller.GetInputPort(port))
+    if scenario.controller.law == "joint_space_ik":
+        controller = builder.AddNamedSystem(
+            "controller", JointSpaceIkController(
+                controller_plant, controller_arm, scenario.trajectory,
+                controller_config(scenario), _IK_GUESS))
+        blocks["controller"] = controller
+        builder.Connect(blocks["encoders"].GetOutputPort("joint_state"),
+                        controller.GetInputPort("joint_state"))
+    else:
+        controller = builder.AddNamedSystem(
+            "controller", HybridTaskSpaceController(
+                controller_plant, controller_arm, X_ST.multiply(X_err),
+                controller_config(scenario)))
+        blocks["controller"] = controller
+        if scenario.controller.feedback == "visual_inertial":
+            builder.Connect(observer.GetOutputPort("pose"),
+                            controller.GetInputPort("estimated_pose"))
+            builder.Connect(observer.GetOutputPort("residual"),
+                            controller.GetInputPort("observer_residual"))
+            builder.Connect(
+                observer.GetOutputPort("landmark_count"),
+                controller.GetInputPort("observer_landmark_count"))
+        # (proprioceptive: the controller's pose is its model's forward
+        # kinematics of the encoders; it engages at once, and the observer
+        # runs beside it for the estimate's figures only)
+        builder.Connect(blocks["encoders"].GetOutputPort("joint_state"),
+                        controller.GetInputPort("joint_state"))
+        for port in ("desired_pose", "desired_twist", "desired_twist_rate"):
+            builder.Connect(trajectory.GetOutputPort(port),
+                            controller.GetInputPort(port))
     torque = controller.GetOutputPort("torque")
     blocks["control_hold"] = None
     if scenario.controller.rate_hz > 0:

@@ -151,9 +151,10 @@ class RunMonitor:
             return "lost_landmarks", (
                 f"{lost} (more than failure.max_lost_landmarks_s = "
                 f"{config.max_lost_landmarks_s:g})")
-        controller_context = self._controller.GetMyContextFromRoot(root)
-        mode = self._controller.get_mode(controller_context)
-        if mode.engaged:
+        # [θ, j, jumps, engaged, fallbacks]: any law's mode output.
+        engaged = self._controller.GetOutputPort("mode").Eval(
+            self._controller.GetMyContextFromRoot(root))[3] > 0.5
+        if engaged:
             X_WTd = self._trajectory.GetOutputPort("desired_pose").Eval(
                 self._trajectory.GetMyContextFromRoot(root))
             X_WT = self._plant.CalcRelativeTransform(

@@ -176,6 +176,10 @@ class SquareTrajectory(LeafSystem):
     def lap_s(self):
         return 4 * self._T
 
+    @property
+    def start_s(self):
+        return self._start
+
     def _calc_motion(self, context, value):
         scratch = self._scratch.Eval(context)
         t = context.get_time()
@@ -200,26 +204,32 @@ class SquareTrajectory(LeafSystem):
                           dds * v[2]]))
 
 
-def square_joint_path(plant, arm, seconds_per_side, hold_s,
-                      samples_per_side=10):
-    """Joint path that keeps the tool on the square, pointing down.
-
-    Inverse kinematics at ``samples_per_side`` points per side (the
-    rest-to-rest time scaling of ``square_position``), joined by a cubic
-    spline with zero end velocities; the arm rests at the first corner for
-    ``hold_s`` before and after the lap.
+def square_joint_path(plant, arm, config: SquareConfig | None = None,
+                      samples_per_side=10, q_guess=None):
+    """A joint path whose tool follows ``SquareTrajectory(config)``:
+    Drake's InverseKinematics (``arm.solve_tool_pose_ik``) at
+    ``samples_per_side`` times per side (on the rest-to-rest time scaling),
+    joined by a cubic spline with continuous second derivatives and zero
+    end velocities; it rests at the first corner until ``start_s`` and for
+    max(``start_s``, 1 s) after the lap. ``plant`` may be a model with
+    errors: the path is then what that model believes follows the square.
     """
-    T, h = seconds_per_side, hold_s
-    lap_times = np.linspace(0.0, 4 * T, 4 * samples_per_side + 1)
-    q = np.zeros(plant.num_positions())
+    square = SquareTrajectory(config)
+    lap = square.lap_s
+    start = square.start_s
+    lap_times = start + np.linspace(0.0, lap, 4 * samples_per_side + 1)
+    q = (np.zeros(plant.num_positions()) if q_guess is None
+         else np.asarray(q_guess, dtype=float))
     knots = []
     for t in lap_times:
-        p_WT = square_position(t, seconds_per_side=T)[0]
-        q = solve_tool_pose_ik(plant, arm, RigidTransform(R_W_TOOL_DOWN, p_WT),
-                               q)
+        q = solve_tool_pose_ik(plant, arm, square.motion(t)[0], q)
         knots.append(q)
-    times = np.concatenate([[0.0], h + lap_times, [2 * h + 4 * T]])
-    knots = np.array([knots[0], *knots, knots[-1]]).T
+    times = list(lap_times)
+    if start > 0:
+        times.insert(0, 0.0)
+        knots.insert(0, knots[0])
+    times.append(lap_times[-1] + max(start, 1.0))
+    knots.append(knots[-1])
     zero = np.zeros(plant.num_positions())
     return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-        times, knots, zero, zero)
+        np.array(times), np.array(knots).T, zero, zero)

@@ -90,3 +90,11 @@ def test_the_vi_schemes_own_calibration_costs_about_its_size():
     tracking = _tracking("observer: {extrinsic_error: {position_m: "
                          "[0.001, 0.0, 0.0], rpy_deg: [0.1, 0.0, 0.0]}}")
     assert 5e-4 < tracking < 5e-3
+
+
+@pytest.mark.slow
+def test_the_joint_space_baseline_tracks_and_inherits_the_model_errors():
+    exact = _tracking("controller: {law: joint_space_ik}")
+    wrong = _tracking("controller: {law: joint_space_ik, model_errors: "
+                      "{link_length_fraction: [0.01]}}")
+    assert exact < 1e-4 and wrong > 0.01

@@ -121,6 +121,10 @@ STARTUPS = ("hold_until_observer_converged", "none")
 # (the paper's scheme), or the encoders through the controller's own
 # (possibly erroneous) model's forward kinematics.
 FEEDBACKS = ("visual_inertial", "proprioceptive")
+# The control law the diagram builds: this system, or the joint-space
+# baseline (``joint_space.JointSpaceIkController``: IK spline + Drake's
+# InverseDynamicsController on the encoders).
+LAWS = ("hybrid_task_space", "joint_space_ik")
 
 # Joint-space hold gains [N·m/rad, N·m·s/rad], slew … tool_roll: ω_n ≈ 5-9
 # rad/s, ζ ≈ 0.6-0.9 with the arm's mass matrix near the square.
@@ -142,6 +146,10 @@ class ControllerConfig(ControllerGains):
         variant: one of ``gains.VARIANTS``: "corrected" (docs/math.md §3) or
             "paper_literal" (paper eqs. 26-29, 37; kept to reproduce
             erratum E8: it does not converge).
+        law: one of ``LAWS``: "hybrid_task_space" (this system) or
+            "joint_space_ik" (the joint-space baseline the diagram builds
+            instead, ``joint_space``; it uses k_c4, K_d, the friction
+            fields and the model errors, and no observer).
         feedback: one of ``FEEDBACKS``: "visual_inertial" = X_WT from the
             ``estimated_pose`` input (the observer); "proprioceptive" = X_WT
             from the ``joint_state`` input through the controller plant's
@@ -193,6 +201,7 @@ class ControllerConfig(ControllerGains):
 
     hybrid: bool = True
     variant: str = "corrected"
+    law: str = "hybrid_task_space"
     feedback: str = "visual_inertial"
     rate_hz: float = 0.0
     model_errors: ModelErrors = field(default_factory=ModelErrors)
@@ -227,7 +236,7 @@ class ControllerConfig(ControllerGains):
                 raise ValueError(f"{prefix}.{name} must be true or false, "
                                  f"got {getattr(self, name)!r}")
         for name, known in (("variant", VARIANTS), ("startup", STARTUPS),
-                            ("feedback", FEEDBACKS)):
+                            ("feedback", FEEDBACKS), ("law", LAWS)):
             if getattr(self, name) not in known:
                 raise ValueError(f"{prefix}.{name} must be one of "
                                  f"{', '.join(known)} (got "
@@ -911,6 +920,7 @@ __all__ = [
     "ControllerMode",
     "FEEDBACKS",
     "HybridTaskSpaceController",
+    "LAWS",
     "STARTUPS",
     "VARIANTS",
 ]

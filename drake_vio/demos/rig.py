@@ -24,7 +24,7 @@ from drake_vio.landmarks import DEFAULT_LANDMARKS_W
 from drake_vio.report.progress import progress_monitor
 from drake_vio.sensors.imu import ImuConfig, add_imu
 from drake_vio.sensors.stereo import StereoConfig, add_stereo_landmark_sensor
-from drake_vio.trajectory import square_joint_path
+from drake_vio.trajectory import SquareConfig, square_joint_path
 
 
 @dataclass
@@ -59,7 +59,8 @@ def add_arm_on_joint_path(builder, seconds_per_side, hold_s):
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     arm = add_hydraulic_arm(plant)
     plant.Finalize()
-    path = square_joint_path(plant, arm, seconds_per_side, hold_s)
+    path = square_joint_path(plant, arm, SquareConfig(
+        seconds_per_side=seconds_per_side, start_s=hold_s))
     state = plant.get_state_output_port(arm.model_instance)
 
     friction = builder.AddNamedSystem(

@@ -10,6 +10,7 @@ seed: 0
 methods:
   vi_hybrid: {}                                   # the paper's scheme
   proprioceptive: {controller: {feedback: proprioceptive}}
+  joint_space_ik: {controller: {law: joint_space_ik}}   # IK + Drake's IDC
 conditions:
   exact:
     group: [link lengths, joint offsets, VI calibration]
