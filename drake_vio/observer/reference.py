@@ -178,3 +178,23 @@ def extrapolated_increments(gyro, accel, tau):
     delta_v = np.asarray(accel) * tau
     return delta_R, delta_v, 0.5 * tau * delta_v
 
+
+
+def kabsch(points_W, y_S, weights):
+    """The pose (R, p) minimising Σ k_i ‖p_i − p − R y_i‖² over SO(3) × ℝ³
+    in closed form (Kabsch / Umeyama without scale; docs/observer.md,
+    "Initialization"): with the weighted centroids p_c, ȳ and
+    H = Σ k_i (y_i − ȳ)(p_i − p_c)ᵀ = U S Vᵀ, R = V diag(1, 1, det(VUᵀ)) Uᵀ
+    (the sign keeps R a rotation) and p = p_c − R ȳ. Needs ≥ 3
+    non-collinear points.
+    """
+    points = np.asarray(points_W, dtype=float)
+    y = np.asarray(y_S, dtype=float)
+    k = np.asarray(weights, dtype=float)
+    p_c = k @ points / k.sum()
+    y_bar = k @ y / k.sum()
+    H = ((y - y_bar) * k[:, None]).T @ (points - p_c)
+    U, _, Vt = np.linalg.svd(H)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0])
+    R = Vt.T @ D @ U.T
+    return R, p_c - R @ y_bar

@@ -67,6 +67,8 @@ from drake_vio.validation import (
 _Q, _V, _P = kernel.Q_HAT, kernel.V_HAT, kernel.P_HAT
 _DQ, _DV, _DP = kernel.DELTA_Q, kernel.DELTA_V, kernel.DELTA_P
 _UNIT_Q = np.array([1.0, 0.0, 0.0, 0.0])
+# How the initial estimate is set (ObserverConfig.initialization).
+INITIALIZATIONS = ("given", "kabsch")
 # With a known frame rate, a new frame is picked up this long after capture.
 _FRAME_PICKUP_S = 1e-6
 
@@ -79,11 +81,15 @@ class ObserverMode:
         jumps: number of jumps so far.
         last_q: candidate applied at the last jump (1, 2, 3; 0 = none).
         frame_time: capture time of the frame the IMU increments start at.
+        initialized: the initial estimate is set (False, with
+            ``initialization: kabsch``, until the first frame with at least
+            3 valid, non-collinear landmarks).
     """
 
     jumps: int = 0
     last_q: int = 0
     frame_time: float = float("nan")
+    initialized: bool = True
 
     def __deepcopy__(self, memo):
         return self  # immutable; Drake clones abstract state often
@@ -104,6 +110,11 @@ class ObserverConfig(ObserverGains):
         reorthonormalize_hz: rate of the periodic housekeeping update
             (rescales the quaternions to unit norm; R̂ is a rotation at
             every evaluation regardless).
+        initialization: one of ``INITIALIZATIONS``: "given" = the initial
+            estimate above; "kabsch" = (R̂, p̂) in closed form
+            (``reference.kabsch``) from the first frame with ≥ 3 valid,
+            non-collinear landmarks (v̂ stays the given one): the honest
+            "global" baseline of a local observer plus a one-shot solve.
         extrinsic_error: the VI scheme's extrinsic calibration error
             (``calibration.ExtrinsicError``); the diagram applies it to the
             stereo sensor's camera-to-IMU transform and to the controller's
@@ -121,6 +132,7 @@ class ObserverConfig(ObserverGains):
         default_factory=lambda: [0.0, 0.0, 0.0])
     predict_held_measurements: bool = True
     reorthonormalize_hz: float = 10.0
+    initialization: str = "given"
     extrinsic_error: ExtrinsicError = field(default_factory=ExtrinsicError)
     landmark_map_error_m: float = 0.0
 
@@ -136,6 +148,10 @@ class ObserverConfig(ObserverGains):
                              f"{self.predict_held_measurements!r})")
         require_positive(f"{prefix}.reorthonormalize_hz",
                          self.reorthonormalize_hz)
+        if self.initialization not in INITIALIZATIONS:
+            raise ValueError(f"{prefix}.initialization must be one of "
+                             f"{', '.join(INITIALIZATIONS)} (got "
+                             f"{self.initialization!r})")
         self.extrinsic_error.validate(f"{prefix}.extrinsic_error")
         require_nonnegative(f"{prefix}.landmark_map_error_m", require_shape(
             f"{prefix}.landmark_map_error_m", self.landmark_map_error_m, ()))
@@ -196,7 +212,8 @@ class HybridObserver(LeafSystem):
             _UNIT_Q, np.zeros(6)])
         self.DeclareContinuousState(BasicVector(x0))
         self._mode = self.DeclareAbstractState(
-            AbstractValue.Make(ObserverMode()))
+            AbstractValue.Make(ObserverMode(
+                initialized=config.initialization == "given")))
 
         self._gyro = self.DeclareVectorInputPort("gyro", 3)
         self._accel = self.DeclareVectorInputPort("accel", 3)
@@ -208,7 +225,7 @@ class HybridObserver(LeafSystem):
         # (30 Hz), not with every derivative evaluation.
         self._frame_cache = self.DeclareCacheEntry(
             "landmark frame", ValueProducer(
-                allocate=lambda: AbstractValue.Make((None,) * 5),
+                allocate=lambda: AbstractValue.Make((None,) * 4),
                 calc=self._calc_frame),
             prerequisites_of_calc={self._landmarks.ticket(),
                                    self._valid.ticket()})
@@ -434,6 +451,15 @@ class HybridObserver(LeafSystem):
         x = context.get_continuous_state_vector().CopyToVector()
         mode = context.get_abstract_state(self._mode).get_value()
         jumps, last_q, frame_time = mode.jumps, mode.last_q, mode.frame_time
+        initialized = mode.initialized
+        if not initialized:
+            geometry, _, _, rows = self._frame(context)
+            if geometry is not None:
+                R0, p0 = reference.kabsch(
+                    geometry.centroid + geometry.offsets, rows,
+                    geometry.weights)
+                x[_Q], x[_P] = quaternion_from_rotation(R0), p0
+                initialized = True
         t_c = self._capture(context)
         if self._predict and t_c is not None and t_c != frame_time:
             gyro, accel = self._imu(context)
@@ -451,7 +477,7 @@ class HybridObserver(LeafSystem):
                     f"{context.get_time():.6g} s")
             x[part] /= norm
         if self._gains.hybrid:
-            new_mode = ObserverMode(jumps, last_q, frame_time)
+            new_mode = ObserverMode(jumps, last_q, frame_time, initialized)
             geometry, C, _, _ = self._statistics_now(
                 context, x.tolist(), new_mode)
             # Each jump lowers Φ by ≥ δ; the bound is a guard, not a limit.
@@ -474,7 +500,7 @@ class HybridObserver(LeafSystem):
                     context, x.tolist(), new_mode)
         state.get_mutable_continuous_state().SetFromVector(x)
         state.get_mutable_abstract_state(self._mode).set_value(
-            ObserverMode(jumps, last_q, frame_time))
+            ObserverMode(jumps, last_q, frame_time, initialized))
         return EventStatus.Succeeded()
 
     # ------------------------------------------------------------ outputs
