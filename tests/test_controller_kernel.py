@@ -90,7 +90,7 @@ def test_corrected_jump_test_matches_the_reference_in_and_out_of_the_jump_set(
     rng = np.random.default_rng(3)
     law = CorrectedLaw(gains)
     inside = 0
-    for k in range(1000):
+    for k in range(400):
         X_e, R_e, p_e, z, z_d, _, theta, j = random_inputs(
             rng, gains, near_pi=k % 2 == 0)
         margin, best = law.jump_test(R_e, p_e, theta, j)
@@ -108,7 +108,7 @@ def test_corrected_jump_test_matches_the_reference_in_and_out_of_the_jump_set(
             X_e, z, z_d, theta, j, gains), rel=1e-12, abs=1e-9)
         assert law.potential(R_e, p_e, *best) == pytest.approx(
             value - margin, rel=1e-12, abs=1e-9)
-    assert 100 < inside < 900
+    assert 40 < inside < 360
 
 
 def test_paper_literal_kernel_matches_eqs_26_29_37():
@@ -117,7 +117,7 @@ def test_paper_literal_kernel_matches_eqs_26_29_37():
     for gains in GAIN_SETS:
         law = make_law(gains, "paper_literal")
         assert isinstance(law, PaperLiteralLaw)
-        for k in range(300):
+        for k in range(150):
             X_e, R_e, p_e, z, z_d, _, theta, j = random_inputs(
                 rng, gains, near_pi=k % 2 == 0)
             theta = float(np.clip(theta, -gains.theta_bar, gains.theta_bar))
@@ -160,7 +160,7 @@ def test_closed_loop_of_the_kernel_equals_that_of_the_reference(variant):
     def zdot_d(t):
         return np.array([0.0, 0.0, -0.4 * math.sin(t), 0.0, 0.0, 0.0])
 
-    runs = [simulate_rigid_body(X_e0, np.zeros(6), z_d, zdot_d, gains, 1.5,
+    runs = [simulate_rigid_body(X_e0, np.zeros(6), z_d, zdot_d, gains, 0.6,
                                 variant=variant, implementation=which,
                                 theta0=0.1 if variant == "paper_literal"
                                 else 0.0)

@@ -15,7 +15,7 @@ BASE = {"lie", "lie_floats", "arm", "validation", "scratch", "landmarks",
 BLOCKS = {"friction", "sensors", "observer", "controller", "trajectory",
           "run_status"}
 WIRING = {"scenario", "diagram"}
-RUNS = {"simulate", "sweep", "bench", "block_diagram", "demos"}
+RUNS = {"simulate", "sweep", "bench", "block_diagram", "demos", "compare"}
 LAYERS = {**{m: 0 for m in BASE}, **{m: 1 for m in BLOCKS},
           **{m: 2 for m in WIRING}, **{m: 3 for m in RUNS},
           "report": 3, "cli": 4}

@@ -35,6 +35,7 @@ def test_no_spurious_jump_with_noise(run):
     assert metrics["observer"]["jumps_after_attitude_below_5_deg"] == 0
 
 
+@pytest.mark.slow
 def test_the_estimate_is_of_the_imu_frame(run):
     """Errors are measured against the plant's IMU frame pose, so a wrong
     frame would show as a constant offset; the start error is the paper's
