@@ -79,10 +79,16 @@ class RunMonitor:
         handles: ``build_closed_loop``'s handles.
         config: FailureConfig.
         progress: None, or a monitor to call first (progress lines).
+        estimate_in_loop: the controller acts on the observer's estimate;
+            False (proprioceptive feedback, the joint-space law) = the
+            observer runs beside the loop for its figures only, so its
+            losing the landmarks or drifting does not end the run.
     """
 
-    def __init__(self, handles, config: FailureConfig, progress=None):
+    def __init__(self, handles, config: FailureConfig, progress=None,
+                 estimate_in_loop=True):
         self._config = config
+        self._estimate_in_loop = estimate_in_loop
         self._progress = progress
         self._plant = handles["plant"]
         self._arm = handles["arm"]
@@ -122,6 +128,8 @@ class RunMonitor:
         x = self._plant.GetPositionsAndVelocities(plant_context)
         if not np.all(np.isfinite(x)):
             return "diverged", "the arm's state became NaN or infinite"
+        if not self._estimate_in_loop:
+            return self._check_tracking(root, t, plant_context)
         observer_context = self._observer.GetMyContextFromRoot(root)
         estimate = self._observer.GetOutputPort("estimate").Eval(
             observer_context)
@@ -151,6 +159,12 @@ class RunMonitor:
             return "lost_landmarks", (
                 f"{lost} (more than failure.max_lost_landmarks_s = "
                 f"{config.max_lost_landmarks_s:g})")
+        return self._check_tracking(root, t, plant_context)
+
+    def _check_tracking(self, root, t, plant_context):
+        """The tool's distance from the desired pose while engaged, then
+        the torque."""
+        config = self._config
         # [θ, j, jumps, engaged, fallbacks]: any law's mode output.
         engaged = self._controller.GetOutputPort("mode").Eval(
             self._controller.GetMyContextFromRoot(root))[3] > 0.5

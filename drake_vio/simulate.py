@@ -78,15 +78,18 @@ def simulate(scenario, meshcat=None, progress=True, geometry=None,
         observer.GetMyMutableContextFromRoot(context),
         RollPitchYaw(np.radians(o.initial_rpy_deg)).ToRotationMatrix()
         .matrix(), o.initial_velocity, o.initial_position)
+    estimate_in_loop = (scenario.controller.law == "hybrid_task_space"
+                        and scenario.controller.feedback == "visual_inertial")
     monitor = RunMonitor(handles, scenario.failure, progress_monitor(
-        scenario.duration) if progress else None)
+        scenario.duration) if progress else None,
+        estimate_in_loop=estimate_in_loop)
     simulator.set_monitor(monitor)
     if handles["visualizer"] is not None:
         handles["visualizer"].StartRecording()
     start = time.perf_counter()
     status = None
     seen = visible_landmarks(scenario, handles)
-    if sum(seen) < 3:  # rejected up front: nothing to run on
+    if sum(seen) < 3 and estimate_in_loop:  # rejected: nothing to run on
         hidden = [i for i, v in enumerate(seen) if not v]
         status = RunStatus(
             "lost_landmarks",

@@ -98,3 +98,17 @@ def test_the_joint_space_baseline_tracks_and_inherits_the_model_errors():
     wrong = _tracking("controller: {law: joint_space_ik, model_errors: "
                       "{link_length_fraction: [0.01]}}")
     assert exact < 1e-4 and wrong > 0.01
+
+
+@pytest.mark.parametrize("method", ["feedback: proprioceptive",
+                                    "law: joint_space_ik"])
+def test_an_observer_out_of_the_loop_does_not_end_the_run(method):
+    """With no landmark in view the VI scheme cannot start (status
+    lost_landmarks at t = 0, tests/test_run_status.py); a scheme that does
+    not use the estimate runs on."""
+    scenario = load_scenario(name="paper", text=(
+        "duration: 1.0\nlandmarks: [[30, 0, 0], [31, 0, 0], [30, 1, 0]]\n"
+        f"controller: {{{method}}}"))
+    _, data, _, status = simulate(scenario, progress=False)
+    assert status.status == "ok", status.reason
+    assert data["landmark_count"][1][:, 0].max() == 0
