@@ -257,14 +257,19 @@ def compare_figure(table, filename=None):
     fig = Figure(figsize=(5 * len(groups), 4))
     axes = fig.subplots(1, len(groups), squeeze=False)[0]
     for ax, group in zip(axes, groups, strict=True):
-        for method in dict.fromkeys(r["method"] for r in table):
+        methods = list(dict.fromkeys(r["method"] for r in table))
+        for k, method in enumerate(methods):
             points = sorted((r["level"], r["tracking_position_median"])
                             for r in table
                             if group in r["groups"] and r["method"] == method
                             and r["tracking_position_median"] is not None)
             if points:
                 x, y = np.array(points).T
-                ax.plot(x, y, "o-", label=method)
+                # Distinct markers and dashes: methods that coincide (the
+                # two proprioceptive schemes) stay visible.
+                ax.plot(x, y, marker="os^Dv<>"[k % 7], linestyle=(
+                    "-", "--", ":", "-.")[k % 4], markersize=9 - 1.5 * (
+                        k % 3), label=method)
         ax.set_yscale("log")
         ax.set_xlabel(f"{group}: error level")
         ax.set_ylabel("tracking RMS position error, median [mm]")

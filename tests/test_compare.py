@@ -3,14 +3,19 @@ the same seeds, and the table, figure and report say what the cells hold."""
 
 import csv
 import json
+import shutil
+import subprocess
 
+import matplotlib.image
 import numpy as np
 import pytest
 
 from drake_vio.compare import (
+    cell_rows,
     load_experiment,
     parse_experiment,
     run_compare,
+    write_outputs,
 )
 from drake_vio.sweep import SpecError, parse_spec, sample_values
 from drake_vio.validation import ScenarioError
@@ -100,3 +105,34 @@ def test_a_small_comparison_end_to_end(tmp_path):
     assert "data:image/png;base64," in report and "http" not in report
     assert "links_1pct" in report
     assert (tmp_path / "table.md").read_text().count("\n") == 6
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs chromium (apt-get "
+                    "install chromium) to render the report")
+def test_the_report_renders_offline_with_its_figure(tmp_path):
+    """report.html in headless Chromium, offline: the embedded figure's
+    first line colour (matplotlib's tab:blue) shows."""
+    experiment = parse_experiment(TINY)
+    table = []
+    for k, method in enumerate(experiment.methods):
+        for condition in experiment.conditions:
+            row = cell_rows([{"success": True,
+                              "tracking.rms_position_error_m": 1e-3 * (
+                                  1 + k + experiment.conditions[
+                                      condition].level)}],
+                            method, condition, experiment)
+            table.append(row)
+    write_outputs(experiment, table, tmp_path)
+    shot = tmp_path / "shot.png"
+    subprocess.run(
+        [CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu",
+         "--window-size=1280,900", f"--screenshot={shot}",
+         (tmp_path / "report.html").as_uri()],
+        check=True, capture_output=True, timeout=120)
+    rgb = (matplotlib.image.imread(shot)[..., :3] * 255).astype(int)
+    blue = ((np.abs(rgb[..., 0] - 31) < 25) & (np.abs(rgb[..., 1] - 119) < 25)
+            & (np.abs(rgb[..., 2] - 180) < 25))
+    assert blue.sum() > 50, f"{blue.sum()} tab:blue pixels"
