@@ -74,24 +74,37 @@ def _simulate(args):
         replay_file=not args.no_replay), live=args.meshcat)
 
 
-def _sweep(args):
+def _writable_out(name):
+    """The --out folder of a resumable run, checked writable."""
     from drake_vio.report.output import check_output_dir
-    from drake_vio.sweep import load_spec, run_sweep
-
-    spec = load_spec(args.spec, samples=args.samples)
-    out = check_output_dir(args.out)
+    out = check_output_dir(name)
     if out.exists() and not os.access(out, os.W_OK):
         raise ValueError(f"--out: {out} is not writable")
     if not os.access(out.resolve().parent, os.W_OK):
         raise ValueError(f"--out: {out.resolve().parent} is not writable")
+    return out
+
+
+def _resumable(run, kept):
+    """``run()``; on Ctrl-C, one line saying where the finished samples
+    are, exit 130."""
     try:
-        summary = run_sweep(spec, out, jobs=args.jobs,
-                            scheduler=args.scheduler)
+        return run()
     except KeyboardInterrupt:
         print(f"drake-vio: interrupted; the finished samples are kept in "
-              f"{out}/rows: rerun the same command to continue",
+              f"{kept}: rerun the same command to continue",
               file=sys.stderr)
         raise SystemExit(130) from None
+
+
+def _sweep(args):
+    from drake_vio.sweep import load_spec, run_sweep
+
+    spec = load_spec(args.spec, samples=args.samples)
+    out = _writable_out(args.out)
+    summary = _resumable(lambda: run_sweep(spec, out, jobs=args.jobs,
+                                           scheduler=args.scheduler),
+                         out / "rows")
     low, high = summary["success_rate_wilson95"]
     print(json.dumps({k: summary[k] for k in (
         "samples", "succeeded", "success_rate", "success_rate_wilson95",
@@ -105,20 +118,12 @@ def _sweep(args):
 
 def _compare(args):
     from drake_vio.compare import load_experiment, run_compare, table_markdown
-    from drake_vio.report.output import check_output_dir
 
     experiment = load_experiment(args.experiment, quick=args.quick)
-    out = check_output_dir(args.out)
-    if not os.access(out.resolve().parent, os.W_OK):
-        raise ValueError(f"--out: {out.resolve().parent} is not writable")
-    try:
-        table = run_compare(experiment, out, jobs=args.jobs,
-                            scheduler=args.scheduler)
-    except KeyboardInterrupt:
-        print(f"drake-vio: interrupted; the finished samples are kept in "
-              f"{out}/cells: rerun the same command to continue",
-              file=sys.stderr)
-        raise SystemExit(130) from None
+    out = _writable_out(args.out)
+    table = _resumable(lambda: run_compare(experiment, out, jobs=args.jobs,
+                                           scheduler=args.scheduler),
+                       out / "cells")
     print(table_markdown(table))
     print(f"table.md, table.csv and report.html written to {args.out}/",
           file=sys.stderr)

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from drake_vio.sweep import SpecError, parse_spec, run_sweep
+from drake_vio.sweep import SpecError, parse_spec, read_yaml_file, run_sweep
 
 EXPERIMENT_FIELDS = ("scenario", "overrides", "seeds", "seed", "methods",
                      "conditions", "success")
@@ -75,16 +75,7 @@ def load_experiment(path, quick=False):
         SpecError: one line naming the file and the field at fault.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise SpecError(f"{path}: cannot read the experiment: "
-                        f"{getattr(e, 'strerror', None) or e}") from None
-    from drake_vio.scenario import load_yaml
-    try:
-        data = load_yaml(text, str(path))
-    except ValueError as e:
-        raise SpecError(str(e)) from None
+    text, data = read_yaml_file(path, "experiment")
     experiment = parse_experiment(data, str(path), base=path.parent)
     experiment.text = text
     if quick:

@@ -78,24 +78,30 @@ class SweepSpec:
 # the spec
 
 
+def read_yaml_file(path, what):
+    """(text, data) of the YAML file ``path`` (duplicate keys rejected);
+    SpecError naming the file and ``what`` it should be otherwise."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise SpecError(f"{path}: cannot read the {what}: "
+                        f"{getattr(e, 'strerror', None) or e}") from None
+    from drake_vio.scenario import load_yaml
+    try:
+        return text, load_yaml(text, str(path))
+    except ValueError as e:
+        raise SpecError(str(e)) from None
+
+
 def load_spec(path, samples=None):
     """Reads and checks the spec file; ``samples`` overrides its count.
 
     Raises:
         SpecError: one line naming the file and the field at fault.
     """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise SpecError(f"{path}: cannot read the sweep spec: "
-                        f"{getattr(e, 'strerror', None) or e}") from None
-    from drake_vio.scenario import load_yaml
-    try:
-        data = load_yaml(text, str(path))
-    except ValueError as e:
-        raise SpecError(str(e)) from None
-    return parse_spec(data, str(path), samples, base=path.parent)
+    _, data = read_yaml_file(path, "sweep spec")
+    return parse_spec(data, str(path), samples, base=Path(path).parent)
 
 
 def parse_spec(data, source="spec", samples=None, base=None):
