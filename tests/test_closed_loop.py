@@ -201,7 +201,7 @@ def test_simulate_writes_results(tmp_path):
     assert names == {"metrics.json", "log.npz", "path_3d.png",
                      "estimation_error.png", "tracking_error.png",
                      "torques.png", "replay.html", "scenario.yaml",
-                     "provenance.json"}
+                     "provenance.json", "truth.tum", "estimate.tum"}
     result = json.loads((out / "metrics.json").read_text())
     log = np.load(out / "log.npz")
     t = log["state_t"]
