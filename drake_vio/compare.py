@@ -28,14 +28,19 @@ from drake_vio.sweep import SpecError, parse_spec, read_yaml_file, run_sweep
 
 EXPERIMENT_FIELDS = ("scenario", "overrides", "seeds", "seed", "methods",
                      "conditions", "success")
-CONDITION_FIELDS = ("group", "level", "overrides", "vary")
+CONDITION_FIELDS = ("group", "level", "scenario", "overrides", "vary")
 # What the table reports per cell: (column, metric, scale, unit).
 MEASURES = (
     ("tracking_position", "tracking.rms_position_error_m", 1e3, "mm"),
     ("tracking_attitude", "tracking.rms_attitude_error_deg", 1.0, "°"),
     ("estimate_position", "observer.rms_position_error_m", 1e3, "mm"),
     ("peak_demand", "torque.peak_demand_fraction", 1.0, ""),
+    ("attitude_converged", "observer.attitude_converged_s", 1.0, "s"),
+    ("position_converged", "observer.position_converged_s", 1.0, "s"),
 )
+
+
+_NEVER = 1e300
 
 
 @dataclass
@@ -44,6 +49,7 @@ class Condition:
     level: float
     overrides: dict = field(default_factory=dict)
     vary: dict = field(default_factory=dict)
+    scenario: str | None = None  # None = the experiment's
 
 
 @dataclass
@@ -131,7 +137,8 @@ def parse_experiment(data, source="experiment", base=None):
             overrides=_mapping(fields.get("overrides"),
                                f"conditions.{name}.overrides", source),
             vary=_mapping(fields.get("vary"), f"conditions.{name}.vary",
-                          source))
+                          source),
+            scenario=fields.get("scenario"))
     # Every cell is a valid sweep: checked (its first sample loaded) now.
     for method in experiment.methods:
         for condition in experiment.conditions:
@@ -154,7 +161,8 @@ def cell_spec(experiment, method, condition, base=None):
     c = experiment.conditions[condition]
     overrides = _merged(_merged(experiment.overrides,
                                 experiment.methods[method]), c.overrides)
-    data = {"scenario": experiment.scenario, "overrides": overrides,
+    data = {"scenario": c.scenario or experiment.scenario,
+            "overrides": overrides,
             "samples": experiment.seeds, "seed": experiment.seed,
             "vary": {"seed": {"integers": [0, 2**31 - 1]}, **c.vary},
             "success": experiment.success}
@@ -163,8 +171,14 @@ def cell_spec(experiment, method, condition, base=None):
 
 
 def _quantile(values, q):
-    values = [v for v in values if v is not None and math.isfinite(v)]
-    return float(np.quantile(values, q)) if values else None
+    """The q-quantile of the values that are not None (∞ counts: a run
+    that never converged)."""
+    values = [v for v in values if v is not None and not math.isnan(v)]
+    if not values:
+        return None
+    # ∞ as a huge number: numpy's interpolation would make ∞ − ∞ a NaN.
+    value = float(np.quantile(np.minimum(values, _NEVER), q))
+    return math.inf if value >= 0.5 * _NEVER else value
 
 
 def cell_rows(summary_rows, method, condition, experiment):
@@ -177,7 +191,9 @@ def cell_rows(summary_rows, method, condition, experiment):
            / len(summary_rows)}
     for column, metric, scale, _ in MEASURES:
         values = [r.get(metric) for r in summary_rows]
-        values = [None if v is None else scale * float(v) for v in values]
+        # A convergence time that never came is ∞, not left out.
+        never = math.inf if metric.endswith("_converged_s") else None
+        values = [never if v is None else scale * float(v) for v in values]
         row[f"{column}_median"] = _quantile(values, 0.5)
         row[f"{column}_p90"] = _quantile(values, 0.9)
     return row
@@ -220,6 +236,8 @@ def _columns():
 def _fmt(value, digits=3):
     if value is None:
         return "—"
+    if value == math.inf:
+        return "never"
     if isinstance(value, float):
         return f"{value:.{digits}g}"
     return str(value)

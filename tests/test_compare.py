@@ -12,9 +12,11 @@ import pytest
 
 from drake_vio.compare import (
     cell_rows,
+    cell_spec,
     load_experiment,
     parse_experiment,
     run_compare,
+    table_markdown,
     write_outputs,
 )
 from drake_vio.sweep import SpecError, parse_spec, sample_values
@@ -136,3 +138,23 @@ def test_the_report_renders_offline_with_its_figure(tmp_path):
     blue = ((np.abs(rgb[..., 0] - 31) < 25) & (np.abs(rgb[..., 1] - 119) < 25)
             & (np.abs(rgb[..., 2] - 180) < 25))
     assert blue.sum() > 50, f"{blue.sum()} tab:blue pixels"
+
+
+def test_a_convergence_that_never_came_counts_as_never():
+    experiment = parse_experiment(TINY)
+    rows = [{"success": False, "observer.attitude_converged_s": None},
+            {"success": True, "observer.attitude_converged_s": 0.5},
+            {"success": False, "observer.attitude_converged_s": None}]
+    row = cell_rows(rows, "vi", "exact", experiment)
+    assert row["attitude_converged_median"] == float("inf")
+    assert row["success_rate"] == pytest.approx(1 / 3)
+    assert "never" in table_markdown([row])
+
+
+def test_a_condition_may_name_its_own_scenario():
+    experiment = parse_experiment({**TINY, "conditions": {
+        "noisy": {"scenario": "realistic", "level": 1.0}}})
+    spec = cell_spec(experiment, "vi", "noisy")
+    assert spec.scenario == "realistic"
+    assert load_experiment("models/experiments/estimators.yaml") \
+        .conditions["realistic"].scenario == "realistic"

@@ -1,0 +1,28 @@
+# The estimators a user would pick (docs/compare.md), from random initial
+# estimates (R̂(0) uniform on SO(3), p̂(0) within ±1 m), on ideal (`paper`)
+# and realistic sensors; 8 s runs (engagement, then the first side).
+#   drake-vio compare models/experiments/estimators.yaml --out DIR
+# The table's convergence columns (attitude within 1°, position within
+# 1 cm, for good) and each cell's summary.png (their ECDFs) compare them.
+# Not yet here: the invariant EKF (observer.kind), alone and with Kabsch.
+scenario: paper
+overrides: {duration: 8.0}
+seeds: 20
+seed: 1
+methods:
+  hybrid: {}
+  flow_only: {observer: {hybrid: false}}
+  hybrid_kabsch: {observer: {initialization: kabsch}}
+conditions:
+  ideal:
+    group: sensors
+    level: 0
+    vary: &random_start
+      observer.initial_rpy_deg: {uniform_so3: {}}
+      observer.initial_position:
+        uniform_box: {center: [3.6, 0.0, 1.0], half_width: [1.0, 1.0, 1.0]}
+  realistic:
+    group: sensors
+    level: 1
+    scenario: realistic
+    vary: *random_start
