@@ -24,7 +24,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from drake_vio.sweep import SpecError, parse_spec, read_yaml_file, run_sweep
+from drake_vio.sweep import (
+    SpecError,
+    merged,
+    parse_spec,
+    read_yaml_file,
+    run_sweep,
+)
 
 EXPERIMENT_FIELDS = ("scenario", "overrides", "seeds", "seed", "methods",
                      "conditions", "success")
@@ -146,21 +152,11 @@ def parse_experiment(data, source="experiment", base=None):
     return experiment
 
 
-def _merged(base, extra):
-    out = dict(base)
-    for key, value in extra.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merged(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
 def cell_spec(experiment, method, condition, base=None):
     """The sweep spec of one cell."""
     c = experiment.conditions[condition]
-    overrides = _merged(_merged(experiment.overrides,
-                                experiment.methods[method]), c.overrides)
+    overrides = merged(merged(experiment.overrides,
+                              experiment.methods[method]), c.overrides)
     data = {"scenario": c.scenario or experiment.scenario,
             "overrides": overrides,
             "samples": experiment.seeds, "seed": experiment.seed,

@@ -259,11 +259,13 @@ def _set_dotted(tree, dotted, value):
     node[keys[-1]] = value
 
 
-def _merged(base, extra):
+def merged(base, extra):
+    """``extra`` merged over ``base`` (nested mappings merged, the rest
+    replaced), both copied."""
     out = copy.deepcopy(base)
     for key, value in extra.items():
         if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merged(out[key], value)
+            out[key] = merged(out[key], value)
         else:
             out[key] = copy.deepcopy(value)
     return out
@@ -276,7 +278,7 @@ def sample_scenario(spec, index):
     tree = {}
     for name, value in sample_values(spec, index).items():
         _set_dotted(tree, name, value)
-    text = yaml.safe_dump(_merged(spec.overrides, tree))
+    text = yaml.safe_dump(merged(spec.overrides, tree))
     if spec.scenario.endswith((".yaml", ".yml")):
         return load_scenario(filename=spec.scenario, text=text)
     return load_scenario(name=spec.scenario, text=text)

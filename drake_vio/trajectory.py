@@ -134,21 +134,17 @@ class SquareTrajectory(LeafSystem):
     def __init__(self, config: SquareConfig | None = None):
         super().__init__()
         config = (SquareConfig() if config is None else config).validate()
-        self._center = np.asarray(config.center, dtype=float)
-        self._side = float(config.side)
         self._T = float(config.seconds_per_side)
         self._start = float(config.start_s)
-        self._plane = config.plane
         self._R = RollPitchYaw(np.radians(
             config.rpy_deg)).ToRotationMatrix()
-        self._corners = square_corners(self._center, self._side,
-                                       self._plane)
-        self._R_T = self._R.matrix().T
-        self._deltas = np.roll(self._corners, -1, axis=0) - self._corners
+        corners = square_corners(config.center, config.side, config.plane)
+        deltas = np.roll(corners, -1, axis=0) - corners
+        # v_d = R_dᵀ ṗ_d: each side's direction in T_d.
         self._deltas_T = [tuple(d) for d in
-                          (self._deltas @ self._R_T.T).tolist()]
-        self._corner_list = [tuple(c) for c in self._corners.tolist()]
-        self._delta_list = [tuple(d) for d in self._deltas.tolist()]
+                          (deltas @ self._R.matrix()).tolist()]
+        self._corner_list = [tuple(c) for c in corners.tolist()]
+        self._delta_list = [tuple(d) for d in deltas.tolist()]
         # One evaluation of the motion per time, shared by the outputs; the
         # last one is kept per context (the integrator sets the same time
         # again for the end of a step and its witnesses).

@@ -34,7 +34,8 @@ from pydrake.systems.primitives import (
     TrajectorySource,
 )
 
-from drake_vio.friction import Friction, FrictionParams
+from drake_vio.friction import Friction
+from drake_vio.scratch import declare_scratch
 from drake_vio.trajectory import square_joint_path
 
 # The mode output of a law with no hybrid state, engaged from the start:
@@ -50,6 +51,8 @@ class _SigmaMin(LeafSystem):
         super().__init__()
         self._plant, self._tool = plant, arm.tool_frame
         self._offsets = offsets
+        self._plant_context = declare_scratch(
+            self, "model context", plant.CreateDefaultContext)
         nq = plant.num_positions()
         self._nq = nq
         self._state = self.DeclareVectorInputPort(
@@ -59,7 +62,7 @@ class _SigmaMin(LeafSystem):
 
     def _calc(self, context, output):
         q = self._state.Eval(context)[:self._nq] + self._offsets
-        plant_context = self._plant.CreateDefaultContext()
+        plant_context = self._plant_context.Eval(context)
         self._plant.SetPositions(plant_context, q)
         J = self._plant.CalcJacobianSpatialVelocity(
             plant_context, JacobianWrtVariable.kV, self._tool, np.zeros(3),
@@ -113,14 +116,10 @@ class JointSpaceIkController(Diagram):
         builder.Connect(acceleration.get_output_port(),
                         idc.get_input_port_desired_acceleration())
         torque = idc.get_output_port_control()
-        if config.compensate_friction:
-            epsilon = (config.friction.epsilon
-                       if config.friction_compensation_epsilon is None
-                       else config.friction_compensation_epsilon)
+        compensation = config.compensated_friction()
+        if compensation is not None:
             friction = builder.AddNamedSystem("friction_model", Friction(
-                plant, arm.model_instance, FrictionParams(
-                    coulomb=list(config.friction.coulomb),
-                    viscous=list(config.friction.viscous), epsilon=epsilon)))
+                plant, arm.model_instance, compensation))
             builder.Connect(reading.get_output_port(),
                             friction.GetInputPort("state"))
             compensation = builder.AddNamedSystem(

@@ -283,6 +283,19 @@ class ControllerConfig(ControllerGains):
                 f"{prefix}.{name}", getattr(self, name), (num_joints,)))
         return self
 
+    def compensated_friction(self):
+        """The friction model F̂ the torque adds, with the tanh width
+        ε_c = ``friction_compensation_epsilon`` (or ``friction.epsilon``);
+        None without compensation."""
+        if not self.compensate_friction:
+            return None
+        epsilon = (self.friction.epsilon
+                   if self.friction_compensation_epsilon is None
+                   else self.friction_compensation_epsilon)
+        return FrictionParams(coulomb=list(self.friction.coulomb),
+                              viscous=list(self.friction.viscous),
+                              epsilon=epsilon)
+
 
 @dataclass(frozen=True)
 class ControllerMode:
@@ -394,14 +407,12 @@ class HybridTaskSpaceController(LeafSystem):
         self._hold_kp = np.array(config.hold_kp, dtype=float)
         self._hold_kd = np.array(config.hold_kd, dtype=float)
         self._friction = None
-        if config.compensate_friction:
-            epsilon = (config.friction.epsilon
-                       if config.friction_compensation_epsilon is None
-                       else config.friction_compensation_epsilon)
+        compensation = config.compensated_friction()
+        if compensation is not None:
             # F̂(q̇) on floats: (F_C, b, ε_c).
-            self._friction = ([float(c) for c in config.friction.coulomb],
-                              [float(b) for b in config.friction.viscous],
-                              float(epsilon))
+            self._friction = ([float(c) for c in compensation.coulomb],
+                              [float(b) for b in compensation.viscous],
+                              float(compensation.epsilon))
         # The law on floats (``kernel``); it holds constants only.
         self._law = make_law(config, config.variant, config.hybrid)
         self._velocity_limits = [float(joint.velocity_upper_limits()[0])
