@@ -3,12 +3,11 @@ the same seeds, and the table, figure and report say what the cells hold."""
 
 import csv
 import json
-import shutil
-import subprocess
 
 import matplotlib.image
 import numpy as np
 import pytest
+from headless_chromium import CHROMIUM, SKIP_REASON, screenshot
 
 from drake_vio.compare import (
     cell_rows,
@@ -109,11 +108,7 @@ def test_a_small_comparison_end_to_end(tmp_path):
     assert (tmp_path / "table.md").read_text().count("\n") == 6
 
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-
-
-@pytest.mark.skipif(CHROMIUM is None, reason="needs chromium (apt-get "
-                    "install chromium) to render the report")
+@pytest.mark.skipif(CHROMIUM is None, reason=SKIP_REASON)
 def test_the_report_renders_offline_with_its_figure(tmp_path):
     """report.html in headless Chromium, offline: the embedded figure's
     first line colour (matplotlib's tab:blue) shows."""
@@ -129,11 +124,7 @@ def test_the_report_renders_offline_with_its_figure(tmp_path):
             table.append(row)
     write_outputs(experiment, table, tmp_path)
     shot = tmp_path / "shot.png"
-    subprocess.run(
-        [CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu",
-         "--window-size=1280,900", f"--screenshot={shot}",
-         (tmp_path / "report.html").as_uri()],
-        check=True, capture_output=True, timeout=120)
+    screenshot(tmp_path / "report.html", shot, window="1280,900")
     rgb = (matplotlib.image.imread(shot)[..., :3] * 255).astype(int)
     blue = ((np.abs(rgb[..., 0] - 31) < 25) & (np.abs(rgb[..., 1] - 119) < 25)
             & (np.abs(rgb[..., 2] - 180) < 25))

@@ -2,22 +2,17 @@
 (Debian's ``chromium``; skipped with a reason where it is absent), the
 desired square's green shows in the middle of a 1280×800 window."""
 
-import shutil
-import subprocess
-
 import matplotlib.image
 import pytest
+from headless_chromium import CHROMIUM, SKIP_REASON, screenshot
 
 from drake_vio.report.replay import make_meshcat
 from drake_vio.scenario import load_scenario
 from drake_vio.simulate import write_results
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-
 
 @pytest.mark.slow
-@pytest.mark.skipif(CHROMIUM is None, reason="needs chromium (apt-get "
-                    "install chromium) to render the replay")
+@pytest.mark.skipif(CHROMIUM is None, reason=SKIP_REASON)
 def test_the_replay_opens_on_the_workspace(tmp_path):
     # A short lap, so that the whole square is drawn.
     scenario = load_scenario(text=(
@@ -25,13 +20,8 @@ def test_the_replay_opens_on_the_workspace(tmp_path):
     write_results(scenario, tmp_path / "run", meshcat=make_meshcat(),
                   progress=False)
     shot = tmp_path / "shot.png"
-    subprocess.run(
-        [CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu",
-         "--use-gl=angle", "--use-angle=swiftshader",
-         "--enable-unsafe-swiftshader", "--window-size=1280,800",
-         "--virtual-time-budget=15000", f"--screenshot={shot}",
-         (tmp_path / "run" / "replay.html").as_uri()],
-        check=True, capture_output=True, timeout=180)
+    screenshot(tmp_path / "run" / "replay.html", shot, webgl=True,
+               virtual_time_ms=15000)
     rgb = (matplotlib.image.imread(shot)[..., :3] * 255).astype(int)
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
     green = (g > 130) & (r < 100) & (b < 100) & (g - r > 60)  # the square

@@ -1,0 +1,43 @@
+"""Screenshots of a local page in headless Chromium, for the tests that
+check what a user sees (the Meshcat replay, the comparison report).
+
+Chromium runs with a fresh profile and without its background services
+(sync, component updates, first-run pages): on a machine with no network
+those services' requests can keep a ``--virtual-time-budget`` page from
+ever finishing. A start that still hangs is killed and tried once more;
+two hangs in a row fail the test.
+"""
+
+import shutil
+import subprocess
+import tempfile
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+SKIP_REASON = "needs chromium (apt-get install chromium) to render the page"
+
+_QUIET = ["--headless=new", "--no-sandbox", "--disable-gpu",
+          "--disable-quic", "--no-first-run", "--disable-sync",
+          "--disable-background-networking", "--disable-component-update",
+          "--disable-default-apps", "--disable-extensions"]
+_WEBGL = ["--use-gl=angle", "--use-angle=swiftshader",
+          "--enable-unsafe-swiftshader"]
+
+
+def screenshot(page, shot, *, window="1280,800", webgl=False,
+               virtual_time_ms=None, timeout_s=120, attempts=2):
+    """Renders the file ``page`` into the PNG ``shot``."""
+    for attempt in range(attempts):
+        with tempfile.TemporaryDirectory() as profile:
+            command = [CHROMIUM, *_QUIET, *(_WEBGL if webgl else []),
+                       f"--user-data-dir={profile}",
+                       f"--window-size={window}", f"--screenshot={shot}"]
+            if virtual_time_ms is not None:
+                command.append(f"--virtual-time-budget={virtual_time_ms}")
+            command.append(page.as_uri())
+            try:
+                subprocess.run(command, check=True, capture_output=True,
+                               timeout=timeout_s)
+                return
+            except subprocess.TimeoutExpired:
+                if attempt == attempts - 1:
+                    raise
