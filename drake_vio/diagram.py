@@ -28,6 +28,8 @@ from drake_vio.controller.system import (
     HybridTaskSpaceController,
 )
 from drake_vio.friction import Friction, FrictionParams
+from drake_vio.observer.ekf_system import InvariantEkfObserver
+from drake_vio.observer.invariant_ekf import IDEAL_IMU_NOISE, ImuNoise
 from drake_vio.observer.system import HybridObserver
 from drake_vio.sensors.encoders import add_encoders
 from drake_vio.sensors.imu import add_imu
@@ -51,6 +53,25 @@ def observer_config(scenario):
     config = scenario.observer
     return replace(config, predict_held_measurements=(
         config.predict_held_measurements and scenario.stereo.rate_hz > 0))
+
+
+def make_observer(scenario, landmarks_W, gravity):
+    """The estimator of ``observer.kind``: the HybridObserver (hybrid,
+    flow_only) or the InvariantEkfObserver, which assumes the IMU's
+    datasheet noise (``imu.*``; an ideal IMU's floor if ideal)."""
+    config = observer_config(scenario)
+    if config.kind != "invariant_ekf":
+        return HybridObserver(landmarks_W, gravity, config,
+                              frame_rate_hz=scenario.stereo.rate_hz or None)
+    imu = scenario.imu
+    densities = None if imu.ideal else {
+        name: getattr(imu, source) for name, source in zip(
+            IDEAL_IMU_NOISE, ("gyro_noise_density", "accel_noise_density",
+                              "gyro_bias_random_walk",
+                              "accel_bias_random_walk"), strict=True)}
+    return InvariantEkfObserver(
+        landmarks_W, gravity, config,
+        imu_noise=ImuNoise.assumed(config.ekf, densities))
 
 
 def controller_config(scenario):
@@ -132,15 +153,16 @@ def _build_closed_loop(scenario, visualize, log, geometry):
     blocks["encoders"] = add_encoders(builder, plant, arm.model_instance,
                                       scenario.encoders)
 
-    observer = builder.AddNamedSystem("observer", HybridObserver(
-        perturbed_landmarks(scenario.landmarks,
-                            scenario.observer.landmark_map_error_m,
-                            scenario.seed),
-        gravity, observer_config(scenario),
-        frame_rate_hz=scenario.stereo.rate_hz or None))
+    observer = builder.AddNamedSystem("observer", make_observer(
+        scenario, perturbed_landmarks(scenario.landmarks,
+                                      scenario.observer.landmark_map_error_m,
+                                      scenario.seed), gravity))
     for port, source in _OBSERVER_INPUTS.items():
         builder.Connect(blocks[source].GetOutputPort(port),
                         observer.GetInputPort(port))
+    if scenario.observer.kind == "invariant_ekf":
+        builder.Connect(blocks["stereo"].GetOutputPort("landmark_covariance"),
+                        observer.GetInputPort("landmark_covariance"))
     blocks["observer"] = observer
 
     trajectory = builder.AddNamedSystem(

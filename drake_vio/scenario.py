@@ -265,11 +265,30 @@ def _move_old_fields(data, source):
     return moved
 
 
+def _translate_observer_hybrid(data, source):
+    """The old ``observer.hybrid: true | false`` reads as ``observer.kind:
+    hybrid | flow_only``; returns whether it was there."""
+    node = data.get("observer") if isinstance(data, dict) else None
+    if not isinstance(node, dict) or "hybrid" not in node:
+        return False
+    if "kind" in node:
+        raise ValueError(f"{source}: give observer.kind or its old spelling "
+                         f"observer.hybrid, not both")
+    value = node.pop("hybrid")
+    if not isinstance(value, bool):
+        raise ValueError(f"{source}: 'observer.hybrid' must be true or false "
+                         f"(got {value!r}); it is now observer.kind: hybrid "
+                         f"| flow_only | invariant_ekf")
+    node["kind"] = "hybrid" if value else "flow_only"
+    return True
+
+
 def _parse(text, source):
     """(the YAML text for Drake's loader, the parsed data): checked field by
     field, with old spellings moved to their new place."""
     data = load_yaml(text, source)
-    if _move_old_fields(data, source):
+    if _move_old_fields(data, source) | _translate_observer_hybrid(
+            data, source):
         text = yaml.safe_dump(data, sort_keys=False)
     check_fields(data)
     return text, data

@@ -276,7 +276,7 @@ def _simulate_law(R_hat, v_hat, p_hat, duration, dt, table, gains=GAINS):
     for k in range(int(round(duration / dt)) + 1):
         t = k * dt
         _, _, stats, (R, p, _, _) = table[round(t, 12)]
-        while gains.hybrid:
+        while True:
             margin, q = ref.jump_margin(x[:9].reshape(3, 3), stats, g)
             if margin < g.delta:
                 break

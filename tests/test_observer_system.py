@@ -100,7 +100,7 @@ def test_flow_only_is_held_on_the_180_degree_set():
     through round-off, while the hybrid observer jumps off at once."""
     R_err = rodrigues(np.pi, GEOMETRY.eigenvectors[:, 2])  # the saddle
     hybrid, _ = _run(R_err, duration=1.0)
-    flow, mode = _run(R_err, duration=1.0, hybrid=False)
+    flow, mode = _run(R_err, duration=1.0, kind="flow_only")
     assert mode[0] == 0
     t_hybrid = _settle_time(hybrid[:, 0], hybrid[:, 1], 179.0)
     t_flow = _settle_time(flow[:, 0], flow[:, 1], 179.0)

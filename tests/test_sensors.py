@@ -166,12 +166,13 @@ def test_stereo_noise_matches_first_order_covariance(depth):
     camera = StereoLandmarkCamera(0, RigidTransform(), 0, RigidTransform(),
                                   landmarks, config)
     rng = np.random.default_rng(2)
-    samples = []
+    samples, reported = [], []
     for _ in range(4000):
-        y_S, valid = camera.measure(X_WC, X_WS,
-                                    rng.standard_normal((3, 3)))
+        y_S, valid, Sigma_S = camera.measure(X_WC, X_WS,
+                                             rng.standard_normal((3, 3)))
         assert valid[0]
         samples.append(y_S[0])
+        reported.append(Sigma_S[0])
     samples = np.array(samples)
     R_SC = X_CS.rotation().inverse().matrix()
     expected = R_SC @ _first_order_covariance_C(p_C, config) @ R_SC.T
@@ -186,6 +187,12 @@ def test_stereo_noise_matches_first_order_covariance(depth):
                                rtol=0.2)
     np.testing.assert_allclose(np.linalg.eigvalsh(empirical),
                                np.linalg.eigvalsh(expected), rtol=0.2)
+    # What the sensor reports with each frame (its landmark_covariance
+    # port, evaluated at the measured point) is that covariance too.
+    np.testing.assert_allclose(np.linalg.eigvalsh(np.mean(reported, 0)),
+                               np.linalg.eigvalsh(empirical), rtol=0.2)
+    np.testing.assert_allclose(np.mean(reported, 0), expected, rtol=0.05,
+                               atol=1e-3 * np.abs(expected).max())
     # Unbiased to well within the spread.
     y_true = X_WS.inverse().multiply(p_W)
     assert np.linalg.norm(samples.mean(axis=0) - y_true) < 3 * sigma_z / 10
@@ -233,7 +240,7 @@ def test_sensor_flags_invalid_and_zeroes_them():
                           [0, 0, -2.0]])
     camera = StereoLandmarkCamera(0, RigidTransform(), 0, RigidTransform(),
                                   landmarks, config)
-    y_S, valid = camera.measure(RigidTransform(), RigidTransform())
+    y_S, valid, _ = camera.measure(RigidTransform(), RigidTransform())
     np.testing.assert_array_equal(valid, [True, True, True, False])
     np.testing.assert_array_equal(y_S[3], np.zeros(3))
     np.testing.assert_allclose(y_S[:3], landmarks[:3], atol=1e-12)

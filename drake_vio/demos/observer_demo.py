@@ -60,8 +60,8 @@ def _add_observer(builder, name, sensors, suffix, landmarks, gravity,
 
 
 def _contrast_configs(config):
-    return {f"observer_{kind}_180": replace(config.observer,
-                                            hybrid=kind == "hybrid")
+    return {f"observer_{kind}_180": replace(
+        config.observer, kind="hybrid" if kind == "hybrid" else "flow_only")
             for kind in ("hybrid", "flow")}
 
 

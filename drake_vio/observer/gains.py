@@ -34,7 +34,6 @@ class ObserverGains:
             poles: s² + k_p Σk_i s + k_v2 Σk_i).
         jump_angle: θ of the candidates, in (0, π].
         delta_fraction: δ as a fraction of its bound (1 − cos θ)(λ1 + λ2).
-        hybrid: False = flow only (no jumps), for comparisons.
     """
 
     k_R: float | None = None
@@ -44,7 +43,6 @@ class ObserverGains:
     landmark_weight: float = 1.0
     jump_angle: float = 0.8 * math.pi
     delta_fraction: float = 0.3
-    hybrid: bool = True
 
     def attitude_gain(self, gravity):
         """k_R, with the paper's default ḡ² = ‖g‖²."""

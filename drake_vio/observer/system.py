@@ -57,6 +57,7 @@ from drake_vio.lie import (
 )
 from drake_vio.observer import kernel, reference
 from drake_vio.observer.gains import ObserverGains, landmark_geometry
+from drake_vio.observer.invariant_ekf import InvariantEkfConfig
 from drake_vio.scratch import declare_scratch
 from drake_vio.validation import (
     require_nonnegative,
@@ -69,6 +70,9 @@ _DQ, _DV, _DP = kernel.DELTA_Q, kernel.DELTA_V, kernel.DELTA_P
 _UNIT_Q = np.array([1.0, 0.0, 0.0, 0.0])
 # How the initial estimate is set (ObserverConfig.initialization).
 INITIALIZATIONS = ("given", "kabsch")
+# The estimators (ObserverConfig.kind): the hybrid observer, its flow alone
+# (no jumps), and the right-invariant EKF (``ekf_system``).
+KINDS = ("hybrid", "flow_only", "invariant_ekf")
 # With a known frame rate, a new frame is picked up this long after capture.
 _FRAME_PICKUP_S = 1e-6
 
@@ -103,6 +107,13 @@ class ObserverConfig(ObserverGains):
     scenario's. It is the scenario's ``observer`` section as it is.
 
     Attributes:
+        kind: one of ``KINDS``: "hybrid" (this module's block), "flow_only"
+            (the same without jumps, for comparisons) or "invariant_ekf"
+            (``ekf_system.InvariantEkfObserver``, settings in ``ekf``).
+            Replaces the old ``hybrid: false``, which still reads as
+            ``kind: flow_only``.
+        ekf: the invariant EKF's settings (``invariant_ekf.
+            InvariantEkfConfig``).
         initial_position, initial_velocity: p̂(0), v̂(0) in world.
         initial_rpy_deg: R̂(0) as roll-pitch-yaw in degrees.
         predict_held_measurements: move held frames to the present with
@@ -124,6 +135,8 @@ class ObserverConfig(ObserverGains):
             perturbed_landmarks``, seeded by the scenario's seed).
     """
 
+    kind: str = "hybrid"
+    ekf: InvariantEkfConfig = field(default_factory=InvariantEkfConfig)
     initial_position: list[float] = field(
         default_factory=lambda: [3.6, 0.0, 1.0])
     initial_velocity: list[float] = field(
@@ -139,6 +152,10 @@ class ObserverConfig(ObserverGains):
     def validate(self, prefix="observer"):
         """Raises ValueError naming the first bad field; returns ``self``."""
         super().validate(prefix)
+        if self.kind not in KINDS:
+            raise ValueError(f"{prefix}.kind must be one of "
+                             f"{', '.join(KINDS)} (got {self.kind!r})")
+        self.ekf.validate(f"{prefix}.ekf")
         for name in ("initial_position", "initial_velocity",
                      "initial_rpy_deg"):
             require_shape(f"{prefix}.{name}", getattr(self, name), (3,))
@@ -191,6 +208,9 @@ class HybridObserver(LeafSystem):
                  frame_rate_hz=None):
         super().__init__()
         config.validate()
+        if config.kind == "invariant_ekf":
+            raise ValueError("HybridObserver: observer.kind invariant_ekf is "
+                             "the InvariantEkfObserver block (ekf_system)")
         if frame_rate_hz is not None:
             frame_rate_hz = require_positive("frame_rate_hz", frame_rate_hz)
         self._p_W = validate_landmarks(landmarks_W)
@@ -198,6 +218,7 @@ class HybridObserver(LeafSystem):
         self._n = n
         self._g = require_shape("gravity", gravity, (3,))
         self._gains = config
+        self._jumps = config.kind == "hybrid"
         self._k_R = config.attitude_gain(self._g)
         self._predict = config.predict_held_measurements
         self._geometries = {}
@@ -428,7 +449,7 @@ class HybridObserver(LeafSystem):
         statistics and R̂ it came from: the witness is evaluated at the end
         of a step and again, on the same state, at the start of the next.
         """
-        if not self._gains.hybrid:
+        if not self._jumps:
             return 1.0
         now = self._now_cache.Eval(context)
         geometry = now[0]
@@ -476,7 +497,7 @@ class HybridObserver(LeafSystem):
                     f"{'zero' if norm == 0.0 else 'non-finite'} at t = "
                     f"{context.get_time():.6g} s")
             x[part] /= norm
-        if self._gains.hybrid:
+        if self._jumps:
             new_mode = ObserverMode(jumps, last_q, frame_time, initialized)
             geometry, C, _, _ = self._statistics_now(
                 context, x.tolist(), new_mode)

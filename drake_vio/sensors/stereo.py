@@ -147,6 +147,28 @@ def triangulate(pixels, config: StereoConfig):
                             (pixels[:, 1] - cy) * z / f, z])
 
 
+def landmark_covariance(p_C, config: StereoConfig):
+    """The first-order covariance of each triangulated point (n×3×3, in the
+    left camera frame C) from the pixel noise: Σ = J diag(σ_uv², σ_uv², σ_d²)
+    Jᵀ with J = ∂(x, y, z)/∂(u, v, d) of ``triangulate``,
+
+        J = [[z/f, 0, −x z/(f b)], [0, z/f, −y z/(f b)], [0, 0, −z²/(f b)]]
+
+    (depth σ_z = z² σ_d/(f b), lateral ≈ z σ_uv/f; module docstring). The
+    sensor evaluates it at the measured points, which is all it knows."""
+    p_C = np.asarray(p_C, dtype=float)
+    f, b = config.focal_px, config.baseline_m
+    x, y, z = p_C[:, 0], p_C[:, 1], p_C[:, 2]
+    J = np.zeros((len(p_C), 3, 3))
+    J[:, 0, 0] = J[:, 1, 1] = z / f
+    J[:, 0, 2] = -x * z / (f * b)
+    J[:, 1, 2] = -y * z / (f * b)
+    J[:, 2, 2] = -z * z / (f * b)
+    noise = np.array([config.pixel_noise_px, config.pixel_noise_px,
+                      config.disparity_noise_px]) ** 2
+    return (J * noise) @ J.transpose(0, 2, 1)
+
+
 class StereoLandmarkCamera(LeafSystem):
     """The sensor model of the module docstring, sampled at ``rate_hz``.
 
@@ -154,7 +176,9 @@ class StereoLandmarkCamera(LeafSystem):
     normals, one [u, v, d] triple per landmark) unless ideal.
     Output ports: ``landmarks`` (3n: y_i in the IMU frame, stacked; zeros
     where invalid), ``landmark_valid`` (n of 0/1), ``capture_time`` (1: the
-    time the held frame was taken).
+    time the held frame was taken), ``landmark_covariance`` (9n: each y_i's
+    3×3 covariance in the IMU frame, row-major, from ``landmark_covariance``;
+    zeros where invalid and for an ideal sensor).
 
     ``miscalibration``: None, or the transform X_SC_assumed X_SC⁻¹ applied
     to every y_i: the sensor expresses its camera-frame points in the IMU
@@ -197,16 +221,18 @@ class StereoLandmarkCamera(LeafSystem):
             # One measurement per context change, shared by the outputs.
             self._live = self.DeclareCacheEntry(
                 "live frame", ValueProducer(
-                    allocate=lambda: AbstractValue.Make(np.zeros(4 * n + 1)),
+                    allocate=lambda: AbstractValue.Make(
+                        np.zeros(13 * n + 1)),
                     calc=lambda c, value: value.set_value(
                         self._measure_now(c))),
                 prerequisites_of_calc={self._poses.ticket(),
                                        self.time_ticket()})
             prerequisites = {self._live.ticket()}
         else:
-            # [y (3n), valid (n), capture time]; default: no frame yet.
+            # [y (3n), valid (n), capture time, Σ (9n)]; default: no
+            # frame yet.
             self._state = self.DeclareDiscreteState(
-                np.concatenate([np.zeros(4 * n), [-np.inf]]))
+                np.concatenate([np.zeros(4 * n), [-np.inf], np.zeros(9 * n)]))
             self.DeclarePeriodicDiscreteUpdateEvent(
                 period_sec=1.0 / config.rate_hz, offset_sec=0.0,
                 update=self._capture)
@@ -224,7 +250,11 @@ class StereoLandmarkCamera(LeafSystem):
             prerequisites_of_calc=prerequisites)
         self.DeclareVectorOutputPort(
             "capture_time", 1,
-            lambda c, out: out.SetFromVector(self._frame(c)[4 * n:]),
+            lambda c, out: out.SetFromVector(self._frame(c)[4 * n:4 * n + 1]),
+            prerequisites_of_calc=prerequisites)
+        self.DeclareVectorOutputPort(
+            "landmark_covariance", 9 * n,
+            lambda c, out: out.SetFromVector(self._frame(c)[4 * n + 1:]),
             prerequisites_of_calc=prerequisites)
 
     @property
@@ -238,7 +268,8 @@ class StereoLandmarkCamera(LeafSystem):
             noise: n×3 standard normals (ignored when ideal).
 
         Returns:
-            (y_S n×3, valid bool n): y_S[i] = R_WSᵀ(p_i − p_WS) measured.
+            (y_S n×3, valid bool n, Σ_S n×3×3): y_S[i] = R_WSᵀ(p_i − p_WS)
+            measured, and its covariance in S (zero when ideal or invalid).
         """
         p_C = (self._p_W - X_WC.translation()) @ X_WC.rotation().matrix()
         if self._config.ideal:  # exact: skip the triangulation round trip
@@ -246,7 +277,7 @@ class StereoLandmarkCamera(LeafSystem):
             y_S = (self._p_W - X_WS.translation()) @ X_WS.rotation().matrix()
             if not valid.all():
                 y_S[~valid] = 0.0
-            return y_S, valid
+            return y_S, valid, np.zeros((len(y_S), 3, 3))
         pixels, valid = project(p_C, self._config)
         if noise is not None:
             pixels = pixels + self._sigma * np.reshape(noise, (-1, 3))
@@ -256,19 +287,25 @@ class StereoLandmarkCamera(LeafSystem):
         X_SC = X_WS.InvertAndCompose(X_WC)
         y_S = X_SC.multiply(p_C_measured.T).T
         y_S[~valid] = 0.0
-        return y_S, valid
+        R_SC = X_SC.rotation().matrix()
+        Sigma_S = R_SC @ landmark_covariance(p_C_measured, self._config) \
+            @ R_SC.T
+        Sigma_S[~valid] = 0.0
+        return y_S, valid, Sigma_S
 
     def _measure_now(self, context):
         poses = self._poses.Eval(context)
         X_WC = poses[self._camera_body].multiply(self._X_BC)
         X_WS = poses[self._imu_body].multiply(self._X_BS)
         noise = None if self._noise is None else self._noise.Eval(context)
-        y_S, valid = self.measure(X_WC, X_WS, noise)
+        y_S, valid, Sigma_S = self.measure(X_WC, X_WS, noise)
         if self._miscalibration is not None:
             y_S = self._miscalibration.multiply(y_S.T).T
             y_S[~valid] = 0.0
+            R = self._miscalibration.rotation().matrix()
+            Sigma_S = R @ Sigma_S @ R.T
         return np.concatenate([y_S.ravel(), valid.astype(float),
-                               [context.get_time()]])
+                               [context.get_time()], Sigma_S.ravel()])
 
     def _capture(self, context, discrete_state):
         discrete_state.set_value(self._state, self._measure_now(context))
@@ -284,7 +321,7 @@ class StereoLandmarkSensor(Diagram):
     source (Drake's ``RandomSource``, seeded through the random context).
 
     Input port ``body_poses``; output ports ``landmarks``, ``landmark_valid``,
-    ``capture_time`` (see StereoLandmarkCamera).
+    ``capture_time``, ``landmark_covariance`` (see StereoLandmarkCamera).
 
     Args:
         camera_frame: the left camera frame C (Drake camera convention).
@@ -308,7 +345,8 @@ class StereoLandmarkSensor(Diagram):
                 1.0 / config.rate_hz))
             builder.Connect(source.get_output_port(),
                             camera.GetInputPort("noise"))
-        for name in ("landmarks", "landmark_valid", "capture_time"):
+        for name in ("landmarks", "landmark_valid", "capture_time",
+                     "landmark_covariance"):
             builder.ExportOutput(camera.GetOutputPort(name), name)
         builder.BuildInto(self)
         self._camera = camera

@@ -11,7 +11,7 @@ seeds: 20
 seed: 1
 methods:
   hybrid: {}
-  flow_only: {observer: {hybrid: false}}
+  flow_only: {observer: {kind: flow_only}}
   hybrid_kabsch: {observer: {initialization: kabsch}}
 conditions:
   ideal:

@@ -30,7 +30,7 @@ observer:
   initial_position: [3.6, 0.0, 1.0]   # the paper's "[3.6 1 0]" (y-up)
   initial_rpy_deg: [0.0, 0.0, 0.0]
   initial_velocity: [0.0, 0.0, 0.0]
-  hybrid: true
+  kind: hybrid                # hybrid | flow_only | invariant_ekf
   k_R: null                   # = |g|^2, the paper's value
   k_v1: 9.0                   # no effect (erratum E4)
   k_v2: 25.0

@@ -1,0 +1,300 @@
+"""The InvariantEkfObserver block: the right-invariant EKF of
+``invariant_ekf`` (docs/invariant_ekf.md) as a Drake LeafSystem with the
+HybridObserver's ports, so that either drops into the diagram.
+
+It is a discrete-time filter. One periodic unrestricted update at
+``ekf.rate_hz`` propagates the estimate and its covariance on the IMU
+readings held since the last tick. When the stereo sensor has taken a new
+frame since that tick (its ``capture_time`` moved on), the tick propagates
+to the capture time, applies the frame's landmark update there, and
+propagates on to the present, so that a frame is used at the instant it
+was taken. Drake dispatches simultaneous events on the pre-event context,
+so a frame captured exactly at a tick is seen by the next one, and its
+capture time is then the previous tick: the same rule covers it.
+
+State: discrete [R̂ row-major (9), v̂, p̂, (b̂_g, b̂_a), P row-major] and an
+abstract ``EkfMode`` (frame bookkeeping, residual, update count).
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import (
+    BasicVector,
+    EventStatus,
+    LeafSystem,
+)
+
+from drake_vio.landmarks import validate_landmarks
+from drake_vio.lie import project_to_so3
+from drake_vio.observer import invariant_ekf as ekf
+from drake_vio.observer import reference
+from drake_vio.observer.gains import landmark_geometry
+from drake_vio.observer.system import ObserverConfig
+from drake_vio.validation import require_shape
+
+
+@dataclass(frozen=True)
+class EkfMode:
+    """The filter's bookkeeping.
+
+    Attributes:
+        last_time: time the estimate refers to (the last tick).
+        frame_time: capture time of the last frame applied.
+        initialized: the initial estimate is set (False, with
+            ``initialization: kabsch``, until the first frame with ≥ 3
+            valid, non-collinear landmarks).
+        updates: landmark updates so far.
+        residual: RMS landmark residual of the last frame after its update
+            [m] (∞ before the first).
+    """
+
+    last_time: float = 0.0
+    frame_time: float = float("nan")
+    initialized: bool = True
+    updates: int = 0
+    residual: float = float("inf")
+
+    def __deepcopy__(self, memo):
+        return self  # immutable; Drake clones abstract state often
+
+
+class InvariantEkfObserver(LeafSystem):
+    """Right-invariant EKF of the IMU frame S (docs/invariant_ekf.md).
+
+    Input ports: ``gyro`` (3), ``accel`` (3), ``landmarks`` (3n, y_i in S),
+    ``landmark_valid`` (n), ``capture_time`` (1, optional: unconnected =
+    every tick sees a current frame), ``landmark_covariance`` (9n: each
+    y_i's covariance in S, row-major; optional: unconnected = zero, the
+    ``ekf.landmark_sigma_floor_m`` floor alone).
+
+    Output ports, as the HybridObserver's: ``pose`` (X̂_WS), ``estimate``
+    (15: [R̂ row-major, v̂, p̂]), ``mode`` (2: jumps, last q, always 0: the
+    filter does not jump), ``residual`` (1: RMS landmark residual of the
+    last frame after its update, ∞ before one), ``degraded`` (1: fewer
+    than 3 non-collinear valid landmarks; the filter still uses one or
+    two), ``landmark_count`` (1: landmarks the last update used); and
+    ``covariance`` (81: P of the 9 navigation errors ξ, row-major).
+
+    Args:
+        landmarks_W: n×3 known landmark positions p_i.
+        gravity: g in world.
+        config: ObserverConfig with ``kind: invariant_ekf``; the filter's
+            settings are ``config.ekf``, the initial estimate and
+            ``initialization`` are the config's own.
+        imu_noise: ``invariant_ekf.ImuNoise`` the filter assumes (default:
+            from ``config.ekf``, an ideal IMU's floor where it says None).
+    """
+
+    def __init__(self, landmarks_W, gravity, config: ObserverConfig,
+                 imu_noise=None):
+        super().__init__()
+        config.validate()
+        self._p_W = validate_landmarks(landmarks_W)
+        n = self._p_W.shape[0]
+        self._n = n
+        self._g = require_shape("gravity", gravity, (3,))
+        self._config = config
+        self._settings = config.ekf
+        self._bias = config.ekf.bias_states
+        self._dim = config.ekf.dimension
+        noise = imu_noise or ekf.ImuNoise.assumed(config.ekf)
+        self._Q_c = noise.continuous_covariance(self._bias)
+        self._floor = config.ekf.landmark_sigma_floor_m ** 2 * np.eye(3)
+        self._geometries = {}
+
+        R0 = config.initial_rotation().matrix()
+        v0 = np.asarray(config.initial_velocity, dtype=float)
+        p0 = np.asarray(config.initial_position, dtype=float)
+        P0 = ekf.initial_covariance(config.ekf, v0, p0)
+        x0 = np.concatenate([R0.ravel(), v0, p0,
+                             np.zeros(ekf.BIAS if self._bias else 0),
+                             P0.ravel()])
+        self._x = self.DeclareDiscreteState(BasicVector(x0))
+        self._mode = self.DeclareAbstractState(AbstractValue.Make(EkfMode(
+            initialized=config.initialization == "given")))
+
+        self._gyro = self.DeclareVectorInputPort("gyro", 3)
+        self._accel = self.DeclareVectorInputPort("accel", 3)
+        self._landmarks = self.DeclareVectorInputPort("landmarks", 3 * n)
+        self._valid = self.DeclareVectorInputPort("landmark_valid", n)
+        self._capture_time = self.DeclareVectorInputPort("capture_time", 1)
+        self._covariance = self.DeclareVectorInputPort(
+            "landmark_covariance", 9 * n)
+
+        state = {self.discrete_state_ticket(self._x)}
+        mode = {self.abstract_state_ticket(self._mode)}
+        self.DeclareAbstractOutputPort(
+            "pose", lambda: AbstractValue.Make(RigidTransform()),
+            self._calc_pose, prerequisites_of_calc=state)
+        self.DeclareVectorOutputPort(
+            "estimate", 15, self._calc_estimate, prerequisites_of_calc=state)
+        self.DeclareVectorOutputPort(
+            "mode", 2, lambda c, out: out.SetFromVector([0.0, 0.0]),
+            prerequisites_of_calc={self.nothing_ticket()})
+        self.DeclareVectorOutputPort(
+            "residual", 1, lambda c, out: out.SetAtIndex(
+                0, c.get_abstract_state(self._mode).get_value().residual),
+            prerequisites_of_calc=mode)
+        self.DeclareVectorOutputPort(
+            "degraded", 1, lambda c, out: out.SetAtIndex(
+                0, float(self._frame(c)[0] is None)),
+            prerequisites_of_calc={self._valid.ticket(),
+                                   self._landmarks.ticket()})
+        self.DeclareVectorOutputPort(
+            "landmark_count", 1, lambda c, out: out.SetAtIndex(
+                0, float(len(self._frame(c)[1]))),
+            prerequisites_of_calc={self._valid.ticket(),
+                                   self._landmarks.ticket()})
+        self.DeclareVectorOutputPort(
+            "covariance", ekf.NAV * ekf.NAV, self._calc_covariance,
+            prerequisites_of_calc=state)
+
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._tick)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            1.0 / config.ekf.rate_hz, 0.0, self._tick)
+
+    # ----------------------------------------------------------------- API
+
+    @property
+    def num_landmarks(self):
+        return self._n
+
+    def set_estimate(self, context, R_WS, v_WS, p_WS, P=None):
+        """Sets X̂ (R_WS projected onto SO(3)) and P (default: P(0) of
+        ``ekf`` at this estimate) in ``context`` (its own)."""
+        R = project_to_so3(np.asarray(R_WS, dtype=float))
+        if P is None:
+            P = ekf.initial_covariance(self._settings, v_WS, p_WS)
+        context.get_mutable_discrete_state(self._x).SetFromVector(
+            self._pack(R, np.asarray(v_WS, float), np.asarray(p_WS, float),
+                       np.zeros(ekf.BIAS) if self._bias else None, P))
+
+    def get_estimate(self, context):
+        """(R̂, v̂, p̂) from ``context``."""
+        R, v, p, _, _ = self._unpack(
+            context.get_discrete_state(self._x).value())
+        return R, v, p
+
+    def get_filter_state(self, context):
+        """(R̂, v̂, p̂, b̂ or None, P) from ``context``."""
+        return self._unpack(context.get_discrete_state(self._x).value())
+
+    # ------------------------------------------------------------- helpers
+
+    def _pack(self, R, v, p, bias, P):
+        parts = [R.ravel(), v, p]
+        if bias is not None:
+            parts.append(bias)
+        parts.append(P.ravel())
+        return np.concatenate(parts)
+
+    def _unpack(self, x):
+        R = np.reshape(x[0:9], (3, 3))
+        k = 15 + (ekf.BIAS if self._bias else 0)
+        bias = x[15:k].copy() if self._bias else None
+        P = np.reshape(x[k:], (self._dim, self._dim))
+        return R, x[9:12].copy(), x[12:15].copy(), bias, P
+
+    def _frame(self, context):
+        """(geometry or None, the valid indices, y (m×3), Σ (m×3×3)) of
+        the held frame; non-finite rows count as invalid."""
+        y = np.reshape(self._landmarks.Eval(context), (self._n, 3))
+        valid = (self._valid.Eval(context) > 0.5) & np.all(
+            np.isfinite(y), axis=1)
+        key = valid.tobytes()
+        if key not in self._geometries:
+            self._geometries[key] = landmark_geometry(
+                self._p_W, valid, self._config)
+        index = np.flatnonzero(valid)
+        if self._covariance.HasValue(context):
+            Sigma = np.reshape(self._covariance.Eval(context),
+                               (self._n, 3, 3))[index]
+        else:
+            Sigma = np.zeros((index.size, 3, 3))
+        return self._geometries[key], index, y[index], Sigma + self._floor
+
+    def _imu(self, context):
+        gyro = self._gyro.Eval(context)
+        accel = self._accel.Eval(context)
+        if not np.isfinite(gyro.sum() + accel.sum()):
+            raise RuntimeError(
+                f"InvariantEkfObserver: the IMU input is not finite at t = "
+                f"{context.get_time():.6g} s (gyro {gyro}, accel {accel})")
+        return gyro, accel
+
+    def _new_frame_time(self, context, mode):
+        """Capture time of a frame the filter has not applied, or None."""
+        if not self._capture_time.HasValue(context):
+            return context.get_time()
+        t_c = float(self._capture_time.Eval(context)[0])
+        if not math.isfinite(t_c) or t_c == mode.frame_time:
+            return None
+        return t_c
+
+    def _residual(self, R, p, points, y):
+        return float(np.sqrt(np.mean(np.sum(
+            (ekf.innovation(R, p, points, y).reshape(-1, 3)) ** 2, axis=1))))
+
+    # ----------------------------------------------------------- the tick
+
+    def _tick(self, context, state):
+        """Propagate to the new frame's capture time, update, propagate to
+        now (module docstring)."""
+        now = context.get_time()
+        mode = context.get_abstract_state(self._mode).get_value()
+        R, v, p, bias, P = self._unpack(
+            context.get_discrete_state(self._x).value())
+        gyro, accel = self._imu(context)
+        t = mode.last_time
+        frame_time, initialized = mode.frame_time, mode.initialized
+        updates, residual = mode.updates, mode.residual
+        t_c = self._new_frame_time(context, mode)
+        if t_c is not None:
+            geometry, index, y, Sigma = self._frame(context)
+            points = self._p_W[index]
+            if t_c > t:  # (else the frame is from this tick's start)
+                R, v, p, P = ekf.propagate(R, v, p, bias, P, gyro, accel,
+                                           self._g, t_c - t, self._Q_c)
+                t = t_c
+            if not initialized and geometry is not None:
+                R, p = reference.kabsch(points, y, geometry.weights)
+                P = ekf.initial_covariance(self._settings, v, p)
+                initialized = True
+                residual = self._residual(R, p, points, y)
+            elif initialized and index.size:
+                R, v, p, bias, P, _ = ekf.update(R, v, p, bias, P, points,
+                                                 y, Sigma)
+                R = project_to_so3(R)
+                updates += 1
+                residual = self._residual(R, p, points, y)
+            frame_time = t_c
+        if now > t:
+            R, v, p, P = ekf.propagate(R, v, p, bias, P, gyro, accel,
+                                       self._g, now - t, self._Q_c)
+        if not np.isfinite(P).all() or not np.isfinite(p).all():
+            raise RuntimeError(
+                f"InvariantEkfObserver: the estimate or its covariance "
+                f"became non-finite at t = {now:.6g} s")
+        state.get_mutable_discrete_state(self._x).SetFromVector(
+            self._pack(R, v, p, bias, P))
+        state.get_mutable_abstract_state(self._mode).set_value(EkfMode(
+            now, frame_time, initialized, updates, residual))
+        return EventStatus.Succeeded()
+
+    # ------------------------------------------------------------ outputs
+
+    def _calc_pose(self, context, output):
+        R, _, p = self.get_estimate(context)
+        output.set_value(RigidTransform(RotationMatrix(R), p))
+
+    def _calc_estimate(self, context, output):
+        R, v, p = self.get_estimate(context)
+        output.SetFromVector(np.concatenate([R.ravel(), v, p]))
+
+    def _calc_covariance(self, context, output):
+        P = self.get_filter_state(context)[4]
+        output.SetFromVector(P[:ekf.NAV, :ekf.NAV].ravel())

@@ -1,0 +1,297 @@
+"""The right-invariant EKF on SE_2(3) with known landmarks, in numpy
+(docs/invariant_ekf.md): the baseline estimator a user would pick instead
+of the hybrid observer.
+
+State X̂ = Ψ̄(R̂, v̂, p̂) of the IMU frame S in world, optionally the IMU
+biases θ̂ = [b̂_g; b̂_a]; error η = X̂ X⁻¹ ≈ exp(ξ^∧), ξ = [ξ_R; ξ_v; ξ_p];
+bias error ζ = θ̂ − θ; covariance P of [ξ; ζ] (9 or 15 rows).
+
+These functions are the filter, and the block (``ekf_system``) runs them
+as they are: the filter's work is 9×9 and 15×15 matrix algebra, which
+numpy does well, so there is no separate float kernel (docs/performance.md,
+"Kernels").
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_vio.lie import (
+    expm_se23,
+    hat,
+    se23_exp,
+    so3_left_jacobian,
+    so3_log,
+)
+from drake_vio.validation import require_nonnegative, require_positive
+
+NAV = 9  # [ξ_R, ξ_v, ξ_p]
+BIAS = 6  # [ζ_g, ζ_a]
+
+
+@dataclass
+class InvariantEkfConfig:
+    """The invariant EKF's settings (``observer.ekf``; used with
+    ``observer.kind: invariant_ekf``).
+
+    Attributes:
+        rate_hz: propagation rate on the held IMU readings (a camera frame
+            is applied at its capture time between two ticks).
+        attitude_sigma_deg, velocity_sigma_m_s, position_sigma_m: the
+            initial estimate's 1σ errors in world coordinates; P(0) is
+            their covariance mapped into the invariant error
+            (``initial_covariance``).
+        bias_states: estimate the IMU biases too (15 states).
+        gyro_bias_sigma_rad_s, accel_bias_sigma_m_s2: their initial 1σ.
+        gyro_noise_density, accel_noise_density, gyro_bias_walk,
+            accel_bias_walk: the IMU noise the filter assumes; None = the
+            IMU's own datasheet values (``imu.*``), or for an ideal IMU,
+            which has none, the ``IDEAL_IMU_NOISE`` floor.
+        landmark_sigma_floor_m: added in quadrature to each landmark's
+            stereo covariance (a noise-free camera reports zero).
+    """
+
+    rate_hz: float = 1000.0
+    attitude_sigma_deg: float = 30.0
+    velocity_sigma_m_s: float = 0.3
+    position_sigma_m: float = 0.5
+    bias_states: bool = False
+    gyro_bias_sigma_rad_s: float = 2e-3
+    accel_bias_sigma_m_s2: float = 0.05
+    gyro_noise_density: float | None = None
+    accel_noise_density: float | None = None
+    gyro_bias_walk: float | None = None
+    accel_bias_walk: float | None = None
+    landmark_sigma_floor_m: float = 2e-4
+
+    def validate(self, prefix="observer.ekf"):
+        """Raises ValueError naming the first bad field."""
+        require_positive(f"{prefix}.rate_hz", self.rate_hz)
+        for name in ("attitude_sigma_deg", "velocity_sigma_m_s",
+                     "position_sigma_m", "gyro_bias_sigma_rad_s",
+                     "accel_bias_sigma_m_s2"):
+            require_positive(f"{prefix}.{name}", getattr(self, name))
+        for name in ("gyro_noise_density", "accel_noise_density",
+                     "gyro_bias_walk", "accel_bias_walk"):
+            if getattr(self, name) is not None:
+                require_nonnegative(f"{prefix}.{name}", getattr(self, name))
+        require_nonnegative(f"{prefix}.landmark_sigma_floor_m",
+                            self.landmark_sigma_floor_m)
+        if not isinstance(self.bias_states, bool):
+            raise ValueError(f"{prefix}.bias_states must be true or false "
+                             f"(got {self.bias_states!r})")
+        return self
+
+    @property
+    def dimension(self):
+        return NAV + (BIAS if self.bias_states else 0)
+
+
+# The noise an ideal (noise-free) IMU is assumed to have: a filter that
+# believes its IMU perfect stops listening to the camera.
+IDEAL_IMU_NOISE = dict(gyro_noise_density=1e-4, accel_noise_density=1e-3,
+                       gyro_bias_walk=1e-6, accel_bias_walk=1e-5)
+
+
+@dataclass(frozen=True)
+class ImuNoise:
+    """Continuous-time IMU noise densities the filter assumes (Kalibr's
+    model, docs/arm.md §4): white noise σ_g [rad/s/√Hz], σ_a [m/s²/√Hz],
+    bias random walks σ_bg [rad/s²/√Hz], σ_ba [m/s³/√Hz]."""
+
+    gyro: float
+    accel: float
+    gyro_bias_walk: float
+    accel_bias_walk: float
+
+    @staticmethod
+    def assumed(config: InvariantEkfConfig, imu_densities=None):
+        """The noise of ``config``, its None fields taken from
+        ``imu_densities`` (a dict with ``IDEAL_IMU_NOISE``'s keys; None =
+        an ideal IMU)."""
+        source = IDEAL_IMU_NOISE if imu_densities is None else imu_densities
+        values = [getattr(config, name) for name in IDEAL_IMU_NOISE]
+        return ImuNoise(*(float(source[name] if value is None else value)
+                          for name, value in zip(IDEAL_IMU_NOISE, values,
+                                                 strict=True)))
+
+    def continuous_covariance(self, bias_states):
+        """Q_c = blkdiag(σ_g² I, σ_a² I, 0 [, σ_bg² I, σ_ba² I])."""
+        diagonal = [self.gyro**2] * 3 + [self.accel**2] * 3 + [0.0] * 3
+        if bias_states:
+            diagonal += ([self.gyro_bias_walk**2] * 3
+                         + [self.accel_bias_walk**2] * 3)
+        return np.diag(diagonal)
+
+
+# ---------------------------------------------------------------- group maps
+
+
+def adjoint(R, v, p):
+    """Ad_X = [[R, 0, 0], [v× R, R, 0], [p× R, 0, R]] (9×9) of
+    X = Ψ̄(R, v, p): exp((Ad_X ξ)^∧) = X exp(ξ^∧) X⁻¹."""
+    A = np.zeros((NAV, NAV))
+    A[0:3, 0:3] = A[3:6, 3:6] = A[6:9, 6:9] = R
+    A[3:6, 0:3] = hat(v) @ R
+    A[6:9, 0:3] = hat(p) @ R
+    return A
+
+
+def right_error(R_hat, v_hat, p_hat, R, v, p):
+    """ξ = log(X̂ X⁻¹), the right-invariant error of an estimate against
+    the truth (for NEES and tests)."""
+    R_err = R_hat @ R.T
+    phi = so3_log(R_err)
+    J_inv = np.linalg.inv(so3_left_jacobian(phi))
+    return np.concatenate([phi, J_inv @ (v_hat - R_err @ v),
+                           J_inv @ (p_hat - R_err @ p)])
+
+
+def initial_covariance(config: InvariantEkfConfig, v_hat, p_hat):
+    """P(0): the world-frame errors (attitude φ with R̂ = Exp(φ) R, δv, δp)
+    of ``config``'s σ, mapped into ξ to first order:
+    ξ_R = φ, ξ_v = δv + v̂× φ, ξ_p = δp + p̂× φ (docs/invariant_ekf.md,
+    "Initialization": an attitude error alone makes a position error
+    ‖φ‖‖p̂‖ in invariant coordinates)."""
+    J = np.eye(NAV)
+    J[3:6, 0:3] = hat(v_hat)
+    J[6:9, 0:3] = hat(p_hat)
+    world = np.diag([np.radians(config.attitude_sigma_deg)**2] * 3
+                    + [config.velocity_sigma_m_s**2] * 3
+                    + [config.position_sigma_m**2] * 3)
+    P = np.zeros((config.dimension, config.dimension))
+    P[:NAV, :NAV] = J @ world @ J.T
+    if config.bias_states:
+        P[NAV:, NAV:] = np.diag([config.gyro_bias_sigma_rad_s**2] * 3
+                                + [config.accel_bias_sigma_m_s2**2] * 3)
+    return P
+
+
+# --------------------------------------------------------------- propagation
+
+
+def body_increments(omega, a, dt):
+    """(ΔR, Δv, Δp): the IMU frame's motion over dt at constant body rate
+    ω and specific force a, gravity aside: ΔR = Exp(ω dt), Δv = J(ω dt) a dt,
+    Δp = N(ω dt) a dt² (the closed form of ``lie.expm_se23``)."""
+    W = np.zeros((5, 5))
+    W[:3, :3] = hat(np.asarray(omega) * dt)
+    W[:3, 3] = np.asarray(a) * dt
+    W[3, 4] = dt
+    E = expm_se23(W)
+    return E[:3, :3], E[:3, 3], E[:3, 4]
+
+
+def propagate_mean(R, v, p, omega, a, gravity, dt):
+    """X(t + dt) for constant ω, a (exact): R⁺ = R ΔR,
+    v⁺ = v + g dt + R Δv, p⁺ = p + v dt + ½ g dt² + R Δp."""
+    dR, dv, dp = body_increments(omega, a, dt)
+    g = np.asarray(gravity)
+    return (R @ dR, v + g * dt + R @ dv,
+            p + v * dt + 0.5 * g * dt * dt + R @ dp)
+
+
+def error_transition(R, v, p, gravity, dt, bias_states):
+    """Φ = exp(A dt) of the error dynamics ξ̇ = A ξ (+ bias columns).
+
+    A = [[0, 0, 0], [g×, 0, 0], [0, I, 0]] is nilpotent (A³ = 0), so
+    exp(A dt) = I + A dt + ½ A² dt² exactly; with bias states the ζ
+    columns B = −Ad_X̂[:, :6] (evaluated at the estimate at the start of
+    the step, the "imperfect" InEKF) enter as ∫₀^dt exp(A s) ds B.
+    """
+    G = hat(gravity)
+    n = NAV + (BIAS if bias_states else 0)
+    Phi = np.eye(n)
+    Phi[3:6, 0:3] = G * dt
+    Phi[6:9, 0:3] = 0.5 * G * dt * dt
+    Phi[6:9, 3:6] = np.eye(3) * dt
+    if bias_states:
+        B = -adjoint(R, v, p)[:, :BIAS]
+        A = np.zeros((NAV, NAV))
+        A[3:6, 0:3] = G
+        A[6:9, 3:6] = np.eye(3)
+        integral = (np.eye(NAV) * dt + A * dt**2 / 2
+                    + A @ A * dt**3 / 6)
+        Phi[:NAV, NAV:] = integral @ B
+    return Phi
+
+
+def propagate(R, v, p, bias, P, gyro, accel, gravity, dt, Q_c):
+    """One propagation step on held IMU readings (docs/invariant_ekf.md,
+    "Propagation"): the mean exactly, P⁺ = Φ P Φᵀ + Φ G Q_c Gᵀ Φᵀ dt with
+    G = blkdiag(Ad_X̂ [, I₆]) mapping the IMU noise into ξ (and ζ).
+
+    ``bias`` is None (9 states) or [b̂_g; b̂_a]; returns (R, v, p, P).
+    """
+    bias_states = bias is not None
+    omega = np.asarray(gyro) - (bias[:3] if bias_states else 0.0)
+    a = np.asarray(accel) - (bias[3:] if bias_states else 0.0)
+    Phi = error_transition(R, v, p, gravity, dt, bias_states)
+    G = np.eye(P.shape[0])
+    G[:NAV, :NAV] = adjoint(R, v, p)
+    noise = Phi @ G
+    P = Phi @ P @ Phi.T + noise @ Q_c @ noise.T * dt
+    R, v, p = propagate_mean(R, v, p, omega, a, gravity, dt)
+    return R, v, p, 0.5 * (P + P.T)
+
+
+# -------------------------------------------------------------------- update
+
+
+def landmark_jacobian(points_W):
+    """H (3m × 9): H_i = [p_i×, 0, −I], so that the innovation
+    z_i = R̂ y_i + p̂ − p_i ≈ −H_i ξ + R̂ n_i (docs/invariant_ekf.md,
+    "Landmark update"); constant, the invariant EKF's defining property."""
+    points = np.asarray(points_W, dtype=float)
+    H = np.zeros((3 * len(points), NAV))
+    for i, p_i in enumerate(points):
+        H[3 * i:3 * i + 3, 0:3] = hat(p_i)
+        H[3 * i:3 * i + 3, 6:9] = -np.eye(3)
+    return H
+
+
+def innovation(R, p, points_W, y_S):
+    """z = [R̂ y_i + p̂ − p_i]_i stacked (3m)."""
+    return (np.asarray(y_S) @ R.T + p - np.asarray(points_W)).ravel()
+
+
+def update(R, v, p, bias, P, points_W, y_S, Sigma_S):
+    """The landmark update of one camera frame (docs/invariant_ekf.md):
+    S = H P Hᵀ + N with N = blkdiag(R̂ Σ_i R̂ᵀ), K = P Hᵀ S⁻¹, δ = K z,
+    X̂ ← exp(δ_{1:9}^∧) X̂, θ̂ ← θ̂ + δ_{10:15}, Joseph-form P.
+
+    Args:
+        points_W: m×3 known landmark positions p_i (the valid ones).
+        y_S: m×3 measurements y_i in S.
+        Sigma_S: m×3×3 covariances of y_i in S.
+
+    Returns:
+        (R, v, p, bias, P, z): the corrected estimate and the innovation.
+    """
+    n = P.shape[0]
+    H = np.zeros((3 * len(points_W), n))
+    H[:, :NAV] = landmark_jacobian(points_W)
+    z = innovation(R, p, points_W, y_S)
+    N = np.zeros((H.shape[0], H.shape[0]))
+    for i, Sigma in enumerate(Sigma_S):
+        N[3 * i:3 * i + 3, 3 * i:3 * i + 3] = R @ Sigma @ R.T
+    PHt = P @ H.T
+    S = H @ PHt + N
+    K = np.linalg.solve(S, PHt.T).T
+    delta = K @ z
+    E = se23_exp(delta[:NAV])
+    R_new = E[:3, :3] @ R
+    v_new = E[:3, :3] @ v + E[:3, 3]
+    p_new = E[:3, :3] @ p + E[:3, 4]
+    if bias is not None:
+        bias = bias + delta[NAV:]
+    IKH = np.eye(n) - K @ H
+    P = IKH @ P @ IKH.T + K @ N @ K.T
+    return R_new, v_new, p_new, bias, 0.5 * (P + P.T), z
+
+
+def nees(xi, P_nav):
+    """ξᵀ P⁻¹ ξ over the 9 navigation states: χ²(9) for a consistent
+    filter."""
+    return float(xi @ np.linalg.solve(P_nav, xi))
+
