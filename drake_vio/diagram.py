@@ -29,7 +29,7 @@ from drake_vio.controller.system import (
 )
 from drake_vio.friction import Friction, FrictionParams
 from drake_vio.observer.ekf_system import InvariantEkfObserver
-from drake_vio.observer.invariant_ekf import IDEAL_IMU_NOISE, ImuNoise
+from drake_vio.observer.invariant_ekf import IDEAL_IMU_NOISE, AssumedImuNoise
 from drake_vio.observer.system import HybridObserver
 from drake_vio.sensors.encoders import add_encoders
 from drake_vio.sensors.imu import add_imu
@@ -71,7 +71,8 @@ def make_observer(scenario, landmarks_W, gravity):
                               "accel_bias_random_walk"), strict=True)}
     return InvariantEkfObserver(
         landmarks_W, gravity, config,
-        imu_noise=ImuNoise.assumed(config.ekf, densities))
+        imu_noise=AssumedImuNoise.assumed(config.ekf, densities),
+        imu_period=None if imu.ideal else 1.0 / imu.rate_hz)
 
 
 def controller_config(scenario):

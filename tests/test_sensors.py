@@ -7,7 +7,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_vio.arm import add_hydraulic_arm, solve_tool_pose_ik
@@ -86,7 +86,7 @@ def test_ideal_imu_matches_plant_kinematics():
 def test_imu_noise_statistics():
     config = ImuConfig(rate_hz=100.0, gyro_noise_density=1e-3,
                        accel_noise_density=2e-3, gyro_bias_random_walk=1e-2,
-                       accel_bias_random_walk=3e-2)
+                       accel_bias_random_walk=3e-2, sampling="point")
     noise = ImuNoise(config)
     context = noise.CreateDefaultContext()
     truth = np.array([0.1, -0.2, 0.3, 0.0, 0.0, 9.81])
@@ -113,6 +113,54 @@ def test_imu_noise_statistics():
     walk = np.repeat([1e-2, 3e-2], 3) * np.sqrt(n_steps * dt)
     np.testing.assert_allclose(first_error.std(axis=0), white, rtol=0.15)
     np.testing.assert_allclose(final_bias.std(axis=0), walk, rtol=0.15)
+
+
+class _Ramp(LeafSystem):
+    """gyro_true = t·[1, 2, 3], accel_true = t²·[1, 0, −1]."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorOutputPort("gyro", 3, lambda c, o: o.SetFromVector(
+            c.get_time() * np.array([1.0, 2.0, 3.0])))
+        self.DeclareVectorOutputPort("accel", 3, lambda c, o: o.SetFromVector(
+            c.get_time()**2 * np.array([1.0, 0.0, -1.0])))
+
+
+@pytest.mark.parametrize("sampling", ["mean", "point"])
+def test_an_imu_sample_is_the_mean_of_its_interval(sampling):
+    """``mean``: the reading at t_k is the true signal's mean over
+    [t_{k−1}, t_k] (for t: its midpoint; for t²: (t_k³ − t_{k−1}³)/3Δt);
+    ``point``: the value at t_k."""
+    builder = DiagramBuilder()
+    ramp = builder.AddSystem(_Ramp())
+    noise = builder.AddSystem(ImuNoise(ImuConfig(
+        rate_hz=100.0, gyro_noise_density=0.0, accel_noise_density=0.0,
+        gyro_bias_random_walk=0.0, accel_bias_random_walk=0.0,
+        sampling=sampling)))
+    builder.Connect(ramp.GetOutputPort("gyro"), noise.GetInputPort(
+        "gyro_true"))
+    builder.Connect(ramp.GetOutputPort("accel"), noise.GetInputPort(
+        "accel_true"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    noise.GetInputPort("noise").FixValue(
+        noise.GetMyMutableContextFromRoot(context), np.zeros(12))
+    simulator.get_mutable_integrator().set_maximum_step_size(1e-3)
+    simulator.AdvanceTo(0.3 + 1e-9)  # just after the sample at t = 0.3
+    reading = noise.GetOutputPort("gyro").Eval(
+        noise.GetMyContextFromRoot(context))
+    accel = noise.GetOutputPort("accel").Eval(
+        noise.GetMyContextFromRoot(context))
+    if sampling == "mean":
+        np.testing.assert_allclose(reading, 0.295 * np.array([1, 2, 3]),
+                                   rtol=1e-9)
+        mean_t2 = (0.3**3 - 0.29**3) / (3 * 0.01)
+        np.testing.assert_allclose(accel, mean_t2 * np.array([1, 0, -1]),
+                                   rtol=1e-6, atol=1e-12)
+    else:
+        np.testing.assert_allclose(reading, 0.3 * np.array([1, 2, 3]),
+                                   rtol=1e-9)
 
 
 def test_noise_free_stereo_equals_true_landmarks_in_imu_frame():

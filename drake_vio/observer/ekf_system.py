@@ -2,15 +2,22 @@
 ``invariant_ekf`` (docs/invariant_ekf.md) as a Drake LeafSystem with the
 HybridObserver's ports, so that either drops into the diagram.
 
-It is a discrete-time filter. One periodic unrestricted update at
-``ekf.rate_hz`` propagates the estimate and its covariance on the IMU
-readings held since the last tick. When the stereo sensor has taken a new
-frame since that tick (its ``capture_time`` moved on), the tick propagates
+It is a discrete-time filter driven by the IMU's samples: each reading
+propagates the estimate and its covariance over the interval that ends
+at it, which is what a sampled IMU's reading describes (the mean of that
+interval, ``imu.sampling: mean``; docs/invariant_ekf.md, "Timing"). The
+block therefore ticks 1 µs after each IMU sample (``imu_period``), when
+Drake shows the new reading, and moves the estimate to the sample time;
+for a continuous IMU (``imu_period`` None) it ticks at ``ekf.rate_hz`` on
+the instant's reading. When the stereo sensor has taken a new frame
+within the interval (its ``capture_time`` moved on), the tick propagates
 to the capture time, applies the frame's landmark update there, and
-propagates on to the present, so that a frame is used at the instant it
-was taken. Drake dispatches simultaneous events on the pre-event context,
-so a frame captured exactly at a tick is seen by the next one, and its
-capture time is then the previous tick: the same rule covers it.
+propagates on to the sample time, so that a frame is used at the instant
+it was taken.
+
+Between ticks, ``pose`` and ``estimate`` are the last estimate carried to
+the present on the latest reading (the mean alone, no covariance), as an
+estimator serving a controller faster than its IMU must.
 
 State: discrete [R̂ row-major (9), v̂, p̂, (b̂_g, b̂_a), P row-major] and an
 abstract ``EkfMode`` (frame bookkeeping, residual, update count).
@@ -26,6 +33,7 @@ from pydrake.systems.framework import (
     BasicVector,
     EventStatus,
     LeafSystem,
+    ValueProducer,
 )
 
 from drake_vio.landmarks import validate_landmarks
@@ -34,7 +42,10 @@ from drake_vio.observer import invariant_ekf as ekf
 from drake_vio.observer import reference
 from drake_vio.observer.gains import landmark_geometry
 from drake_vio.observer.system import ObserverConfig
-from drake_vio.validation import require_shape
+from drake_vio.validation import require_positive, require_shape
+
+# A sampled IMU's new reading is picked up this long after its sample.
+_PICKUP_S = 1e-6
 
 
 @dataclass(frozen=True)
@@ -85,12 +96,14 @@ class InvariantEkfObserver(LeafSystem):
         config: ObserverConfig with ``kind: invariant_ekf``; the filter's
             settings are ``config.ekf``, the initial estimate and
             ``initialization`` are the config's own.
-        imu_noise: ``invariant_ekf.ImuNoise`` the filter assumes (default:
-            from ``config.ekf``, an ideal IMU's floor where it says None).
+        imu_noise: ``invariant_ekf.AssumedImuNoise`` the filter assumes
+            (default: from ``config.ekf``, an ideal IMU's floor where it
+            says None).
+        imu_period: the IMU's sample period [s]; None = a continuous IMU.
     """
 
     def __init__(self, landmarks_W, gravity, config: ObserverConfig,
-                 imu_noise=None):
+                 imu_noise=None, imu_period=None):
         super().__init__()
         config.validate()
         self._p_W = validate_landmarks(landmarks_W)
@@ -101,7 +114,7 @@ class InvariantEkfObserver(LeafSystem):
         self._settings = config.ekf
         self._bias = config.ekf.bias_states
         self._dim = config.ekf.dimension
-        noise = imu_noise or ekf.ImuNoise.assumed(config.ekf)
+        noise = imu_noise or ekf.AssumedImuNoise.assumed(config.ekf)
         self._Q_c = noise.continuous_covariance(self._bias)
         self._floor = config.ekf.landmark_sigma_floor_m ** 2 * np.eye(3)
         self._geometries = {}
@@ -127,11 +140,21 @@ class InvariantEkfObserver(LeafSystem):
 
         state = {self.discrete_state_ticket(self._x)}
         mode = {self.abstract_state_ticket(self._mode)}
+        # The estimate carried to the present (module docstring).
+        self._now_cache = self.DeclareCacheEntry(
+            "estimate now", ValueProducer(
+                allocate=lambda: AbstractValue.Make((None,) * 3),
+                calc=lambda c, value: value.set_value(self._estimate_now(c))),
+            prerequisites_of_calc={
+                self.discrete_state_ticket(self._x),
+                self.abstract_state_ticket(self._mode), self.time_ticket(),
+                self._gyro.ticket(), self._accel.ticket()})
+        now = {self._now_cache.ticket()}
         self.DeclareAbstractOutputPort(
             "pose", lambda: AbstractValue.Make(RigidTransform()),
-            self._calc_pose, prerequisites_of_calc=state)
+            self._calc_pose, prerequisites_of_calc=now)
         self.DeclareVectorOutputPort(
-            "estimate", 15, self._calc_estimate, prerequisites_of_calc=state)
+            "estimate", 15, self._calc_estimate, prerequisites_of_calc=now)
         self.DeclareVectorOutputPort(
             "mode", 2, lambda c, out: out.SetFromVector([0.0, 0.0]),
             prerequisites_of_calc={self.nothing_ticket()})
@@ -154,8 +177,15 @@ class InvariantEkfObserver(LeafSystem):
             prerequisites_of_calc=state)
 
         self.DeclareInitializationUnrestrictedUpdateEvent(self._tick)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(
-            1.0 / config.ekf.rate_hz, 0.0, self._tick)
+        if imu_period is None:
+            self._lag = 0.0
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                1.0 / config.ekf.rate_hz, 0.0, self._tick)
+        else:
+            self._lag = _PICKUP_S
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                require_positive("imu_period", imu_period), _PICKUP_S,
+                self._tick)
 
     # ----------------------------------------------------------------- API
 
@@ -174,10 +204,9 @@ class InvariantEkfObserver(LeafSystem):
                        np.zeros(ekf.BIAS) if self._bias else None, P))
 
     def get_estimate(self, context):
-        """(R̂, v̂, p̂) from ``context``."""
-        R, v, p, _, _ = self._unpack(
-            context.get_discrete_state(self._x).value())
-        return R, v, p
+        """(R̂, v̂, p̂) at the context's time (the last tick's estimate
+        carried to it on the latest IMU reading)."""
+        return self._now_cache.Eval(context)
 
     def get_filter_state(self, context):
         """(R̂, v̂, p̂, b̂ or None, P) from ``context``."""
@@ -239,13 +268,26 @@ class InvariantEkfObserver(LeafSystem):
         return float(np.sqrt(np.mean(np.sum(
             (ekf.innovation(R, p, points, y).reshape(-1, 3)) ** 2, axis=1))))
 
+    def _estimate_now(self, context):
+        R, v, p, bias, _ = self._unpack(
+            context.get_discrete_state(self._x).value())
+        tau = context.get_time() - context.get_abstract_state(
+            self._mode).get_value().last_time
+        if tau <= 0.0 or not (self._gyro.HasValue(context)
+                              and self._accel.HasValue(context)):
+            return R, v, p
+        gyro, accel = self._imu(context)
+        if bias is not None:
+            gyro, accel = gyro - bias[:3], accel - bias[3:]
+        return ekf.propagate_mean(R, v, p, gyro, accel, self._g, tau)
+
     # ----------------------------------------------------------- the tick
 
     def _tick(self, context, state):
         """Propagate to the new frame's capture time, update, propagate to
-        now (module docstring)."""
-        now = context.get_time()
+        the sample time (module docstring)."""
         mode = context.get_abstract_state(self._mode).get_value()
+        now = max(context.get_time() - self._lag, mode.last_time)
         R, v, p, bias, P = self._unpack(
             context.get_discrete_state(self._x).value())
         gyro, accel = self._imu(context)
@@ -253,7 +295,7 @@ class InvariantEkfObserver(LeafSystem):
         frame_time, initialized = mode.frame_time, mode.initialized
         updates, residual = mode.updates, mode.residual
         t_c = self._new_frame_time(context, mode)
-        if t_c is not None:
+        if t_c is not None and t_c <= now:
             geometry, index, y, Sigma = self._frame(context)
             points = self._p_W[index]
             if t_c > t:  # (else the frame is from this tick's start)

@@ -94,7 +94,7 @@ IDEAL_IMU_NOISE = dict(gyro_noise_density=1e-4, accel_noise_density=1e-3,
 
 
 @dataclass(frozen=True)
-class ImuNoise:
+class AssumedImuNoise:
     """Continuous-time IMU noise densities the filter assumes (Kalibr's
     model, docs/arm.md §4): white noise σ_g [rad/s/√Hz], σ_a [m/s²/√Hz],
     bias random walks σ_bg [rad/s²/√Hz], σ_ba [m/s³/√Hz]."""
@@ -111,7 +111,7 @@ class ImuNoise:
         an ideal IMU)."""
         source = IDEAL_IMU_NOISE if imu_densities is None else imu_densities
         values = [getattr(config, name) for name in IDEAL_IMU_NOISE]
-        return ImuNoise(*(float(source[name] if value is None else value)
+        return AssumedImuNoise(*(float(source[name] if value is None else value)
                           for name, value in zip(IDEAL_IMU_NOISE, values,
                                                  strict=True)))
 
@@ -191,13 +191,15 @@ def propagate_mean(R, v, p, omega, a, gravity, dt):
             p + v * dt + 0.5 * g * dt * dt + R @ dp)
 
 
-def error_transition(R, v, p, gravity, dt, bias_states):
+def error_transition(R, v, p, gravity, dt, bias_states, end=None):
     """Φ = exp(A dt) of the error dynamics ξ̇ = A ξ (+ bias columns).
 
     A = [[0, 0, 0], [g×, 0, 0], [0, I, 0]] is nilpotent (A³ = 0), so
-    exp(A dt) = I + A dt + ½ A² dt² exactly; with bias states the ζ
-    columns B = −Ad_X̂[:, :6] (evaluated at the estimate at the start of
-    the step, the "imperfect" InEKF) enter as ∫₀^dt exp(A s) ds B.
+    exp(A dt) = I + A dt + ½ A² dt² exactly. With bias states the ζ
+    columns are ∫₀^dt exp(A s) ds B, B = −Ad_X̂[:, :6] (the "imperfect"
+    InEKF: they depend on the estimate). Ad_X̂ moves within the step
+    (v̂ by g dt), so B is the mean of its values at the start (R, v, p)
+    and at ``end`` = (R⁺, v⁺, p⁺) when given, at the start alone if not.
     """
     G = hat(gravity)
     n = NAV + (BIAS if bias_states else 0)
@@ -207,6 +209,8 @@ def error_transition(R, v, p, gravity, dt, bias_states):
     Phi[6:9, 3:6] = np.eye(3) * dt
     if bias_states:
         B = -adjoint(R, v, p)[:, :BIAS]
+        if end is not None:
+            B = 0.5 * (B - adjoint(*end)[:, :BIAS])
         A = np.zeros((NAV, NAV))
         A[3:6, 0:3] = G
         A[6:9, 3:6] = np.eye(3)
@@ -226,13 +230,13 @@ def propagate(R, v, p, bias, P, gyro, accel, gravity, dt, Q_c):
     bias_states = bias is not None
     omega = np.asarray(gyro) - (bias[:3] if bias_states else 0.0)
     a = np.asarray(accel) - (bias[3:] if bias_states else 0.0)
-    Phi = error_transition(R, v, p, gravity, dt, bias_states)
+    end = propagate_mean(R, v, p, omega, a, gravity, dt)
+    Phi = error_transition(R, v, p, gravity, dt, bias_states, end)
     G = np.eye(P.shape[0])
     G[:NAV, :NAV] = adjoint(R, v, p)
     noise = Phi @ G
     P = Phi @ P @ Phi.T + noise @ Q_c @ noise.T * dt
-    R, v, p = propagate_mean(R, v, p, omega, a, gravity, dt)
-    return R, v, p, 0.5 * (P + P.T)
+    return (*end, 0.5 * (P + P.T))
 
 
 # -------------------------------------------------------------------- update

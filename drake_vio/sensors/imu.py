@@ -16,6 +16,19 @@ sampled at ``rate_hz`` and corrupted by white noise and a bias random walk
 where σ is the noise density and σ_b the bias random-walk density. The
 standard normals come from Drake's ``RandomSource``, so the noise is seeded
 through the diagram's random context (``Diagram.SetRandomContext``).
+
+What y(t_k) is (``ImuConfig.sampling``):
+
+* ``mean``: the mean of the true signal over the sample interval
+  [t_{k−1}, t_k] (integrated as continuous state), as a MEMS IMU's
+  internal high-rate sampling and decimation filter, or a delta-velocity
+  IMU, reports it;
+* ``point``: the true signal at the instant t_k. In the closed loop this
+  reads the accelerometer in Drake's pre-event context, where a zero-order
+  held controller still applies the previous period's torque, so each
+  sample is the *previous* control period's acceleration: with the
+  realistic 1 kHz controller that is a correlated error of up to
+  ~0.01 m/s² (docs/observer.md, "IMU sampling").
 """
 
 from dataclasses import dataclass
@@ -27,6 +40,9 @@ from pydrake.systems.primitives import RandomSource
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from drake_vio.validation import require_nonnegative, require_positive
+
+# What a sample is: the interval's mean, or the instant's value.
+SAMPLINGS = ("mean", "point")
 
 
 @dataclass
@@ -40,6 +56,7 @@ class ImuConfig:
         accel_noise_density: m/s²/√Hz.
         gyro_bias_random_walk: rad/s²/√Hz.
         accel_bias_random_walk: m/s³/√Hz.
+        sampling: one of ``SAMPLINGS`` (module docstring).
     """
 
     ideal: bool = False
@@ -48,10 +65,15 @@ class ImuConfig:
     accel_noise_density: float = 6e-4
     gyro_bias_random_walk: float = 2e-5
     accel_bias_random_walk: float = 3e-3
+    sampling: str = "mean"
 
     def validate(self, prefix="imu"):
         """Raises ValueError naming the first bad field."""
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
+        if self.sampling not in SAMPLINGS:
+            raise ValueError(f"{prefix}.sampling must be one of "
+                             f"{', '.join(SAMPLINGS)} (got "
+                             f"{self.sampling!r})")
         for name in ("gyro_noise_density", "accel_noise_density",
                      "gyro_bias_random_walk", "accel_bias_random_walk"):
             require_nonnegative(f"{prefix}.{name}", getattr(self, name))
@@ -65,7 +87,9 @@ class ImuNoise(LeafSystem):
     standard normals: gyro white, accel white, gyro bias, accel bias).
     Output ports: ``gyro`` (3), ``accel`` (3), both state-only.
 
-    Discrete state: [gyro sample, accel sample, gyro bias, accel bias].
+    Discrete state: [gyro sample, accel sample, gyro bias, accel bias];
+    with ``sampling: mean`` also continuous state: the integral of the true
+    [gyro, accel] since the last sample.
     """
 
     def __init__(self, config: ImuConfig):
@@ -77,16 +101,24 @@ class ImuNoise(LeafSystem):
                                  config.accel_noise_density], 3) / sqrt_dt
         self._walk = np.repeat([config.gyro_bias_random_walk,
                                 config.accel_bias_random_walk], 3) * sqrt_dt
+        self._mean = config.sampling == "mean"
         self._gyro_true = self.DeclareVectorInputPort("gyro_true", 3)
         self._accel_true = self.DeclareVectorInputPort("accel_true", 3)
         self._noise = self.DeclareVectorInputPort("noise", 12)
         self._state = self.DeclareDiscreteState(12)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._dt, offset_sec=0.0, update=self._sample)
-        # The first reading is taken at initialization, so the outputs hold
-        # a real sample (not zeros) from the start of the simulation.
-        self.DeclareInitializationDiscreteUpdateEvent(
-            update=self._first_sample)
+        if self._mean:
+            self.DeclareContinuousState(6)
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                self._dt, 0.0, self._sample_mean)
+            self.DeclareInitializationUnrestrictedUpdateEvent(
+                self._first_sample_mean)
+        else:
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=self._dt, offset_sec=0.0, update=self._sample)
+            # The first reading is taken at initialization, so the outputs
+            # hold a real sample (not zeros) from the start.
+            self.DeclareInitializationDiscreteUpdateEvent(
+                update=self._first_sample)
         ticket = {self.discrete_state_ticket(self._state)}
         self.DeclareVectorOutputPort(
             "gyro", 3, lambda c, out: out.SetFromVector(
@@ -102,20 +134,43 @@ class ImuNoise(LeafSystem):
         """The sample period Δt in seconds."""
         return self._dt
 
-    def _sample(self, context, discrete_state, advance_bias=True):
+    def _truth(self, context):
+        return np.concatenate([self._gyro_true.Eval(context),
+                               self._accel_true.Eval(context)])
+
+    def _reading(self, context, truth, advance_bias):
+        """[reading (6), bias (6)] from the true signal ``truth``."""
         x = context.get_discrete_state(self._state).value()
         w = self._noise.Eval(context)
         bias = x[6:12]
-        truth = np.concatenate([self._gyro_true.Eval(context),
-                                self._accel_true.Eval(context)])
         reading = truth + bias + self._white * w[0:6]
         if advance_bias:
             bias = bias + self._walk * w[6:12]
-        discrete_state.set_value(
-            self._state, np.concatenate([reading, bias]))
+        return np.concatenate([reading, bias])
+
+    def _sample(self, context, discrete_state, advance_bias=True):
+        discrete_state.set_value(self._state, self._reading(
+            context, self._truth(context), advance_bias))
 
     def _first_sample(self, context, discrete_state):
         self._sample(context, discrete_state, advance_bias=False)
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        if self._mean:  # (``point`` has no continuous state)
+            derivatives.get_mutable_vector().SetFromVector(
+                self._truth(context))
+
+    def _sample_mean(self, context, state):
+        mean = context.get_continuous_state_vector().CopyToVector() / self._dt
+        state.get_mutable_discrete_state(self._state).SetFromVector(
+            self._reading(context, mean, advance_bias=True))
+        state.get_mutable_continuous_state().SetFromVector(np.zeros(6))
+
+    def _first_sample_mean(self, context, state):
+        # No interval yet: the instant's value.
+        state.get_mutable_discrete_state(self._state).SetFromVector(
+            self._reading(context, self._truth(context), advance_bias=False))
+        state.get_mutable_continuous_state().SetFromVector(np.zeros(6))
 
 
 class Imu(Diagram):
