@@ -128,3 +128,22 @@ def test_the_old_spelling_of_the_model_errors_is_still_read():
     with pytest.raises(ValueError, match="not both"):
         load_scenario(text="controller: {mass_error: 0.03, model_errors: "
                            "{mass_error: 0.01}}")
+
+
+def test_observer_hybrid_false_still_reads_as_flow_only():
+    assert load_scenario(text="observer: {hybrid: false}").observer.kind \
+        == "flow_only"
+    assert load_scenario(text="observer: {hybrid: true}").observer.kind \
+        == "hybrid"
+    assert load_scenario().observer.kind == "hybrid"
+    with pytest.raises(ValueError, match="not both"):
+        load_scenario(text="observer: {hybrid: false, kind: hybrid}")
+    with pytest.raises(ValueError, match="observer.kind must be one of"):
+        load_scenario(text="observer: {kind: ukf}")
+    ekf = load_scenario(text="observer: {kind: invariant_ekf, ekf: "
+                             "{bias_states: true, rate_hz: 500}}").observer
+    assert ekf.ekf.bias_states and ekf.ekf.rate_hz == 500
+    with pytest.raises(ValueError, match="observer.ekf.rate_hz"):
+        load_scenario(text="observer: {ekf: {rate_hz: -1}}")
+    with pytest.raises(ValueError, match="imu.sampling"):
+        load_scenario(text="imu: {sampling: instant}")
