@@ -194,3 +194,19 @@ def test_the_nees_follows_chi_squared_with_nine_degrees_of_freedom(
     assert inside >= 0.90, f"{inside:.1%} of the NEES in the 95 % band"
     # and centred on 9, as a consistent filter's is
     assert 7.0 < np.mean(after) < 11.0, np.mean(after)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_float_kernel_is_propagate_mean(seed):
+    rng = np.random.default_rng(seed)
+    R, v, p = _random_state(rng)
+    # small and large rotations (the series and the closed form)
+    omega = rng.normal(size=3) * (0.01 if seed % 2 else 3.0)
+    a, tau = rng.normal(size=3) * 5, 0.004 * (1 + seed)
+    reference = ekf.propagate_mean(R, v, p, omega, a, G, tau)
+    kernel = ekf.carry_floats(tuple(R.ravel()), tuple(v), tuple(p),
+                              tuple(omega), tuple(a), tuple(G), tau)
+    np.testing.assert_allclose(np.reshape(kernel[0], (3, 3)), reference[0],
+                               atol=1e-14)
+    np.testing.assert_allclose(kernel[1], reference[1], atol=1e-13)
+    np.testing.assert_allclose(kernel[2], reference[2], atol=1e-13)

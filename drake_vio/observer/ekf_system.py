@@ -61,6 +61,9 @@ class EkfMode:
         updates: landmark updates so far.
         residual: RMS landmark residual of the last frame after its update
             [m] (∞ before the first).
+        reading: the IMU reading (gyro, accel; bias removed) of the last
+            tick, which carries the estimate to the present between ticks
+            (None before the first tick).
     """
 
     last_time: float = 0.0
@@ -68,6 +71,7 @@ class EkfMode:
     initialized: bool = True
     updates: int = 0
     residual: float = float("inf")
+    reading: tuple | None = None
 
     def __deepcopy__(self, memo):
         return self  # immutable; Drake clones abstract state often
@@ -110,6 +114,7 @@ class InvariantEkfObserver(LeafSystem):
         n = self._p_W.shape[0]
         self._n = n
         self._g = require_shape("gravity", gravity, (3,))
+        self._g_floats = tuple(self._g.tolist())
         self._config = config
         self._settings = config.ekf
         self._bias = config.ekf.bias_states
@@ -147,8 +152,7 @@ class InvariantEkfObserver(LeafSystem):
                 calc=lambda c, value: value.set_value(self._estimate_now(c))),
             prerequisites_of_calc={
                 self.discrete_state_ticket(self._x),
-                self.abstract_state_ticket(self._mode), self.time_ticket(),
-                self._gyro.ticket(), self._accel.ticket()})
+                self.abstract_state_ticket(self._mode), self.time_ticket()})
         now = {self._now_cache.ticket()}
         self.DeclareAbstractOutputPort(
             "pose", lambda: AbstractValue.Make(RigidTransform()),
@@ -269,17 +273,21 @@ class InvariantEkfObserver(LeafSystem):
             (ekf.innovation(R, p, points, y).reshape(-1, 3)) ** 2, axis=1))))
 
     def _estimate_now(self, context):
-        R, v, p, bias, _ = self._unpack(
-            context.get_discrete_state(self._x).value())
-        tau = context.get_time() - context.get_abstract_state(
-            self._mode).get_value().last_time
-        if tau <= 0.0 or not (self._gyro.HasValue(context)
-                              and self._accel.HasValue(context)):
-            return R, v, p
-        gyro, accel = self._imu(context)
-        if bias is not None:
-            gyro, accel = gyro - bias[:3], accel - bias[3:]
-        return ekf.propagate_mean(R, v, p, gyro, accel, self._g, tau)
+        """(R̂, v̂, p̂) as numpy arrays, carried from the last tick to the
+        context's time on that tick's reading (``ekf.carry_floats``). It
+        reads no input, so the outputs have no direct feedthrough: with a
+        continuous IMU, whose accelerometer sees the torque, and a
+        continuous controller there would be an algebraic loop."""
+        x = context.get_discrete_state(self._x).value()
+        R, v, p = np.reshape(x[0:9], (3, 3)), x[9:12], x[12:15]
+        mode = context.get_abstract_state(self._mode).get_value()
+        tau = context.get_time() - mode.last_time
+        if tau <= 0.0 or mode.reading is None:
+            return R.copy(), v.copy(), p.copy()
+        R, v, p = ekf.carry_floats(
+            tuple(x[0:9].tolist()), tuple(v.tolist()), tuple(p.tolist()),
+            mode.reading[0], mode.reading[1], self._g_floats, tau)
+        return np.reshape(R, (3, 3)), np.array(v), np.array(p)
 
     # ----------------------------------------------------------- the tick
 
@@ -323,8 +331,11 @@ class InvariantEkfObserver(LeafSystem):
                 f"became non-finite at t = {now:.6g} s")
         state.get_mutable_discrete_state(self._x).SetFromVector(
             self._pack(R, v, p, bias, P))
+        if bias is not None:
+            gyro, accel = gyro - bias[:3], accel - bias[3:]
         state.get_mutable_abstract_state(self._mode).set_value(EkfMode(
-            now, frame_time, initialized, updates, residual))
+            now, frame_time, initialized, updates, residual,
+            (tuple(gyro.tolist()), tuple(accel.tolist()))))
         return EventStatus.Succeeded()
 
     # ------------------------------------------------------------ outputs

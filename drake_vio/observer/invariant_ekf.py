@@ -8,10 +8,13 @@ bias error ζ = θ̂ − θ; covariance P of [ξ; ζ] (9 or 15 rows).
 
 These functions are the filter, and the block (``ekf_system``) runs them
 as they are: the filter's work is 9×9 and 15×15 matrix algebra, which
-numpy does well, so there is no separate float kernel (docs/performance.md,
-"Kernels").
+numpy does well. The one formula evaluated at every integrator step, the
+estimate carried from the last tick to the present for the outputs, has
+a float kernel too (``carry_floats``, the form of ``propagate_mean``;
+docs/performance.md, "Kernels").
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +26,7 @@ from drake_vio.lie import (
     so3_left_jacobian,
     so3_log,
 )
+from drake_vio.lie_floats import cross, mat_mul, mat_vec, se3_exp
 from drake_vio.validation import require_nonnegative, require_positive
 
 NAV = 9  # [ξ_R, ξ_v, ξ_p]
@@ -189,6 +193,34 @@ def propagate_mean(R, v, p, omega, a, gravity, dt):
     g = np.asarray(gravity)
     return (R @ dR, v + g * dt + R @ dv,
             p + v * dt + 0.5 * g * dt * dt + R @ dp)
+
+
+def carry_floats(R, v, p, omega, a, gravity, tau):
+    """``propagate_mean`` on floats (R a row-major 9-tuple, vectors
+    3-tuples): ΔR and J(φ) aτ from ``lie_floats.se3_exp``, and
+    Δp = N(φ) aτ² = ½aτ² + C φ×aτ² + D φ×(φ×aτ²), φ = ωτ, with
+    C = (θ − sin θ)/θ³, D = (θ²/2 + cos θ − 1)/θ⁴ (series for small θ)."""
+    phi = (omega[0] * tau, omega[1] * tau, omega[2] * tau)
+    dR, dv = se3_exp(phi + (a[0] * tau, a[1] * tau, a[2] * tau))
+    t2 = phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2
+    if t2 < 4e-4:
+        C = (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0)) / 6.0
+        D = (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0)) / 24.0
+    else:
+        theta = math.sqrt(t2)
+        C = (theta - math.sin(theta)) / (t2 * theta)
+        D = (0.5 * t2 + math.cos(theta) - 1.0) / (t2 * t2)
+    tau2 = tau * tau
+    b = (a[0] * tau2, a[1] * tau2, a[2] * tau2)
+    u1 = cross(phi, b)
+    u2 = cross(phi, u1)
+    dp = tuple(0.5 * b[i] + C * u1[i] + D * u2[i] for i in range(3))
+    Rdv, Rdp = mat_vec(R, dv), mat_vec(R, dp)
+    g = gravity
+    return (mat_mul(R, dR),
+            tuple(v[i] + g[i] * tau + Rdv[i] for i in range(3)),
+            tuple(p[i] + v[i] * tau + 0.5 * g[i] * tau2 + Rdp[i]
+                  for i in range(3)))
 
 
 def error_transition(R, v, p, gravity, dt, bias_states, end=None):

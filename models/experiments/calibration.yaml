@@ -9,6 +9,7 @@ seeds: 20
 seed: 0
 methods:
   vi_hybrid: {}                                   # the paper's scheme
+  vi_invariant_ekf: {observer: {kind: invariant_ekf}}   # VI + InEKF
   proprioceptive: {controller: {feedback: proprioceptive}}
   joint_space_ik: {controller: {law: joint_space_ik}}   # IK + Drake's IDC
 conditions:

@@ -4,7 +4,9 @@
 #   drake-vio compare models/experiments/estimators.yaml --out DIR
 # The table's convergence columns (attitude within 1°, position within
 # 1 cm, for good) and each cell's summary.png (their ECDFs) compare them.
-# Not yet here: the invariant EKF (observer.kind), alone and with Kabsch.
+# The invariant EKF's P(0) states what its user knows of a random start:
+# attitude 90° (1σ; nothing a linearized filter can say more), position
+# 0.6 m (the ±1 m box). It runs with and without IMU bias states.
 scenario: paper
 overrides: {duration: 8.0}
 seeds: 20
@@ -13,6 +15,17 @@ methods:
   hybrid: {}
   flow_only: {observer: {kind: flow_only}}
   hybrid_kabsch: {observer: {initialization: kabsch}}
+  invariant_ekf:
+    observer:
+      kind: invariant_ekf
+      ekf: &p0 {attitude_sigma_deg: 90.0, position_sigma_m: 0.6}
+  invariant_ekf_kabsch:
+    observer: {kind: invariant_ekf, ekf: *p0, initialization: kabsch}
+  invariant_ekf_bias:
+    observer:
+      kind: invariant_ekf
+      ekf: {attitude_sigma_deg: 90.0, position_sigma_m: 0.6,
+            bias_states: true}
 conditions:
   ideal:
     group: sensors
