@@ -16,8 +16,10 @@ same machine:
 and reports the median real-time factor of each with its spread, the
 ratios, the cost per call of the observer's derivative and of the
 controller's torque output, each timed alone with its inputs fixed at their
-values at the end of the paper run, and the cost per call of each
-formula's numpy reference against its float kernel.
+values at the end of the paper run, the cost per call of each
+formula's numpy reference against its float kernel, and each estimator's
+cost per update and per simulated second at the realistic rates
+(``estimator_costs``).
 """
 
 import json
@@ -40,6 +42,7 @@ from drake_vio.controller.gains import ControllerGains
 from drake_vio.controller.kernel import CorrectedLaw
 from drake_vio.landmarks import DEFAULT_LANDMARKS_W
 from drake_vio.lie import psi, quaternion_from_rotation, rodrigues
+from drake_vio.observer import invariant_ekf
 from drake_vio.observer import kernel as observer_kernel
 from drake_vio.observer import reference as observer_reference
 from drake_vio.observer.gains import ObserverGains, landmark_geometry
@@ -196,6 +199,81 @@ def kernel_costs(calls=2000):
     return out
 
 
+# Calls per simulated second in the realistic scenario: 1 ms steps with
+# one derivative evaluation each (semi-explicit Euler), 30 Hz frames, the
+# hybrid observer's jump test at each frame pickup and at its 10 Hz
+# housekeeping; the InEKF propagates at the 200 Hz IMU, updates at 30 Hz
+# and carries its estimate to the present at each step.
+REALISTIC_RATES = {"steps": 1000, "frames": 30, "jump_tests": 40,
+                   "imu": 200}
+
+
+def estimator_costs(calls=2000):
+    """µs per update of each estimator's runtime formulas on realistic
+    inputs (6 landmarks), and the resulting ms of estimator work per
+    simulated second at ``REALISTIC_RATES``."""
+    rng = np.random.default_rng(1)
+    gravity = np.array([0.0, 0.0, -9.81])
+    R = rodrigues(0.3, rng.normal(size=3))
+    v, p = rng.normal(size=3) * 0.1, np.array([3.3, 0.0, 1.0])
+    gyro, accel = rng.normal(size=3) * 0.1, R.T @ -gravity
+    y = (DEFAULT_LANDMARKS_W - p) @ R
+    Sigma = np.repeat(np.eye(3)[None] * 1e-5, len(y), axis=0)
+    rates = REALISTIC_RATES
+    out = {}
+    for name, bias_states in (("invariant_ekf", False),
+                              ("invariant_ekf_bias", True)):
+        config = invariant_ekf.InvariantEkfConfig(bias_states=bias_states)
+        P = invariant_ekf.initial_covariance(config, v, p)
+        bias = np.zeros(6) if bias_states else None
+        Q_c = invariant_ekf.AssumedImuNoise(1.75e-4, 6e-4, 2e-5, 3e-3) \
+            .continuous_covariance(bias_states)
+        propagate = _cost_per_call(lambda P=P, bias=bias, Q_c=Q_c: (
+            invariant_ekf.propagate(R, v, p, bias, P, gyro, accel, gravity,
+                                    0.005, Q_c)), calls)
+        update = _cost_per_call(lambda P=P, bias=bias: invariant_ekf.update(
+            R, v, p, bias, P, DEFAULT_LANDMARKS_W, y, Sigma), calls)
+        floats = (tuple(R.ravel().tolist()), tuple(v.tolist()),
+                  tuple(p.tolist()), tuple(gyro.tolist()),
+                  tuple(accel.tolist()), tuple(gravity.tolist()))
+        carry = _cost_per_call(
+            lambda floats=floats: invariant_ekf.carry_floats(*floats, 0.002),
+            calls)
+        out[name] = {
+            "propagate_us": propagate, "update_us": update,
+            "carry_us": carry,
+            "per_simulated_s_ms": 1e-3 * (rates["imu"] * propagate
+                                          + rates["frames"] * update
+                                          + rates["steps"] * carry)}
+    geometry = landmark_geometry(DEFAULT_LANDMARKS_W, [True] * 6,
+                                 ObserverGains())
+    rows = [tuple(r) for r in y.tolist()]
+    weights = tuple(geometry.weights.tolist())
+    offsets = [tuple(w) for w in geometry.weighted_offsets.tolist()]
+    C, s = observer_kernel.frame_statistics(rows, weights, offsets)
+    x = np.zeros(observer_kernel.STATE_SIZE)
+    x[observer_kernel.Q_HAT] = quaternion_from_rotation(R)
+    x[observer_kernel.DELTA_Q] = [1.0, 0.0, 0.0, 0.0]
+    x = x.tolist()
+    k_R = ObserverGains().attitude_gain(gravity)
+    p_c = tuple(geometry.centroid.tolist())
+    candidates = [tuple(Rq.ravel().tolist()) for Rq in geometry.candidates]
+    Rt = tuple(R.ravel().tolist())
+    flow = _cost_per_call(lambda: observer_kernel.flow(
+        x, gyro.tolist(), accel.tolist(), C, s, geometry.total_weight, p_c,
+        k_R, 25.0, 6.0, gravity.tolist()), calls)
+    frame = _cost_per_call(lambda: observer_kernel.frame_statistics(
+        rows, weights, offsets), calls)
+    jump = _cost_per_call(lambda: observer_kernel.jump_margin(
+        Rt, C, candidates), calls)
+    out["hybrid"] = {
+        "flow_us": flow, "frame_us": frame, "jump_test_us": jump,
+        "per_simulated_s_ms": 1e-3 * (rates["steps"] * flow
+                                      + rates["frames"] * frame
+                                      + rates["jump_tests"] * jump)}
+    return out
+
+
 # The loops timed, by name: (scenario, YAML merged over it). The last two
 # are the same scenarios on the integrators they used before (error-
 # controlled RK3; RK2 on the 1 ms grid), to show what the scenarios' own
@@ -251,6 +329,7 @@ def run(duration=None, repeat=3):
                                                      factors[-1]]}
     results["per_call"] = per_call
     results["kernels"] = kernel_costs()
+    results["estimators"] = estimator_costs()
     results["cpp_inverse_dynamics"] = {
         "simulated_s": length, "realtime_factor": float(np.median(cpp)),
         "realtime_factor_min_max": [min(cpp), max(cpp)]}
@@ -368,3 +447,10 @@ def main(duration=None, repeat=3):
         print(f"  {key:24s} {entry['reference_us']:8.1f} µs  "
               f"{entry['kernel_us']:8.1f} µs  "
               f"{entry['reference_over_kernel']:5.1f}×")
+    print("\nestimators, µs per update and ms per simulated second "
+          "(realistic rates):")
+    for key, entry in results["estimators"].items():
+        parts = "  ".join(f"{k[:-3]} {v:.1f} µs" for k, v in entry.items()
+                          if k.endswith("_us"))
+        print(f"  {key:20s} {parts}  → {entry['per_simulated_s_ms']:.1f} "
+              f"ms/s")

@@ -262,7 +262,12 @@ def propagate(R, v, p, bias, P, gyro, accel, gravity, dt, Q_c):
     bias_states = bias is not None
     omega = np.asarray(gyro) - (bias[:3] if bias_states else 0.0)
     a = np.asarray(accel) - (bias[3:] if bias_states else 0.0)
-    end = propagate_mean(R, v, p, omega, a, gravity, dt)
+    # The mean by its float kernel (``carry_floats``, tested against
+    # ``propagate_mean``).
+    R1, v1, p1 = carry_floats(
+        tuple(R.ravel().tolist()), tuple(v.tolist()), tuple(p.tolist()),
+        tuple(omega.tolist()), tuple(a.tolist()), tuple(gravity), dt)
+    end = (np.reshape(R1, (3, 3)), np.array(v1), np.array(p1))
     Phi = error_transition(R, v, p, gravity, dt, bias_states, end)
     G = np.eye(P.shape[0])
     G[:NAV, :NAV] = adjoint(R, v, p)

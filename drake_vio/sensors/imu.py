@@ -28,7 +28,8 @@ What y(t_k) is (``ImuConfig.sampling``):
   held controller still applies the previous period's torque, so each
   sample is the *previous* control period's acceleration: with the
   realistic 1 kHz controller that is a correlated error of up to
-  ~0.01 m/s² (docs/observer.md, "IMU sampling").
+  ~0.01 m/s² (docs/invariant_ekf.md, "IMU sampling and what it does
+  to a filter's consistency").
 """
 
 from dataclasses import dataclass
