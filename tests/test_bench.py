@@ -6,7 +6,12 @@ import math
 
 import pytest
 
-from drake_vio.bench import against, kernel_costs
+from drake_vio.bench import (
+    REALISTIC_RATES,
+    against,
+    estimator_costs,
+    kernel_costs,
+)
 
 
 def test_kernel_costs_time_every_formula_pair():
@@ -16,6 +21,18 @@ def test_kernel_costs_time_every_formula_pair():
     for entry in costs.values():
         for key in ("reference_us", "kernel_us", "reference_over_kernel"):
             assert math.isfinite(entry[key]) and entry[key] > 0
+
+
+def test_estimator_costs_add_up_to_the_per_second_budget():
+    costs = estimator_costs(calls=3)
+    assert set(costs) == {"hybrid", "invariant_ekf", "invariant_ekf_bias"}
+    ekf = costs["invariant_ekf"]
+    rates = REALISTIC_RATES
+    assert ekf["per_simulated_s_ms"] == pytest.approx(1e-3 * (
+        rates["imu"] * ekf["propagate_us"] + rates["frames"]
+        * ekf["update_us"] + rates["steps"] * ekf["carry_us"]))
+    for entry in costs.values():
+        assert all(math.isfinite(v) and v > 0 for v in entry.values())
 
 
 def test_against_needs_a_checkout(tmp_path):

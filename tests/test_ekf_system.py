@@ -8,7 +8,6 @@ import rigid_body_truth as rb
 from pydrake.common import RandomGenerator
 from pydrake.math import RollPitchYaw
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
 
 from drake_vio.diagram import build_closed_loop
 from drake_vio.lie import rodrigues, rotation_angle
