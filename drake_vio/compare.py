@@ -192,6 +192,8 @@ def cell_rows(summary_rows, method, condition, experiment):
         values = [never if v is None else scale * float(v) for v in values]
         row[f"{column}_median"] = _quantile(values, 0.5)
         row[f"{column}_p90"] = _quantile(values, 0.9)
+        if never is not None:  # every run's time, for the ECDF figure
+            row[f"{column}_values"] = values
     return row
 
 
@@ -279,7 +281,8 @@ def compare_figure(table, filename=None):
         ax.set_xlabel(f"{group}: error level")
         ax.set_ylabel("tracking RMS position error, median [mm]")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=100)
@@ -288,14 +291,63 @@ def compare_figure(table, filename=None):
     return buffer.getvalue()
 
 
-def report_html(experiment, table, png):
-    """One self-contained page: the figure (embedded), the table and the
+def convergence_figure(table, filename=None):
+    """The ECDF of the attitude and position convergence times over the
+    seeds, one panel per condition and measure, one line per method (a run
+    that never converged keeps its curve below 1); PNG bytes, or None when
+    no row has convergence times."""
+    from matplotlib.figure import Figure
+    measures = [c for c, m, *_ in MEASURES if m.endswith("_converged_s")
+                and any(r.get(f"{c}_values") for r in table)]
+    if not measures:
+        return None
+    conditions = list(dict.fromkeys(r["condition"] for r in table))
+    methods = list(dict.fromkeys(r["method"] for r in table))
+    fig = Figure(figsize=(5 * len(conditions), 3.6 * len(measures)))
+    axes = fig.subplots(len(measures), len(conditions), squeeze=False)
+    for i, measure in enumerate(measures):
+        for j, condition in enumerate(conditions):
+            ax = axes[i][j]
+            for k, method in enumerate(methods):
+                values = [r.get(f"{measure}_values") for r in table
+                          if r["method"] == method
+                          and r["condition"] == condition]
+                if not values or not values[0]:
+                    continue
+                times = np.sort(np.asarray(values[0], dtype=float))
+                fraction = np.arange(1, times.size + 1) / times.size
+                finite = np.isfinite(times)
+                ax.step(np.concatenate([[0.0], times[finite]]),
+                        np.concatenate([[0.0], fraction[finite]]),
+                        where="post", linestyle=("-", "--", ":", "-.")[
+                            k % 4], label=method)
+            ax.set_ylim(0.0, 1.02)
+            ax.set_xlabel(f"{measure.replace('_', ' ')} [s]")
+            ax.set_ylabel("fraction of runs")
+            ax.set_title(condition, fontsize=10)
+            ax.grid(True, alpha=0.3)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=7)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    if filename is not None:
+        Path(filename).write_bytes(buffer.getvalue())
+    return buffer.getvalue()
+
+
+def report_html(experiment, table, png, convergence_png=None):
+    """One self-contained page: the figures (embedded), the table and the
     experiment as given."""
     head = "".join(f"<th>{html.escape(c)}</th>" for c in _columns())
     body = "".join(
         "<tr>" + "".join(f"<td>{html.escape(_fmt(r[c]))}</td>"
                          for c in _columns()) + "</tr>" for r in table)
     image = base64.b64encode(png).decode("ascii")
+    ecdf = "" if convergence_png is None else (
+        '<h2>Convergence times</h2><img alt="convergence ECDF" '
+        'src="data:image/png;base64,'
+        + base64.b64encode(convergence_png).decode("ascii") + '">')
     return f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>drake-vio compare</title>
 <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:
@@ -307,6 +359,7 @@ conditions × {experiment.seeds} seeds on <code>{html.escape(
         experiment.scenario)}</code>. Lengths in mm, angles in degrees;
 median and 90th percentile over the seeds.</p>
 <img alt="tracking against error level" src="data:image/png;base64,{image}">
+{ecdf}
 <h2>Table</h2><table><tr>{head}</tr>{body}</table>
 <h2>Experiment</h2><pre>{html.escape(experiment.text)}</pre>
 </body></html>
@@ -324,6 +377,7 @@ def write_outputs(experiment, table, out):
     (out / "table.csv").write_text(buffer.getvalue(), encoding="utf-8")
     (out / "table.md").write_text(table_markdown(table), encoding="utf-8")
     png = compare_figure(table, out / "tracking.png")
-    (out / "report.html").write_text(report_html(experiment, table, png),
-                                     encoding="utf-8")
+    convergence = convergence_figure(table, out / "convergence.png")
+    (out / "report.html").write_text(
+        report_html(experiment, table, png, convergence), encoding="utf-8")
     (out / "experiment.yaml").write_text(experiment.text, encoding="utf-8")

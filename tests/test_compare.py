@@ -149,3 +149,28 @@ def test_a_condition_may_name_its_own_scenario():
     assert spec.scenario == "realistic"
     assert load_experiment("models/experiments/estimators.yaml") \
         .conditions["realistic"].scenario == "realistic"
+
+
+def test_convergence_times_get_their_ecdf_figure(tmp_path):
+    experiment = parse_experiment(TINY)
+    table = []
+    for k, method in enumerate(experiment.methods):
+        for condition in experiment.conditions:
+            rows = [{"success": True, "observer.attitude_converged_s":
+                     0.1 * (i + 1) * (k + 1),
+                     "observer.position_converged_s": None if i == 0
+                     else 0.2 * i} for i in range(4)]
+            table.append(cell_rows(rows, method, condition, experiment))
+    assert table[0]["attitude_converged_values"] == pytest.approx(
+        [0.1, 0.2, 0.3, 0.4])
+    assert table[0]["position_converged_values"][0] == float("inf")
+    write_outputs(experiment, table, tmp_path)
+    image = matplotlib.image.imread(tmp_path / "convergence.png")
+    assert image.shape[0] > 300 and image.shape[1] > 300
+    assert (tmp_path / "report.html").read_text().count(
+        "data:image/png;base64,") == 2
+    # without convergence times there is no such figure
+    plain = [{k: v for k, v in r.items() if not k.endswith("_values")}
+             for r in table]
+    write_outputs(experiment, plain, tmp_path / "plain")
+    assert not (tmp_path / "plain" / "convergence.png").exists()
