@@ -256,6 +256,16 @@ def table_markdown(table):
     return "\n".join(lines) + "\n"
 
 
+def _png(fig, filename):
+    """``fig`` as PNG bytes, also written to ``filename`` unless None."""
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    if filename is not None:
+        Path(filename).write_bytes(buffer.getvalue())
+    return buffer.getvalue()
+
+
 def compare_figure(table, filename=None):
     """Median tracking RMS against the error level, one panel per group of
     conditions and one line per method, log scale; PNG bytes."""
@@ -283,12 +293,7 @@ def compare_figure(table, filename=None):
         ax.grid(True, which="both", alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    if filename is not None:
-        Path(filename).write_bytes(buffer.getvalue())
-    return buffer.getvalue()
+    return _png(fig, filename)
 
 
 def convergence_figure(table, filename=None):
@@ -328,12 +333,7 @@ def convergence_figure(table, filename=None):
             ax.grid(True, alpha=0.3)
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize=7)
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    if filename is not None:
-        Path(filename).write_bytes(buffer.getvalue())
-    return buffer.getvalue()
+    return _png(fig, filename)
 
 
 def report_html(experiment, table, png, convergence_png=None):

@@ -20,11 +20,10 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from drake_vio.demos import rig
 from drake_vio.lie import rodrigues
+from drake_vio.observer.ports import INPUTS
 from drake_vio.observer.system import HybridObserver, ObserverConfig
 from drake_vio.report import figures, measures, replay
 from drake_vio.report.output import staged_output_dir
-
-_INPUTS = ("gyro", "accel", "landmarks", "landmark_valid", "capture_time")
 
 
 @dataclass
@@ -51,7 +50,7 @@ def _add_observer(builder, name, sensors, suffix, landmarks, gravity,
                   config):
     observer = builder.AddNamedSystem(
         name, HybridObserver(landmarks, gravity, config))
-    for port in _INPUTS:
+    for port in INPUTS:
         source = sensors[("imu" if port in ("gyro", "accel") else "stereo")
                          + suffix]
         builder.Connect(source.GetOutputPort(port),

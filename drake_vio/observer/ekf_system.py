@@ -41,6 +41,7 @@ from drake_vio.lie import project_to_so3
 from drake_vio.observer import invariant_ekf as ekf
 from drake_vio.observer import reference
 from drake_vio.observer.gains import landmark_geometry
+from drake_vio.observer.ports import declare_inputs
 from drake_vio.observer.system import ObserverConfig
 from drake_vio.validation import require_positive, require_shape
 
@@ -135,11 +136,8 @@ class InvariantEkfObserver(LeafSystem):
         self._mode = self.DeclareAbstractState(AbstractValue.Make(EkfMode(
             initialized=config.initialization == "given")))
 
-        self._gyro = self.DeclareVectorInputPort("gyro", 3)
-        self._accel = self.DeclareVectorInputPort("accel", 3)
-        self._landmarks = self.DeclareVectorInputPort("landmarks", 3 * n)
-        self._valid = self.DeclareVectorInputPort("landmark_valid", n)
-        self._capture_time = self.DeclareVectorInputPort("capture_time", 1)
+        (self._gyro, self._accel, self._landmarks, self._valid,
+         self._capture_time) = declare_inputs(self, n)
         self._covariance = self.DeclareVectorInputPort(
             "landmark_covariance", 9 * n)
 

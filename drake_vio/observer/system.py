@@ -58,6 +58,7 @@ from drake_vio.lie import (
 from drake_vio.observer import kernel, reference
 from drake_vio.observer.gains import ObserverGains, landmark_geometry
 from drake_vio.observer.invariant_ekf import InvariantEkfConfig
+from drake_vio.observer.ports import declare_inputs
 from drake_vio.scratch import declare_scratch
 from drake_vio.validation import (
     require_nonnegative,
@@ -236,11 +237,8 @@ class HybridObserver(LeafSystem):
             AbstractValue.Make(ObserverMode(
                 initialized=config.initialization == "given")))
 
-        self._gyro = self.DeclareVectorInputPort("gyro", 3)
-        self._accel = self.DeclareVectorInputPort("accel", 3)
-        self._landmarks = self.DeclareVectorInputPort("landmarks", 3 * n)
-        self._valid = self.DeclareVectorInputPort("landmark_valid", n)
-        self._capture_time = self.DeclareVectorInputPort("capture_time", 1)
+        (self._gyro, self._accel, self._landmarks, self._valid,
+         self._capture_time) = declare_inputs(self, n)
 
         # The frame's geometry and statistics change only with the inputs
         # (30 Hz), not with every derivative evaluation.
