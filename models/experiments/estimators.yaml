@@ -7,10 +7,15 @@
 # The invariant EKF's P(0) states what its user knows of a random start:
 # attitude 90° (1σ; nothing a linearized filter can say more), position
 # 0.6 m (the ±1 m box). It runs with and without IMU bias states.
+# A run succeeds when it ends ok and the estimate has converged (attitude
+# within 1° and position within 1 cm, for good) within the 8 s.
 scenario: paper
 overrides: {duration: 8.0}
 seeds: 20
 seed: 1
+success:
+  observer.attitude_converged_s: {max: 8.0}
+  observer.position_converged_s: {max: 8.0}
 methods:
   hybrid: {}
   flow_only: {observer: {kind: flow_only}}
