@@ -5,7 +5,9 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
 
 from drake_vio.run_status import FailureConfig, status_of_exception
 from drake_vio.scenario import load_scenario
@@ -49,6 +51,34 @@ def test_a_diverging_estimate_is_a_status_not_an_exception():
     assert m["status"] == "diverged"
     assert m["status_time_s"] < 0.5
     assert m["reason"]
+
+
+def test_a_diverging_invariant_ekf_is_a_status_not_an_exception():
+    """The filter raises on a covariance that is no longer finite, and
+    that exception is the status ``diverged``."""
+    from drake_vio.observer.ekf_system import InvariantEkfObserver
+    from drake_vio.observer.system import ObserverConfig
+    landmarks = [[2, 0, 0.2], [0, 2, 0.5], [-1.5, -1, 0], [0.5, -1.5, 1.5]]
+    observer = InvariantEkfObserver(landmarks, [0, 0, -9.81], ObserverConfig(
+        kind="invariant_ekf"))
+    simulator = Simulator(observer)
+    context = simulator.get_mutable_context()
+    for name, value in (("gyro", [0, 0, 0]), ("accel", [0, 0, 9.81]),
+                        ("landmarks", [0.0] * 12),
+                        ("landmark_valid", [0.0] * 4),
+                        ("capture_time", [0.0])):
+        observer.GetInputPort(name).FixValue(context, value)
+    observer.set_estimate(context, np.eye(3), np.zeros(3), np.zeros(3),
+                          P=np.full((9, 9), np.inf))
+    with pytest.raises(RuntimeError, match="non-finite") as info:
+        simulator.AdvanceTo(0.01)
+    assert status_of_exception(info.value, 0.01).status == "diverged"
+
+
+def test_a_huge_initial_sigma_is_a_one_line_error():
+    with pytest.raises(ValueError, match=r"observer\.ekf\.position_sigma_m "
+                       r"must be at most"):
+        load_scenario(text="observer: {ekf: {position_sigma_m: 1.0e+200}}")
 
 
 def test_effort_limits_exceeded_for_long_end_saturated():

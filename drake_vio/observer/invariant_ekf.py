@@ -30,6 +30,8 @@ from drake_vio.lie_floats import cross, mat_mul, mat_vec, se3_exp
 from drake_vio.validation import require_nonnegative, require_positive
 
 NAV = 9  # [ξ_R, ξ_v, ξ_p]
+# The largest σ or noise density a config may give.
+_LARGEST_SIGMA = 1e6
 BIAS = 6  # [ζ_g, ζ_a]
 
 
@@ -69,18 +71,27 @@ class InvariantEkfConfig:
     landmark_sigma_floor_m: float = 2e-4
 
     def validate(self, prefix="observer.ekf"):
-        """Raises ValueError naming the first bad field."""
+        """Raises ValueError naming the first bad field (each σ and density
+        at most ``_LARGEST_SIGMA``, so that its square is a finite
+        covariance)."""
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
-        for name in ("attitude_sigma_deg", "velocity_sigma_m_s",
-                     "position_sigma_m", "gyro_bias_sigma_rad_s",
-                     "accel_bias_sigma_m_s2"):
+        sigmas = ["attitude_sigma_deg", "velocity_sigma_m_s",
+                  "position_sigma_m", "gyro_bias_sigma_rad_s",
+                  "accel_bias_sigma_m_s2"]
+        for name in sigmas:
             require_positive(f"{prefix}.{name}", getattr(self, name))
-        for name in ("gyro_noise_density", "accel_noise_density",
-                     "gyro_bias_walk", "accel_bias_walk"):
+        densities = ["gyro_noise_density", "accel_noise_density",
+                     "gyro_bias_walk", "accel_bias_walk",
+                     "landmark_sigma_floor_m"]
+        for name in densities:
             if getattr(self, name) is not None:
                 require_nonnegative(f"{prefix}.{name}", getattr(self, name))
-        require_nonnegative(f"{prefix}.landmark_sigma_floor_m",
-                            self.landmark_sigma_floor_m)
+        for name in sigmas + densities:
+            value = getattr(self, name)
+            if value is not None and float(value) > _LARGEST_SIGMA:
+                raise ValueError(f"{prefix}.{name} must be at most "
+                                 f"{_LARGEST_SIGMA:g} (got {value}): its "
+                                 f"square is a covariance")
         if not isinstance(self.bias_states, bool):
             raise ValueError(f"{prefix}.bias_states must be true or false "
                              f"(got {self.bias_states!r})")
