@@ -71,6 +71,9 @@ controller:
 # tracking RMS 2.91 mm / 0.212 deg and RK2's 2.87 mm / 0.232 deg against
 # the reference's 2.85 mm / 0.224 deg, observer 4.58 / 4.59 / 4.56 mm; the
 # sensor noise, not the integrator, sets these figures (docs/performance.md).
+# With IMU samples as interval means (imu.sampling: mean, now the default):
+# 2.95 mm / 0.218 deg, RK2 2.91 / 0.236, the reference 2.91 / 0.229;
+# observer 4.64 / 4.62 / 4.62 mm.
 simulator:
   integration_scheme: semi_explicit_euler
   max_step_size: 0.001
