@@ -259,7 +259,8 @@ def make_parser():
                          metavar="local|ADDRESS",
                          help="run on Dask instead (see sweep)")
     compare.add_argument("--quick", action="store_true",
-                         help="2 seeds per cell (a smoke run)")
+                         help="2 seeds per cell, runs of at most 8 s (a smoke "
+                              "run)")
     compare.set_defaults(func=_compare)
 
     diagram = commands.add_parser(

@@ -80,8 +80,13 @@ def _mapping(value, name, source):
     return value
 
 
+# --quick: the longest run (engagement, then the first side of the square).
+QUICK_DURATION_S = 8.0
+
+
 def load_experiment(path, quick=False):
-    """Reads and checks an experiment; ``quick`` keeps 2 seeds per cell.
+    """Reads and checks an experiment; ``quick`` keeps 2 seeds per cell
+    and runs of at most ``QUICK_DURATION_S`` (a smoke run).
 
     Raises:
         SpecError: one line naming the file and the field at fault.
@@ -92,6 +97,10 @@ def load_experiment(path, quick=False):
     experiment.text = text
     if quick:
         experiment.seeds = min(experiment.seeds, 2)
+        duration = experiment.overrides.get("duration")
+        if duration is None or duration > QUICK_DURATION_S:
+            experiment.overrides = merged(experiment.overrides,
+                                          {"duration": QUICK_DURATION_S})
     return experiment
 
 

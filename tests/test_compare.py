@@ -174,3 +174,14 @@ def test_convergence_times_get_their_ecdf_figure(tmp_path):
              for r in table]
     write_outputs(experiment, plain, tmp_path / "plain")
     assert not (tmp_path / "plain" / "convergence.png").exists()
+
+
+def test_quick_keeps_two_seeds_and_short_runs():
+    quick = load_experiment("models/experiments/calibration.yaml", quick=True)
+    full = load_experiment("models/experiments/calibration.yaml")
+    assert (quick.seeds, full.seeds) == (2, 20)
+    assert quick.overrides["duration"] == 8.0
+    assert "duration" not in full.overrides
+    # an experiment with shorter runs keeps them
+    assert load_experiment("models/experiments/estimators.yaml",
+                           quick=True).overrides["duration"] == 8.0
