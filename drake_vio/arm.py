@@ -166,6 +166,10 @@ def add_hydraulic_arm(plant: MultibodyPlant,
     )
 
 
+class UnreachablePoseError(RuntimeError):
+    """No joint configuration puts the tool at the pose asked for."""
+
+
 def solve_tool_pose_ik(plant: MultibodyPlant, arm: Arm,
                        X_WT_desired: RigidTransform,
                        q_guess: np.ndarray,
@@ -192,7 +196,8 @@ def solve_tool_pose_ik(plant: MultibodyPlant, arm: Arm,
 
     Raises:
         ValueError: If ``q_guess`` has the wrong shape.
-        RuntimeError: If no such configuration was found from ``q_guess``.
+        UnreachablePoseError (a RuntimeError): If no such configuration was
+            found from ``q_guess``.
     """
     q_guess = np.asarray(q_guess, dtype=float)
     if q_guess.shape != (plant.num_positions(),):
@@ -236,7 +241,7 @@ def solve_tool_pose_ik(plant: MultibodyPlant, arm: Arm,
     X_WT = plant.CalcRelativeTransform(context, world, arm.tool_frame)
     angle_error, position_error = _pose_error_norms(X_WT, X_WT_desired)
     if angle_error > tolerance or position_error > tolerance:
-        raise RuntimeError(
+        raise UnreachablePoseError(
             f"solve_tool_pose_ik failed ({result.get_solver_id().name()}: "
             f"{result.get_solution_result()}): position error "
             f"{position_error:.3g} m, orientation error {angle_error:.3g} rad")

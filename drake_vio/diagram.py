@@ -20,7 +20,11 @@ from pydrake.multibody.plant import (
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 
-from drake_vio.arm import add_hydraulic_arm, solve_tool_pose_ik
+from drake_vio.arm import (
+    UnreachablePoseError,
+    add_hydraulic_arm,
+    solve_tool_pose_ik,
+)
 from drake_vio.calibration import perturbed_landmarks
 from drake_vio.controller.joint_space import JointSpaceIkController
 from drake_vio.controller.model import make_controller_plant
@@ -89,9 +93,16 @@ def controller_config(scenario):
 
 def build_closed_loop(scenario, visualize=None, log=True, geometry=None):
     """``_build_closed_loop`` (below), with every rejected value raised as
-    a ``ScenarioError`` naming its field."""
+    a ``ScenarioError`` naming its field (a square the arm cannot reach
+    names the trajectory's fields)."""
     with scenario_errors():
-        return _build_closed_loop(scenario, visualize, log, geometry)
+        try:
+            return _build_closed_loop(scenario, visualize, log, geometry)
+        except UnreachablePoseError as e:
+            raise ValueError(
+                f"trajectory: the arm cannot reach the square "
+                f"(trajectory.center, side, plane, seconds_per_side; or "
+                f"arm.initial_joint_offset_deg): {e}") from None
 
 
 def _build_closed_loop(scenario, visualize, log, geometry):

@@ -255,3 +255,14 @@ def test_friction_compensation_does_not_chatter_on_noisy_velocities():
     smooth, sign_like = spreads.values()
     assert np.all(smooth < 0.1 * coulomb)
     assert np.all(sign_like > 0.9 * coulomb)
+
+
+def test_a_square_the_arm_cannot_reach_is_a_one_line_error():
+    """Found by tests/test_fuzz_scenario.py: a 6 m square made the start
+    pose's IK raise a RuntimeError from inside the build."""
+    from drake_vio.validation import ScenarioError
+    scenario = load_scenario(text="trajectory: {side: 6.0}")
+    with pytest.raises(ScenarioError, match="trajectory: the arm cannot "
+                       "reach the square") as info:
+        build_closed_loop(scenario, log=False)
+    assert "\n" not in str(info.value)
