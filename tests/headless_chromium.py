@@ -2,10 +2,12 @@
 check what a user sees (the Meshcat replay, the comparison report).
 
 Chromium runs with a fresh profile and without its background services
-(sync, component updates, first-run pages): on a machine with no network
-those services' requests can keep a ``--virtual-time-budget`` page from
-ever finishing. A start that still hangs is killed and tried once more;
-two hangs in a row fail the test.
+(sync, component updates, first-run pages), which a machine with no
+network refuses. ``--virtual-time-budget`` is not used: with the WebGL
+replay it hung about one start in six here (60 s, no screenshot), where
+``--timeout`` (real time) finished every one of 8 in 2 s with the scene
+drawn. A start that still hangs is killed and tried again, up to
+``attempts`` times.
 """
 
 import shutil
@@ -24,15 +26,16 @@ _WEBGL = ["--use-gl=angle", "--use-angle=swiftshader",
 
 
 def screenshot(page, shot, *, window="1280,800", webgl=False,
-               virtual_time_ms=None, timeout_s=120, attempts=2):
-    """Renders the file ``page`` into the PNG ``shot``."""
+               timeout_ms=None, timeout_s=60, attempts=3):
+    """Renders the file ``page`` into the PNG ``shot`` (``timeout_ms``:
+    Chromium's own limit on the page load, then the screenshot)."""
     for attempt in range(attempts):
         with tempfile.TemporaryDirectory() as profile:
             command = [CHROMIUM, *_QUIET, *(_WEBGL if webgl else []),
                        f"--user-data-dir={profile}",
                        f"--window-size={window}", f"--screenshot={shot}"]
-            if virtual_time_ms is not None:
-                command.append(f"--virtual-time-budget={virtual_time_ms}")
+            if timeout_ms is not None:
+                command.append(f"--timeout={timeout_ms}")
             command.append(page.as_uri())
             try:
                 subprocess.run(command, check=True, capture_output=True,

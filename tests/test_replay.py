@@ -21,7 +21,7 @@ def test_the_replay_opens_on_the_workspace(tmp_path):
                   progress=False)
     shot = tmp_path / "shot.png"
     screenshot(tmp_path / "run" / "replay.html", shot, webgl=True,
-               virtual_time_ms=15000)
+               timeout_ms=10000)
     rgb = (matplotlib.image.imread(shot)[..., :3] * 255).astype(int)
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
     green = (g > 130) & (r < 100) & (b < 100) & (g - r > 60)  # the square
