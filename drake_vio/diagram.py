@@ -172,7 +172,7 @@ def _build_closed_loop(scenario, visualize, log, geometry):
     for port, source in _OBSERVER_INPUTS.items():
         builder.Connect(blocks[source].GetOutputPort(port),
                         observer.GetInputPort(port))
-    if scenario.observer.kind == "invariant_ekf":
+    if observer.HasInputPort("landmark_covariance"):  # (the InEKF's)
         builder.Connect(blocks["stereo"].GetOutputPort("landmark_covariance"),
                         observer.GetInputPort("landmark_covariance"))
     blocks["observer"] = observer

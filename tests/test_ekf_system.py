@@ -182,3 +182,27 @@ def test_its_nees_on_the_arm_follows_chi_squared():
     inside = np.mean((values >= CHI2_9[0]) & (values <= CHI2_9[1]))
     assert inside >= 0.90, f"{inside:.1%} in the band, mean {values.mean()}"
     assert 6.0 < values.mean() < 13.0
+
+
+def test_frames_without_a_capture_time_are_used_with_a_sampled_imu():
+    """``capture_time`` unconnected = every frame is current, also when
+    the ticks come 1 µs after the IMU's samples."""
+    observer = InvariantEkfObserver(
+        rb.LANDMARKS_6_1, rb.GRAVITY, ObserverConfig(kind="invariant_ekf"),
+        imu_period=0.005)
+    simulator = Simulator(observer)
+    context = simulator.get_mutable_context()
+    R0, p0, v0, _ = rb.pose(0.0)
+    observer.GetInputPort("gyro").FixValue(context, np.zeros(3))
+    observer.GetInputPort("accel").FixValue(context, -R0.T @ rb.GRAVITY)
+    observer.GetInputPort("landmarks").FixValue(
+        context, rb.measurements(0.0, rb.LANDMARKS_6_1).ravel())
+    observer.GetInputPort("landmark_valid").FixValue(context, np.zeros(4))
+    observer.set_estimate(context, R0, np.zeros(3), p0 + 0.05)
+    simulator.AdvanceTo(0.001)  # (initialized with no valid landmark)
+    observer.GetInputPort("landmark_valid").FixValue(context, np.ones(4))
+    simulator.AdvanceTo(0.012)
+    residual = observer.GetOutputPort("residual").Eval(context)[0]
+    assert np.isfinite(residual) and residual < 0.01
+    _, _, p_hat = observer.get_estimate(context)
+    assert np.linalg.norm(p_hat - p0) < 0.01

@@ -59,7 +59,6 @@ class EkfMode:
         initialized: the initial estimate is set (False, with
             ``initialization: kabsch``, until the first frame with ≥ 3
             valid, non-collinear landmarks).
-        updates: landmark updates so far.
         residual: RMS landmark residual of the last frame after its update
             [m] (∞ before the first).
         reading: the IMU reading (gyro, accel; bias removed) of the last
@@ -70,7 +69,6 @@ class EkfMode:
     last_time: float = 0.0
     frame_time: float = float("nan")
     initialized: bool = True
-    updates: int = 0
     residual: float = float("inf")
     reading: tuple | None = None
 
@@ -92,7 +90,8 @@ class InvariantEkfObserver(LeafSystem):
     filter does not jump), ``residual`` (1: RMS landmark residual of the
     last frame after its update, ∞ before one), ``degraded`` (1: fewer
     than 3 non-collinear valid landmarks; the filter still uses one or
-    two), ``landmark_count`` (1: landmarks the last update used); and
+    two), ``landmark_count`` (1: the held frame's valid landmarks, all of
+    which the update uses); and
     ``covariance`` (81: P of the 9 navigation errors ξ, row-major).
 
     Args:
@@ -257,10 +256,12 @@ class InvariantEkfObserver(LeafSystem):
                 f"{context.get_time():.6g} s (gyro {gyro}, accel {accel})")
         return gyro, accel
 
-    def _new_frame_time(self, context, mode):
-        """Capture time of a frame the filter has not applied, or None."""
+    def _new_frame_time(self, context, mode, now):
+        """Capture time of a frame the filter has not applied, or None
+        (``now``, the time the tick moves the estimate to, when
+        ``capture_time`` is unconnected: every frame is current)."""
         if not self._capture_time.HasValue(context):
-            return context.get_time()
+            return now
         t_c = float(self._capture_time.Eval(context)[0])
         if not math.isfinite(t_c) or t_c == mode.frame_time:
             return None
@@ -299,8 +300,8 @@ class InvariantEkfObserver(LeafSystem):
         gyro, accel = self._imu(context)
         t = mode.last_time
         frame_time, initialized = mode.frame_time, mode.initialized
-        updates, residual = mode.updates, mode.residual
-        t_c = self._new_frame_time(context, mode)
+        residual = mode.residual
+        t_c = self._new_frame_time(context, mode, now)
         if t_c is not None and t_c <= now:
             geometry, index, y, Sigma = self._frame(context)
             points = self._p_W[index]
@@ -317,7 +318,6 @@ class InvariantEkfObserver(LeafSystem):
                 R, v, p, bias, P, _ = ekf.update(R, v, p, bias, P, points,
                                                  y, Sigma)
                 R = project_to_so3(R)
-                updates += 1
                 residual = self._residual(R, p, points, y)
             frame_time = t_c
         if now > t:
@@ -332,7 +332,7 @@ class InvariantEkfObserver(LeafSystem):
         if bias is not None:
             gyro, accel = gyro - bias[:3], accel - bias[3:]
         state.get_mutable_abstract_state(self._mode).set_value(EkfMode(
-            now, frame_time, initialized, updates, residual,
+            now, frame_time, initialized, residual,
             (tuple(gyro.tolist()), tuple(accel.tolist()))))
         return EventStatus.Succeeded()
 

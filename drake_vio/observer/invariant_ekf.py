@@ -30,9 +30,9 @@ from drake_vio.lie_floats import cross, mat_mul, mat_vec, se3_exp
 from drake_vio.validation import require_nonnegative, require_positive
 
 NAV = 9  # [ξ_R, ξ_v, ξ_p]
+BIAS = 6  # [ζ_g, ζ_a]
 # The largest σ or noise density a config may give.
 _LARGEST_SIGMA = 1e6
-BIAS = 6  # [ζ_g, ζ_a]
 
 
 @dataclass
@@ -41,8 +41,8 @@ class InvariantEkfConfig:
     ``observer.kind: invariant_ekf``).
 
     Attributes:
-        rate_hz: propagation rate on the held IMU readings (a camera frame
-            is applied at its capture time between two ticks).
+        rate_hz: the tick rate for a continuous IMU (a sampled one sets
+            the ticks: one after each sample; ``ekf_system``).
         attitude_sigma_deg, velocity_sigma_m_s, position_sigma_m: the
             initial estimate's 1σ errors in world coordinates; P(0) is
             their covariance mapped into the invariant error
@@ -125,10 +125,10 @@ class AssumedImuNoise:
         ``imu_densities`` (a dict with ``IDEAL_IMU_NOISE``'s keys; None =
         an ideal IMU)."""
         source = IDEAL_IMU_NOISE if imu_densities is None else imu_densities
-        values = [getattr(config, name) for name in IDEAL_IMU_NOISE]
-        return AssumedImuNoise(*(float(source[name] if value is None else value)
-                          for name, value in zip(IDEAL_IMU_NOISE, values,
-                                                 strict=True)))
+        given = {name: getattr(config, name) for name in IDEAL_IMU_NOISE}
+        return AssumedImuNoise(*(
+            float(source[name] if value is None else value)
+            for name, value in given.items()))
 
     def continuous_covariance(self, bias_states):
         """Q_c = blkdiag(σ_g² I, σ_a² I, 0 [, σ_bg² I, σ_ba² I])."""
