@@ -28,6 +28,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
@@ -141,6 +142,30 @@ def per_call_costs(handles):
             "controller_torque_us": _cost_per_call(controller_call)}
 
 
+def _observer_inputs(R, p):
+    """The hybrid observer's kernel inputs for the default landmarks seen
+    from pose (R, p), the paper's gains: the geometry, the reference's
+    frame statistics, and their float forms."""
+    geometry = landmark_geometry(DEFAULT_LANDMARKS_W, [True] * 6,
+                                 ObserverGains())
+    y = (DEFAULT_LANDMARKS_W - np.asarray(p)) @ R
+    stats = observer_reference.frame_statistics(y, geometry)
+    gravity = np.array([0.0, 0.0, -9.81])
+    x = np.zeros(observer_kernel.STATE_SIZE)
+    x[observer_kernel.Q_HAT] = quaternion_from_rotation(R)
+    x[observer_kernel.DELTA_Q] = [1.0, 0.0, 0.0, 0.0]
+    return SimpleNamespace(
+        geometry=geometry, stats=stats, gravity=gravity, x=x.tolist(),
+        rows=[tuple(r) for r in y.tolist()],
+        weights=tuple(geometry.weights.tolist()),
+        offsets=[tuple(w) for w in geometry.weighted_offsets.tolist()],
+        C=tuple(stats.C.ravel().tolist()), s=tuple(stats.s.tolist()),
+        p_c=tuple(geometry.centroid.tolist()),
+        candidates=[tuple(Rq.ravel().tolist())
+                    for Rq in geometry.candidates],
+        k_R=ObserverGains().attitude_gain(gravity))
+
+
 def kernel_costs(calls=2000):
     """µs per call of each formula's numpy reference and of its float
     kernel on the same random inputs, and their ratio (docs/performance.md,
@@ -154,21 +179,9 @@ def kernel_costs(calls=2000):
     Rt, pt = tuple(R_e.ravel().tolist()), tuple(p_e.tolist())
     zt, z_dt, zdot_dt = (tuple(v.tolist()) for v in (z, z_d, zdot_d))
 
-    geometry = landmark_geometry(DEFAULT_LANDMARKS_W, [True] * 6,
-                                 ObserverGains())
-    y = (DEFAULT_LANDMARKS_W - [3.3, 0.0, 1.0]) @ R_e
-    stats = observer_reference.frame_statistics(y, geometry)
-    gravity = np.array([0.0, 0.0, -9.81])
+    o = _observer_inputs(R_e, [3.3, 0.0, 1.0])
+    geometry, stats, gravity = o.geometry, o.stats, o.gravity
     gyro, accel = rng.normal(size=3), rng.normal(size=3)
-    k_R = ObserverGains().attitude_gain(gravity)
-    x = np.zeros(observer_kernel.STATE_SIZE)
-    x[observer_kernel.Q_HAT] = quaternion_from_rotation(R_e)
-    x[observer_kernel.DELTA_Q] = [1.0, 0.0, 0.0, 0.0]
-    x = x.tolist()
-    C = tuple(stats.C.ravel().tolist())
-    s = tuple(stats.s.tolist())
-    p_c = tuple(geometry.centroid.tolist())
-    candidates = [tuple(R.ravel().tolist()) for R in geometry.candidates]
     pairs = {
         "controller_flow": (
             lambda: (reference.commanded_twist_rate(
@@ -183,12 +196,12 @@ def kernel_costs(calls=2000):
                 R_e, p_e, p_e, gyro, accel, stats, geometry, ObserverGains(),
                 gravity),
             lambda: observer_kernel.flow(
-                x, gyro.tolist(), accel.tolist(), C, s,
-                geometry.total_weight, p_c, k_R, 25.0, 6.0,
+                o.x, gyro.tolist(), accel.tolist(), o.C, o.s,
+                geometry.total_weight, o.p_c, o.k_R, 25.0, 6.0,
                 gravity.tolist())),
         "observer_jump_test": (
             lambda: observer_reference.jump_margin(R_e, stats, geometry),
-            lambda: observer_kernel.jump_margin(Rt, C, candidates)),
+            lambda: observer_kernel.jump_margin(Rt, o.C, o.candidates)),
     }
     out = {}
     for name, (slow, fast) in pairs.items():
@@ -245,27 +258,16 @@ def estimator_costs(calls=2000):
             "per_simulated_s_ms": 1e-3 * (rates["imu"] * propagate
                                           + rates["frames"] * update
                                           + rates["steps"] * carry)}
-    geometry = landmark_geometry(DEFAULT_LANDMARKS_W, [True] * 6,
-                                 ObserverGains())
-    rows = [tuple(r) for r in y.tolist()]
-    weights = tuple(geometry.weights.tolist())
-    offsets = [tuple(w) for w in geometry.weighted_offsets.tolist()]
-    C, s = observer_kernel.frame_statistics(rows, weights, offsets)
-    x = np.zeros(observer_kernel.STATE_SIZE)
-    x[observer_kernel.Q_HAT] = quaternion_from_rotation(R)
-    x[observer_kernel.DELTA_Q] = [1.0, 0.0, 0.0, 0.0]
-    x = x.tolist()
-    k_R = ObserverGains().attitude_gain(gravity)
-    p_c = tuple(geometry.centroid.tolist())
-    candidates = [tuple(Rq.ravel().tolist()) for Rq in geometry.candidates]
+    o = _observer_inputs(R, p)
     Rt = tuple(R.ravel().tolist())
     flow = _cost_per_call(lambda: observer_kernel.flow(
-        x, gyro.tolist(), accel.tolist(), C, s, geometry.total_weight, p_c,
-        k_R, 25.0, 6.0, gravity.tolist()), calls)
+        o.x, gyro.tolist(), accel.tolist(), o.C, o.s,
+        o.geometry.total_weight, o.p_c, o.k_R, 25.0, 6.0, gravity.tolist()),
+        calls)
     frame = _cost_per_call(lambda: observer_kernel.frame_statistics(
-        rows, weights, offsets), calls)
+        o.rows, o.weights, o.offsets), calls)
     jump = _cost_per_call(lambda: observer_kernel.jump_margin(
-        Rt, C, candidates), calls)
+        Rt, o.C, o.candidates), calls)
     out["hybrid"] = {
         "flow_us": flow, "frame_us": frame, "jump_test_us": jump,
         "per_simulated_s_ms": 1e-3 * (rates["steps"] * flow
