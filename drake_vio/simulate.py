@@ -221,6 +221,11 @@ def metrics(scenario, handles, data, wall, s, status=None):
     obs_t, obs_mode = data["observer_mode"]
     ctrl_jumps = rise_times(mode_t, mode[:, 2])
     obs_jumps = rise_times(obs_t, obs_mode[:, 0])
+    # The attitude gain schedule (docs/observer.md): when the settled gain
+    # came into use, and for what share of the lap window.
+    settled = obs_mode[:, 2] > 0.5
+    settled_at = (float(obs_t[np.argmax(settled)]) if settled.any()
+                  else None)
     att, pos = s["estimation_attitude_deg"], s["estimation_position_m"]
     t_att = settle_time(t, att, 1.0)
     t_pos = settle_time(t, pos, 0.01)
@@ -305,6 +310,10 @@ def metrics(scenario, handles, data, wall, s, status=None):
             "initial_position_error_m": initial_pos,
             "min_landmarks_in_use": int(count.min()) if len(count) else None,
             "lost_landmark_spans_s": lost_spans,
+            "settled_gain_at_s": settled_at,
+            "settled_gain_fraction": (float(settled[
+                (obs_t >= start) & (obs_t <= end)].mean())
+                if ((obs_t >= start) & (obs_t <= end)).any() else None),
         },
         "tracking": {
             "window_s": [start, end] if lap.any() else None,

@@ -8,9 +8,17 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
 from drake_vio.lie import rodrigues, rotation_angle
-from drake_vio.observer.gains import ObserverGains, landmark_geometry
+from drake_vio.observer.gains import (
+    AttitudeGainSchedule,
+    ObserverGains,
+    landmark_geometry,
+)
 from drake_vio.observer.kernel import P_HAT, V_HAT
-from drake_vio.observer.system import HybridObserver, ObserverConfig
+from drake_vio.observer.system import (
+    HybridObserver,
+    ObserverConfig,
+    ObserverMode,
+)
 
 GEOMETRY = landmark_geometry(rb.LANDMARKS_6_1, [1] * 4,
                              ObserverGains(landmark_weight=0.25))
@@ -274,3 +282,95 @@ def test_every_evaluation_sees_a_rotation_whatever_the_state():
                                rtol=1e-12)
     np.testing.assert_allclose(d_scaled[4:], d_unit[4:], rtol=1e-12,
                                atol=1e-12)
+
+
+# ------------------------------------------------------ attitude gain schedule
+# docs/observer.md, "Gain schedule"; gains.AttitudeGainSchedule.
+
+
+def _scheduled_observer(k_R=2.0, **schedule):
+    return _observer(schedule=AttitudeGainSchedule(k_R=k_R, **schedule))
+
+
+def test_the_settled_gain_scales_only_the_attitude_correction():
+    """ω = 0: dq̂/dt = ½(0, δ)⊗q̂ with δ ∝ k_R (docs/math.md §2.3), so the
+    settled mode scales the q̂ rate by k_R_settled / ḡ² and leaves the
+    velocity and position rates alone."""
+    observer = _scheduled_observer(k_R=2.0)
+    context = observer.CreateDefaultContext()
+    R, p, _, _ = rb.pose(0.0)
+    y = (rb.LANDMARKS_6_1 - p) @ R  # rows y_i = Rᵀ(p_i − p)
+    observer.GetInputPort("gyro").FixValue(context, np.zeros(3))
+    observer.GetInputPort("accel").FixValue(context, -R.T @ rb.GRAVITY)
+    observer.GetInputPort("landmarks").FixValue(context, y.ravel())
+    observer.GetInputPort("landmark_valid").FixValue(
+        context, np.ones(len(rb.LANDMARKS_6_1)))
+    observer.set_estimate(context, rodrigues(0.2, [0.3, -0.8, 0.52]) @ R,
+                          np.zeros(3), p + [0.01, -0.02, 0.03])
+
+    def rates(settled):
+        context.get_mutable_abstract_state(0).set_value(
+            ObserverMode(settled=settled))
+        derivatives = observer.AllocateTimeDerivatives()
+        observer.CalcTimeDerivatives(context, derivatives)
+        return derivatives.CopyToVector()
+
+    high, low = rates(False), rates(True)
+    g_sq = float(rb.GRAVITY @ rb.GRAVITY)
+    np.testing.assert_allclose(low[0:4], high[0:4] * 2.0 / g_sq,
+                               rtol=1e-12, atol=1e-15)
+    assert np.linalg.norm(high[0:4]) > 1e-3
+    np.testing.assert_allclose(low[V_HAT], high[V_HAT], rtol=1e-12)
+
+
+def _schedule_run(phases, **schedule):
+    """Runs the rigid-body motion from the true pose with a schedule;
+    ``phases`` is a list of (t_end, p̂ offset or None): at the start of a
+    phase the offset, if any, is added to p̂. Returns the mode output at
+    the end of each phase."""
+    observer = _scheduled_observer(**schedule)
+    diagram, _, observer = rb.build(observer, rb.LANDMARKS_6_1, 30.0)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    observer_context = observer.GetMyMutableContextFromRoot(context)
+    R0, p0, v0, _ = rb.pose(0.0)
+    observer.set_estimate(observer_context, R0, v0, p0)
+    modes = []
+    for t_end, offset in phases:
+        if offset is not None:
+            R_hat, v_hat, p_hat = observer.get_estimate(observer_context)
+            observer.set_estimate(observer_context, R_hat, v_hat,
+                                  p_hat + offset)
+        simulator.AdvanceTo(t_end)
+        modes.append(observer.GetOutputPort("mode").Eval(
+            observer_context).copy())
+    return modes
+
+
+def test_the_schedule_settles_after_the_dwell_and_leaves_on_a_residual():
+    # From the true pose the residual is ~0: settled once 0.3 s have passed
+    # (not before), then a 5 cm jolt of p̂ (residual 5 cm > 2 cm) leaves.
+    early, settled, jolted = _schedule_run(
+        [(0.2, None), (0.5, None), (0.55, np.array([0.05, 0.0, 0.0]))],
+        dwell_s=0.3)
+    assert early[2] == 0.0
+    assert settled[2] == 1.0
+    assert jolted[2] == 0.0
+    assert jolted[0] == 0  # a residual exit, not a jump
+
+
+def test_the_schedule_never_settles_above_its_residual():
+    (mode,) = _schedule_run([(0.6, np.array([0.02, 0.0, 0.0]))],
+                            dwell_s=0.1, residual_m=1e-6,
+                            exit_residual_m=1e-5)
+    assert mode[2] == 0.0
+
+
+@pytest.mark.parametrize("schedule, field", [
+    ({"k_R": -1.0}, "observer.schedule.k_R"),
+    ({"k_R": 5.0, "exit_residual_m": 0.004}, "observer.schedule.exit"),
+    ({"k_R": 5.0, "dwell_s": -0.1}, "observer.schedule.dwell_s"),
+])
+def test_a_bad_schedule_names_its_field(schedule, field):
+    with pytest.raises(ValueError, match=field):
+        ObserverConfig(schedule=AttitudeGainSchedule(**schedule)).validate()

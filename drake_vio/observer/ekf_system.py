@@ -157,7 +157,7 @@ class InvariantEkfObserver(LeafSystem):
         self.DeclareVectorOutputPort(
             "estimate", 15, self._calc_estimate, prerequisites_of_calc=now)
         self.DeclareVectorOutputPort(
-            "mode", 2, lambda c, out: out.SetFromVector([0.0, 0.0]),
+            "mode", 3, lambda c, out: out.SetFromVector([0.0, 0.0, 0.0]),
             prerequisites_of_calc={self.nothing_ticket()})
         self.DeclareVectorOutputPort(
             "residual", 1, lambda c, out: out.SetAtIndex(

@@ -5,7 +5,7 @@ and ``kernel`` (plain floats, what the system runs on every step).
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,6 +18,48 @@ _EQUAL_EIGENVALUES = 1e-9
 # valid landmarks count as collinear: attitude unobservable, no correction.
 _COLLINEAR = 1e-9
 
+
+@dataclass
+class AttitudeGainSchedule:
+    """A second, lower attitude gain once the estimate has settled
+    (docs/math.md §2.4, "Gain schedule"; docs/observer.md).
+
+    Φ = tr((I − R̃)M3) decreases under the flow for every k_R > 0 and
+    falls by ≥ δ at every jump, whatever k_R is, so switching k_R between
+    two positive values keeps the attitude error's global convergence;
+    the translational gains do not change. A high k_R converges fast from
+    a large error; a low one passes less stereo noise into R̂ (and, over
+    the lever arm to the landmarks, into p̂).
+
+    Attributes:
+        k_R: the settled attitude gain; None = no schedule (constant gains,
+            the paper's observer).
+        residual_m: the estimate counts as settled once the landmark
+            residual (the ``residual`` output) has stayed below this for
+            ``dwell_s``.
+        dwell_s: how long [s].
+        exit_residual_m: back to the first gain when the residual exceeds
+            this, at a jump, or while fewer than 3 landmarks are valid.
+    """
+
+    k_R: float | None = None
+    residual_m: float = 0.005
+    dwell_s: float = 0.5
+    exit_residual_m: float = 0.02
+
+    def validate(self, prefix="observer.schedule"):
+        """Raises ValueError naming the first bad field."""
+        if self.k_R is not None:
+            require_positive(f"{prefix}.k_R", self.k_R)
+        require_positive(f"{prefix}.residual_m", self.residual_m)
+        require_nonnegative(f"{prefix}.dwell_s", self.dwell_s)
+        exit_residual = require_positive(f"{prefix}.exit_residual_m",
+                                         self.exit_residual_m)
+        if not exit_residual > self.residual_m:
+            raise ValueError(
+                f"{prefix}.exit_residual_m must exceed {prefix}.residual_m "
+                f"({self.residual_m}) so that the schedule does not chatter "
+                f"(got {exit_residual})")
 
 
 @dataclass
@@ -34,6 +76,8 @@ class ObserverGains:
             poles: s² + k_p Σk_i s + k_v2 Σk_i).
         jump_angle: θ of the candidates, in (0, π].
         delta_fraction: δ as a fraction of its bound (1 − cos θ)(λ1 + λ2).
+        schedule: the settled attitude gain (``AttitudeGainSchedule``; off
+            by default).
     """
 
     k_R: float | None = None
@@ -43,6 +87,8 @@ class ObserverGains:
     landmark_weight: float = 1.0
     jump_angle: float = 0.8 * math.pi
     delta_fraction: float = 0.3
+    schedule: AttitudeGainSchedule = field(
+        default_factory=AttitudeGainSchedule)
 
     def attitude_gain(self, gravity):
         """k_R, with the paper's default ḡ² = ‖g‖²."""
@@ -70,6 +116,7 @@ class ObserverGains:
                 f"{prefix}.delta_fraction must be in (0, 1) so that the "
                 f"undesired critical points lie in the jump set (got "
                 f"{fraction})")
+        self.schedule.validate(f"{prefix}.schedule")
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ identical handlers cannot overwrite each other's work.
 """
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -89,12 +89,17 @@ class ObserverMode:
         initialized: the initial estimate is set (False, with
             ``initialization: kabsch``, until the first frame with at least
             3 valid, non-collinear landmarks).
+        settled: the settled attitude gain is in use (``schedule``).
+        below_since: since when the residual has been below the schedule's
+            ``residual_m`` (NaN = it is not).
     """
 
     jumps: int = 0
     last_q: int = 0
     frame_time: float = float("nan")
     initialized: bool = True
+    settled: bool = False
+    below_since: float = float("nan")
 
     def __deepcopy__(self, memo):
         return self  # immutable; Drake clones abstract state often
@@ -187,8 +192,9 @@ class HybridObserver(LeafSystem):
     frames are current).
 
     Output ports (state-only unless noted): ``pose`` (RigidTransform
-    X̂_WS), ``estimate`` (15: [R̂ row-major, v̂, p̂]), ``mode`` (2: jump
-    count, last q); depending on the inputs too: ``residual`` (1: RMS
+    X̂_WS), ``estimate`` (15: [R̂ row-major, v̂, p̂]), ``mode`` (3: jump
+    count, last q, 1 while the settled attitude gain of ``schedule`` is in
+    use); depending on the inputs too: ``residual`` (1: RMS
     landmark residual √(Σ k_i‖p_i − p̂ − R̂ y_i‖²/k_c) in metres, computed
     from the residuals of the valid landmarks, ∞ when degraded),
     ``degraded`` (1: 1 while fewer than 3 non-collinear landmarks are
@@ -221,6 +227,8 @@ class HybridObserver(LeafSystem):
         self._gains = config
         self._jumps = config.kind == "hybrid"
         self._k_R = config.attitude_gain(self._g)
+        self._schedule = (config.schedule if config.schedule.k_R is not None
+                          else None)
         self._predict = config.predict_held_measurements
         self._geometries = {}
         self._floats = {}
@@ -271,7 +279,7 @@ class HybridObserver(LeafSystem):
             "estimate", 15, self._calc_estimate,
             prerequisites_of_calc=state_only)
         self.DeclareVectorOutputPort(
-            "mode", 2, self._calc_mode,
+            "mode", 3, self._calc_mode,
             prerequisites_of_calc={self.abstract_state_ticket(self._mode)})
         self.DeclareVectorOutputPort(
             "residual", 1, self._calc_residual,
@@ -435,8 +443,12 @@ class HybridObserver(LeafSystem):
             k_c = p_c = None
         else:
             k_c, p_c = self._geometry_floats(geometry)[:2]
+        k_R = self._k_R
+        if self._schedule is not None and context.get_abstract_state(
+                self._mode).get_value().settled:
+            k_R = self._schedule.k_R
         derivatives.get_mutable_vector().SetFromVector(kernel.flow(
-            x, gyro, accel, C, s, k_c, p_c, self._k_R,
+            x, gyro, accel, C, s, k_c, p_c, k_R,
             self._gains.k_v2, self._gains.k_p, self._g_floats))
 
     def DoGetWitnessFunctions(self, context):
@@ -517,10 +529,35 @@ class HybridObserver(LeafSystem):
                 # The held frame's prediction uses R̂ and v̂.
                 geometry, C, _, _ = self._statistics_now(
                     context, x.tolist(), new_mode)
+        new_mode = ObserverMode(jumps, last_q, frame_time, initialized,
+                                mode.settled, mode.below_since)
+        if self._schedule is not None:
+            new_mode = self._scheduled(context, x.tolist(), new_mode,
+                                       jumped=jumps != mode.jumps)
         state.get_mutable_continuous_state().SetFromVector(x)
-        state.get_mutable_abstract_state(self._mode).set_value(
-            ObserverMode(jumps, last_q, frame_time, initialized))
+        state.get_mutable_abstract_state(self._mode).set_value(new_mode)
         return EventStatus.Succeeded()
+
+    def _scheduled(self, context, x, mode, jumped):
+        """``mode`` with the gain schedule's rule applied at the state list
+        ``x`` (``gains.AttitudeGainSchedule``): settle once the residual has
+        stayed below ``residual_m`` for ``dwell_s``; leave at a jump, above
+        ``exit_residual_m`` or with too few landmarks (residual ∞)."""
+        schedule, t = self._schedule, context.get_time()
+        residual = self._residual_at(context, x, mode)
+        settled, below_since = mode.settled, mode.below_since
+        if jumped or not mode.initialized:
+            settled, below_since = False, math.nan
+        elif settled:
+            if not residual <= schedule.exit_residual_m:
+                settled, below_since = False, math.nan
+        elif residual < schedule.residual_m:
+            if math.isnan(below_since):
+                below_since = t
+            settled = t - below_since >= schedule.dwell_s
+        else:
+            below_since = math.nan
+        return replace(mode, settled=settled, below_since=below_since)
 
     # ------------------------------------------------------------ outputs
 
@@ -535,25 +572,29 @@ class HybridObserver(LeafSystem):
 
     def _calc_mode(self, context, output):
         mode = context.get_abstract_state(self._mode).get_value()
-        output.SetFromVector([mode.jumps, mode.last_q])
+        output.SetFromVector([mode.jumps, mode.last_q, float(mode.settled)])
 
     def _calc_residual(self, context, output):
         """√(Σ k_i‖p_i − p̂ − R̂ y_i‖²/k_c) over the valid landmarks, with
         the held frame's y_i moved to the present (``kernel.
         landmark_residual``: from the residuals, never clipped)."""
+        output.SetAtIndex(0, self._residual_at(
+            context, context.get_continuous_state_vector().CopyToVector()
+            .tolist(), context.get_abstract_state(self._mode).get_value()))
+
+    def _residual_at(self, context, x, mode):
+        """The ``residual`` output for the state list ``x`` and ``mode``
+        (∞ with too few valid landmarks)."""
         geometry, _, _, y = self._frame(context)
         if geometry is None:
-            output.SetAtIndex(0, np.inf)
-            return
-        x = context.get_continuous_state_vector().CopyToVector().tolist()
-        mode = context.get_abstract_state(self._mode).get_value()
+            return math.inf
         R = kernel.rotation(x[0:4])
         A, b = kernel.held_frame_map(
             R, x[7:10], self._increments_now(context, x, mode), x[4:7],
             self._g_floats)
         points, weights = self._landmark_floats(geometry)
-        output.SetAtIndex(0, kernel.landmark_residual(
-            A, b, points, weights, y, geometry.total_weight))
+        return kernel.landmark_residual(
+            A, b, points, weights, y, geometry.total_weight)
 
     def _landmark_floats(self, geometry):
         """(p_i, k_i) of ``geometry``'s landmarks as float tuples."""

@@ -54,6 +54,11 @@ encoders:
 observer:
   initial_position: [3.6, 0.0, 1.0]
   landmark_weight: 0.5
+  # Once the landmark residual has stayed below 5 mm for 0.5 s, the
+  # attitude gain drops from g^2 = 96 to 6 (docs/observer.md, "Gain
+  # schedule"): seed 0, estimate RMS 4.64 -> 1.76 mm, 0.191 -> 0.058 deg,
+  # tracking 2.95 -> 2.05 mm (k_R 8: 1.91 mm, 4: 1.61 mm, 3: 1.55 mm).
+  schedule: {k_R: 6.0}
 controller:
   k_c: [1200.0, 1200.0, 1200.0, 300.0]
   k_d: 50.0
