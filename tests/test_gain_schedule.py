@@ -1,0 +1,36 @@
+"""The observer's attitude gain schedule in the closed loop
+(docs/observer.md, "Gain schedule"): on ``realistic`` it settles before
+the lap, stays settled, and passes less stereo noise into the estimate than
+the constant paper gain on the same sensor noise."""
+
+import pytest
+
+from drake_vio.scenario import load_scenario
+from drake_vio.simulate import metrics, series, simulate
+
+
+def _run(text):
+    scenario = load_scenario(name="realistic", text=text)
+    handles, data, wall, status = simulate(scenario, progress=False)
+    return metrics(scenario, handles, data, wall,
+                   series(scenario, handles, data), status)
+
+
+@pytest.mark.slow
+def test_the_settled_gain_lowers_the_estimate_noise():
+    scheduled = _run("{duration: 8.0}")
+    constant = _run("{duration: 8.0, observer: {schedule: {k_R: null}}}")
+    for result in (scheduled, constant):
+        assert result["status"] == "ok"
+        assert result["observer"]["attitude_converged_s"] < 1.5
+    observer = scheduled["observer"]
+    assert 1.0 < observer["settled_gain_at_s"] < 3.0  # before the lap
+    assert observer["settled_gain_fraction"] == 1.0
+    assert constant["observer"]["settled_gain_at_s"] is None
+    assert constant["observer"]["settled_gain_fraction"] == 0.0
+    # Seed 0, 8 s: 0.89 against 1.84 mm and 0.032 against 0.099°.
+    assert (constant["observer"]["rms_position_error_m"]
+            > 1.5 * observer["rms_position_error_m"])
+    assert (constant["observer"]["rms_attitude_error_deg"]
+            > 2.0 * observer["rms_attitude_error_deg"])
+    assert observer["jumps"] == constant["observer"]["jumps"]
