@@ -4,16 +4,11 @@ the lap, stays settled, and passes less stereo noise into the estimate than
 the constant paper gain on the same sensor noise."""
 
 import pytest
-
-from drake_vio.scenario import load_scenario
-from drake_vio.simulate import metrics, series, simulate
+from scenario_runs import run_metrics
 
 
 def _run(text):
-    scenario = load_scenario(name="realistic", text=text)
-    handles, data, wall, status = simulate(scenario, progress=False)
-    return metrics(scenario, handles, data, wall,
-                   series(scenario, handles, data), status)
+    return run_metrics(text, name="realistic")
 
 
 @pytest.mark.slow

@@ -8,20 +8,17 @@ import sys
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
+from scenario_runs import run_metrics
 
 from drake_vio.run_status import FailureConfig, status_of_exception
 from drake_vio.scenario import load_scenario
-from drake_vio.simulate import metrics, series, simulate
+from drake_vio.simulate import simulate
 
 # Four landmarks far outside the camera's view.
 UNSEEN = "[[9.0, 9.0, 0.0], [9.5, 9.0, 0.0], [9.0, 9.5, 0.0], [9.2, 9.2, 0.4]]"
 
 
-def _run(text, name="paper"):
-    scenario = load_scenario(name=name, text=text)
-    handles, data, wall, status = simulate(scenario, progress=False)
-    return metrics(scenario, handles, data, wall,
-                   series(scenario, handles, data), status)
+_run = run_metrics
 
 
 @pytest.mark.slow
