@@ -83,6 +83,40 @@ def test_attitude_error_is_decoupled_and_phi_decreases(R, R_hat):
     assert dphi <= 1e-12
 
 
+@settings(max_examples=30, deadline=None)
+@given(R=rotations, R_hat=rotations,
+       k_R=st.floats(0.1, 500.0, allow_nan=False))
+def test_phi_is_a_lyapunov_function_for_every_attitude_gain(R, R_hat, k_R):
+    """The gain schedule's argument (docs/math.md §2.4, "Gain schedule"):
+    dΦ/dt = −k_R‖skew(M3R̃)‖² ≤ 0 for any k_R > 0, and the jump set, δ and
+    the jump map do not depend on k_R, so Φ serves both gains."""
+    gains = ObserverGains(landmark_weight=0.25, k_R=k_R)
+    g = _geometry(gains)
+    rng = np.random.default_rng(1)
+    p, v, p_hat, v_hat, omega, a = rng.normal(size=(6, 3))
+    stats = ref.frame_statistics((rb.LANDMARKS_6_1 - p) @ R, g)
+    dR_hat, dv_hat, dp_hat = ref.flow(R_hat, v_hat, p_hat, omega, a, stats,
+                                      g, gains, rb.GRAVITY)
+    R_tilde = R @ R_hat.T
+    M3 = _m3(rb.LANDMARKS_6_1, 0.25)
+    dphi = -np.trace((R @ hat(omega) @ R_hat.T + R @ dR_hat.T) @ M3)
+    S = skew(M3 @ R_tilde)
+    assert dphi == pytest.approx(-k_R * np.sum(S * S), abs=1e-8 * k_R)
+    assert dphi <= 1e-12 * k_R
+    # The translational rates do not see k_R except through Δ_R.
+    _, dv_paper, dp_paper = ref.flow(R_hat, v_hat, p_hat, omega, a, stats,
+                                     _geometry(), GAINS, rb.GRAVITY)
+    Delta_R = dR_hat @ R_hat.T - R_hat @ hat(omega) @ R_hat.T
+    Delta_paper = Delta_R * K_R / k_R
+    np.testing.assert_allclose(dv_hat - Delta_R @ v_hat,
+                               dv_paper - Delta_paper @ v_hat, atol=1e-9)
+    paper = _geometry()
+    assert g.delta == paper.delta
+    np.testing.assert_array_equal(g.candidates, paper.candidates)
+    assert ref.jump_margin(R_hat, stats, g) == ref.jump_margin(
+        R_hat, stats, paper)
+
+
 @settings(max_examples=20, deadline=None)
 @given(R=rotations, R_hat=rotations)
 def test_translational_error_is_lti_with_poles_minus_3_pm_4j(R, R_hat):
