@@ -374,3 +374,26 @@ def test_the_schedule_never_settles_above_its_residual():
 def test_a_bad_schedule_names_its_field(schedule, field):
     with pytest.raises(ValueError, match=field):
         ObserverConfig(schedule=AttitudeGainSchedule(**schedule)).validate()
+
+
+def test_the_schedule_leaves_when_the_landmarks_are_lost():
+    """Fewer than 3 valid landmarks: the residual is ∞, so the settled
+    gain is left at the next housekeeping (here the 10 Hz one)."""
+    observer = _scheduled_observer()
+    context = observer.CreateDefaultContext()
+    R, p, _, _ = rb.pose(0.0)
+    observer.GetInputPort("gyro").FixValue(context, np.zeros(3))
+    observer.GetInputPort("accel").FixValue(context, -R.T @ rb.GRAVITY)
+    observer.GetInputPort("landmarks").FixValue(
+        context, ((rb.LANDMARKS_6_1 - p) @ R).ravel())
+    valid = observer.GetInputPort("landmark_valid")
+    valid.FixValue(context, np.ones(len(rb.LANDMARKS_6_1)))
+    observer.set_estimate(context, R, np.zeros(3), p)
+    context.get_mutable_abstract_state(0).set_value(
+        ObserverMode(settled=True, below_since=0.0))
+    simulator = Simulator(observer, context)
+    simulator.AdvanceTo(0.15)
+    assert observer.GetOutputPort("mode").Eval(context)[2] == 1.0
+    valid.FixValue(context, [1.0, 1.0] + [0.0] * (len(rb.LANDMARKS_6_1) - 2))
+    simulator.AdvanceTo(0.25)
+    assert observer.GetOutputPort("mode").Eval(context)[2] == 0.0
