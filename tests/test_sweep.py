@@ -295,3 +295,31 @@ def test_copy_of_the_spec_folder_is_not_needed(tmp_path):
     (tmp_path / "s.yaml").write_text("scenario: p.yaml\nsamples: 2\n")
     spec = sweep.load_spec(tmp_path / "s.yaml")
     assert spec.scenario == str((tmp_path / "p.yaml").resolve())
+
+
+def test_a_diagram_is_reused_across_seeds_unless_its_build_uses_the_seed():
+    """The seed is a context field (noise), except that the perturbed
+    landmark map of observer.landmark_map_error_m is drawn from it at
+    build time: a worker that reused the first sample's diagram gave every
+    later sample that sample's map (the calibration experiment's map-error
+    cells then depended on which worker ran what)."""
+    from drake_vio.calibration import perturbed_landmarks
+    from drake_vio.sweep import _handles_for
+
+    def observer_map(text):
+        scenario = load_scenario(text=text)
+        handles = _handles_for(scenario)
+        return handles["diagram"], handles["observer"]._p_W, scenario
+
+    plain_1, _, _ = observer_map("{seed: 1}")
+    plain_2, _, _ = observer_map("{seed: 2}")
+    assert plain_1 is plain_2
+    maps = {}
+    for seed in (1, 2):
+        diagram, p_W, scenario = observer_map(
+            f"{{seed: {seed}, observer: {{landmark_map_error_m: 0.002}}}}")
+        np.testing.assert_array_equal(p_W, perturbed_landmarks(
+            scenario.landmarks, 0.002, seed))
+        maps[seed] = (diagram, p_W)
+    assert maps[1][0] is not maps[2][0]
+    assert not np.array_equal(maps[1][1], maps[2][1])
