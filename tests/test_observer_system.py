@@ -294,8 +294,9 @@ def _scheduled_observer(k_R=2.0, **schedule):
 
 def test_the_settled_gain_scales_only_the_attitude_correction():
     """ω = 0: dq̂/dt = ½(0, δ)⊗q̂ with δ ∝ k_R (docs/math.md §2.3), so the
-    settled mode scales the q̂ rate by k_R_settled / ḡ² and leaves the
-    velocity and position rates alone."""
+    settled mode scales the q̂ rate by k_R_settled / ḡ²; with v̂ = 0 the
+    velocity rate R̂a + g + Δ_R v̂ + k_v2 ē does not see k_R (the position
+    rate does, through Δ_R(p̂ − p_c))."""
     observer = _scheduled_observer(k_R=2.0)
     context = observer.CreateDefaultContext()
     R, p, _, _ = rb.pose(0.0)
@@ -359,10 +360,38 @@ def test_the_schedule_settles_after_the_dwell_and_leaves_on_a_residual():
     assert jolted[0] == 0  # a residual exit, not a jump
 
 
-def test_the_schedule_never_settles_above_its_residual():
-    (mode,) = _schedule_run([(0.6, np.array([0.02, 0.0, 0.0]))],
-                            dwell_s=0.1, residual_m=1e-6,
+def test_the_schedule_settles_only_below_its_residual():
+    # A 2 cm offset of p̂ decays within the 0.6 s (k_p k_c = 9 1/s) but
+    # not to 1 µm: settled with a 5 mm threshold, never with a 1 µm one.
+    offset = np.array([0.02, 0.0, 0.0])
+    (coarse,) = _schedule_run([(0.6, offset)], dwell_s=0.1)
+    (fine,) = _schedule_run([(0.6, offset)], dwell_s=0.1, residual_m=1e-6,
                             exit_residual_m=1e-5)
+    assert coarse[2] == 1.0
+    assert fine[2] == 0.0
+
+
+def test_a_jump_leaves_the_settled_gain():
+    # exit_residual_m so large that only the jump can leave.
+    observer = _scheduled_observer(exit_residual_m=100.0)
+    context = observer.CreateDefaultContext()
+    R, p, _, _ = rb.pose(0.0)
+    observer.GetInputPort("gyro").FixValue(context, np.zeros(3))
+    observer.GetInputPort("accel").FixValue(context, -R.T @ rb.GRAVITY)
+    observer.GetInputPort("landmarks").FixValue(
+        context, ((rb.LANDMARKS_6_1 - p) @ R).ravel())
+    observer.GetInputPort("landmark_valid").FixValue(
+        context, np.ones(len(rb.LANDMARKS_6_1)))
+    # Settled, then R̂ 175° off (in the jump set): the housekeeping jumps.
+    observer.set_estimate(context, rodrigues(np.radians(175.0),
+                                             GEOMETRY.eigenvectors[:, 2]) @ R,
+                          np.zeros(3), p)
+    context.get_mutable_abstract_state(0).set_value(
+        ObserverMode(settled=True, below_since=0.0))
+    simulator = Simulator(observer, context)
+    simulator.AdvanceTo(0.05)
+    mode = observer.GetOutputPort("mode").Eval(context)
+    assert mode[0] >= 1
     assert mode[2] == 0.0
 
 
