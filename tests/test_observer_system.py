@@ -292,20 +292,28 @@ def _scheduled_observer(k_R=2.0, **schedule):
     return _observer(schedule=AttitudeGainSchedule(k_R=k_R, **schedule))
 
 
+def _at_rest(observer):
+    """A context of ``observer`` with the inputs of the body at rest at
+    rb.pose(0): ω = 0, a = −Rᵀg, exact measurements y_i = Rᵀ(p_i − p) of
+    all landmarks. Returns (context, R, p)."""
+    context = observer.CreateDefaultContext()
+    R, p, _, _ = rb.pose(0.0)
+    observer.GetInputPort("gyro").FixValue(context, np.zeros(3))
+    observer.GetInputPort("accel").FixValue(context, -R.T @ rb.GRAVITY)
+    observer.GetInputPort("landmarks").FixValue(
+        context, ((rb.LANDMARKS_6_1 - p) @ R).ravel())
+    observer.GetInputPort("landmark_valid").FixValue(
+        context, np.ones(len(rb.LANDMARKS_6_1)))
+    return context, R, p
+
+
 def test_the_settled_gain_scales_only_the_attitude_correction():
     """ω = 0: dq̂/dt = ½(0, δ)⊗q̂ with δ ∝ k_R (docs/math.md §2.3), so the
     settled mode scales the q̂ rate by k_R_settled / ḡ²; with v̂ = 0 the
     velocity rate R̂a + g + Δ_R v̂ + k_v2 ē does not see k_R (the position
     rate does, through Δ_R(p̂ − p_c))."""
     observer = _scheduled_observer(k_R=2.0)
-    context = observer.CreateDefaultContext()
-    R, p, _, _ = rb.pose(0.0)
-    y = (rb.LANDMARKS_6_1 - p) @ R  # rows y_i = Rᵀ(p_i − p)
-    observer.GetInputPort("gyro").FixValue(context, np.zeros(3))
-    observer.GetInputPort("accel").FixValue(context, -R.T @ rb.GRAVITY)
-    observer.GetInputPort("landmarks").FixValue(context, y.ravel())
-    observer.GetInputPort("landmark_valid").FixValue(
-        context, np.ones(len(rb.LANDMARKS_6_1)))
+    context, R, p = _at_rest(observer)
     observer.set_estimate(context, rodrigues(0.2, [0.3, -0.8, 0.52]) @ R,
                           np.zeros(3), p + [0.01, -0.02, 0.03])
 
@@ -374,14 +382,7 @@ def test_the_schedule_settles_only_below_its_residual():
 def test_a_jump_leaves_the_settled_gain():
     # exit_residual_m so large that only the jump can leave.
     observer = _scheduled_observer(exit_residual_m=100.0)
-    context = observer.CreateDefaultContext()
-    R, p, _, _ = rb.pose(0.0)
-    observer.GetInputPort("gyro").FixValue(context, np.zeros(3))
-    observer.GetInputPort("accel").FixValue(context, -R.T @ rb.GRAVITY)
-    observer.GetInputPort("landmarks").FixValue(
-        context, ((rb.LANDMARKS_6_1 - p) @ R).ravel())
-    observer.GetInputPort("landmark_valid").FixValue(
-        context, np.ones(len(rb.LANDMARKS_6_1)))
+    context, R, p = _at_rest(observer)
     # Settled, then R̂ 175° off (in the jump set): the housekeeping jumps.
     observer.set_estimate(context, rodrigues(np.radians(175.0),
                                              GEOMETRY.eigenvectors[:, 2]) @ R,
@@ -409,14 +410,8 @@ def test_the_schedule_leaves_when_the_landmarks_are_lost():
     """Fewer than 3 valid landmarks: the residual is ∞, so the settled
     gain is left at the next housekeeping (here the 10 Hz one)."""
     observer = _scheduled_observer()
-    context = observer.CreateDefaultContext()
-    R, p, _, _ = rb.pose(0.0)
-    observer.GetInputPort("gyro").FixValue(context, np.zeros(3))
-    observer.GetInputPort("accel").FixValue(context, -R.T @ rb.GRAVITY)
-    observer.GetInputPort("landmarks").FixValue(
-        context, ((rb.LANDMARKS_6_1 - p) @ R).ravel())
+    context, R, p = _at_rest(observer)
     valid = observer.GetInputPort("landmark_valid")
-    valid.FixValue(context, np.ones(len(rb.LANDMARKS_6_1)))
     observer.set_estimate(context, R, np.zeros(3), p)
     context.get_mutable_abstract_state(0).set_value(
         ObserverMode(settled=True, below_since=0.0))
