@@ -226,6 +226,7 @@ def metrics(scenario, handles, data, wall, s, status=None):
     settled = obs_mode[:, 2] > 0.5
     settled_at = (float(obs_t[np.argmax(settled)]) if settled.any()
                   else None)
+    in_lap = (obs_t >= start) & (obs_t <= end)  # the lap, on obs_t
     att, pos = s["estimation_attitude_deg"], s["estimation_position_m"]
     t_att = settle_time(t, att, 1.0)
     t_pos = settle_time(t, pos, 0.01)
@@ -311,9 +312,8 @@ def metrics(scenario, handles, data, wall, s, status=None):
             "min_landmarks_in_use": int(count.min()) if len(count) else None,
             "lost_landmark_spans_s": lost_spans,
             "settled_gain_at_s": settled_at,
-            "settled_gain_fraction": (float(settled[
-                (obs_t >= start) & (obs_t <= end)].mean())
-                if ((obs_t >= start) & (obs_t <= end)).any() else None),
+            "settled_gain_fraction": (float(settled[in_lap].mean())
+                                      if in_lap.any() else None),
         },
         "tracking": {
             "window_s": [start, end] if lap.any() else None,

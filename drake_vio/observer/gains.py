@@ -24,10 +24,11 @@ class AttitudeGainSchedule:
     """A second, lower attitude gain once the estimate has settled
     (docs/math.md §2.4, "Gain schedule"; docs/observer.md).
 
-    Φ = tr((I − R̃)M3) decreases under the flow for every k_R > 0 and
-    falls by ≥ δ at every jump, whatever k_R is, so switching k_R between
-    two positive values keeps the attitude error's global convergence;
-    the translational gains do not change. A high k_R converges fast from
+    k_R only sets the time scale of the attitude error's flow, and the
+    jump set, δ and the jump map do not depend on it, so switching k_R
+    between two positive values keeps the attitude error's global
+    convergence (at the lower gain's rate); the translational gains do
+    not change. A high k_R converges fast from
     a large error; a low one passes less stereo noise into R̂ (and, over
     the lever arm to the landmarks, into p̂).
 

@@ -507,8 +507,10 @@ class HybridObserver(LeafSystem):
                     f"{'zero' if norm == 0.0 else 'non-finite'} at t = "
                     f"{context.get_time():.6g} s")
             x[part] /= norm
+        # The frame bookkeeping the prediction and the schedule read.
+        new_mode = replace(mode, frame_time=frame_time,
+                           initialized=initialized)
         if self._jumps:
-            new_mode = ObserverMode(jumps, last_q, frame_time, initialized)
             geometry, C, _, _ = self._statistics_now(
                 context, x.tolist(), new_mode)
             # Each jump lowers Φ by ≥ δ; the bound is a guard, not a limit.
@@ -529,8 +531,7 @@ class HybridObserver(LeafSystem):
                 # The held frame's prediction uses R̂ and v̂.
                 geometry, C, _, _ = self._statistics_now(
                     context, x.tolist(), new_mode)
-        new_mode = ObserverMode(jumps, last_q, frame_time, initialized,
-                                mode.settled, mode.below_since)
+        new_mode = replace(new_mode, jumps=jumps, last_q=last_q)
         if self._schedule is not None:
             new_mode = self._scheduled(context, x.tolist(), new_mode,
                                        jumped=jumps != mode.jumps)
