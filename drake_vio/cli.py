@@ -117,14 +117,19 @@ def _sweep(args):
 
 
 def _compare(args):
-    from drake_vio.compare import load_experiment, run_compare, table_markdown
+    from drake_vio.compare import (
+        load_experiment,
+        run_compare,
+        skipped_note,
+        table_markdown,
+    )
 
     experiment = load_experiment(args.experiment, quick=args.quick)
     out = _writable_out(args.out)
     table = _resumable(lambda: run_compare(experiment, out, jobs=args.jobs,
                                            scheduler=args.scheduler),
                        out / "cells")
-    print(table_markdown(table))
+    print(table_markdown(table, skipped_note(experiment)))
     print(f"table.md, table.csv and report.html written to {args.out}/",
           file=sys.stderr)
 

@@ -6,10 +6,14 @@ An experiment (YAML) names a scenario and overrides, like a sweep spec,
 then ``methods`` (name → scenario fields merged over it: what a user would
 pick) and ``conditions`` (name → ``group``, ``level``, and fixed
 ``overrides`` and/or sweep-style ``vary`` distributions: the calibration
-errors). Every cell (method, condition) is one sweep of ``seeds`` samples in
+errors; optionally ``methods``, the methods the condition enters).
+Every cell (method, condition) is one sweep of ``seeds`` samples in
 DIR/cells/<method>__<condition>/; sample i of every cell draws the same
 seed and the same condition values (the cells share the sweep seed), so
-the methods are compared on the same noise and the same errors.
+the methods are compared on the same noise and the same errors. A
+condition that names its ``methods`` has no cell for the others (an error
+in the VI scheme's extrinsics changes nothing in a loop without the
+camera): the table lists those as not run.
 """
 
 import base64
@@ -20,6 +24,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import yaml
@@ -34,7 +39,8 @@ from drake_vio.sweep import (
 
 EXPERIMENT_FIELDS = ("scenario", "overrides", "seeds", "seed", "methods",
                      "conditions", "success")
-CONDITION_FIELDS = ("group", "level", "scenario", "overrides", "vary")
+CONDITION_FIELDS = ("group", "level", "scenario", "overrides", "vary",
+                    "methods")
 # What the table reports per cell: (column, metric, scale, unit).
 MEASURES = (
     ("tracking_position", "tracking.rms_position_error_m", 1e3, "mm"),
@@ -56,6 +62,12 @@ class Condition:
     overrides: dict = field(default_factory=dict)
     vary: dict = field(default_factory=dict)
     scenario: str | None = None  # None = the experiment's
+    methods: list | None = None  # None = every method
+
+
+class Cell(NamedTuple):
+    method: str
+    condition: str
 
 
 @dataclass
@@ -69,6 +81,18 @@ class Experiment:
     success: dict = field(default_factory=dict)
     source: str = ""
     text: str = ""
+
+    def cells(self):
+        """The (method, condition) cells that run, method by method."""
+        return [Cell(m, c) for m in self.methods
+                for c, condition in self.conditions.items()
+                if condition.methods is None or m in condition.methods]
+
+    def skipped(self):
+        """The cells a condition's ``methods`` leaves out."""
+        run = set(self.cells())
+        return [Cell(m, c) for m in self.methods for c in self.conditions
+                if Cell(m, c) not in run]
 
 
 def _mapping(value, name, source):
@@ -153,12 +177,31 @@ def parse_experiment(data, source="experiment", base=None):
                                f"conditions.{name}.overrides", source),
             vary=_mapping(fields.get("vary"), f"conditions.{name}.vary",
                           source),
-            scenario=fields.get("scenario"))
+            scenario=fields.get("scenario"),
+            methods=_condition_methods(fields, name, experiment.methods,
+                                       source))
     # Every cell is a valid sweep: checked (its first sample loaded) now.
-    for method in experiment.methods:
-        for condition in experiment.conditions:
-            cell_spec(experiment, method, condition, base)
+    for cell in experiment.cells():
+        cell_spec(experiment, cell.method, cell.condition, base)
     return experiment
+
+
+def _condition_methods(fields, name, methods, source):
+    """A condition's ``methods``: None (all), or a non-empty list of
+    known method names."""
+    chosen = fields.get("methods")
+    if chosen is None:
+        return None
+    if (not isinstance(chosen, list) or not chosen
+            or not all(isinstance(m, str) for m in chosen)):
+        raise SpecError(f"{source}: conditions.{name}.methods must be a "
+                        f"non-empty list of method names, got {chosen!r}")
+    for method in chosen:
+        if method not in methods:
+            raise SpecError(f"{source}: conditions.{name}.methods names "
+                            f"'{method}', which is not a method; known "
+                            f"methods: {', '.join(methods)}")
+    return list(chosen)
 
 
 def cell_spec(experiment, method, condition, base=None):
@@ -211,17 +254,16 @@ def run_compare(experiment, out, jobs=None, scheduler=None, progress=True):
     table.md, report.html and the experiment; returns the table rows."""
     out = Path(out)
     table = []
-    for method in experiment.methods:
-        for condition in experiment.conditions:
-            spec = cell_spec(experiment, method, condition)
-            cell = out / "cells" / f"{method}__{condition}"
-            if progress:
-                print(f"compare: {method} × {condition} "
-                      f"({experiment.seeds} seeds)", flush=True)
-            run_sweep(spec, cell, jobs=jobs, scheduler=scheduler,
-                      progress=progress)
-            rows = _read_rows(cell / "rows", experiment.seeds)
-            table.append(cell_rows(rows, method, condition, experiment))
+    for method, condition in experiment.cells():
+        spec = cell_spec(experiment, method, condition)
+        cell = out / "cells" / f"{method}__{condition}"
+        if progress:
+            print(f"compare: {method} × {condition} "
+                  f"({experiment.seeds} seeds)", flush=True)
+        run_sweep(spec, cell, jobs=jobs, scheduler=scheduler,
+                  progress=progress)
+        rows = _read_rows(cell / "rows", experiment.seeds)
+        table.append(cell_rows(rows, method, condition, experiment))
     write_outputs(experiment, table, out)
     return table
 
@@ -250,7 +292,16 @@ def _fmt(value, digits=3):
     return str(value)
 
 
-def table_markdown(table):
+def skipped_note(experiment):
+    """One line naming the cells not run, or "" when every cell ran."""
+    skipped = experiment.skipped()
+    if not skipped:
+        return ""
+    return ("Not run (their condition names the methods it enters): "
+            + ", ".join(f"{m} × {c}" for m, c in skipped) + ".")
+
+
+def table_markdown(table, note=""):
     head = ["method", "condition", "success"] + [
         f"{column.replace('_', ' ')} [{unit or '1'}] median / p90"
         for column, _, _, unit in MEASURES]
@@ -262,6 +313,8 @@ def table_markdown(table):
             f"{_fmt(r[f'{c}_median'])} / {_fmt(r[f'{c}_p90'])}"
             for c, *_ in MEASURES]
         lines.append("| " + " | ".join(cells) + " |")
+    if note:
+        lines += ["", note]
     return "\n".join(lines) + "\n"
 
 
@@ -364,12 +417,13 @@ collapse}}td,th{{border:1px solid #999;padding:2px 6px;font-size:12px}}
 </style></head><body>
 <h1>drake-vio compare: {html.escape(experiment.source)}</h1>
 <p>{len(experiment.methods)} methods × {len(experiment.conditions)}
-conditions × {experiment.seeds} seeds on <code>{html.escape(
-        experiment.scenario)}</code>. Lengths in mm, angles in degrees;
-median and 90th percentile over the seeds.</p>
+conditions ({len(experiment.cells())} cells) × {experiment.seeds} seeds on
+<code>{html.escape(experiment.scenario)}</code>. Lengths in mm, angles in
+degrees; median and 90th percentile over the seeds.</p>
 <img alt="tracking against error level" src="data:image/png;base64,{image}">
 {ecdf}
 <h2>Table</h2><table><tr>{head}</tr>{body}</table>
+<p>{html.escape(skipped_note(experiment))}</p>
 <h2>Experiment</h2><pre>{html.escape(experiment.text)}</pre>
 </body></html>
 """
@@ -384,7 +438,8 @@ def write_outputs(experiment, table, out):
     for r in table:
         writer.writerow({k: ("" if v is None else v) for k, v in r.items()})
     (out / "table.csv").write_text(buffer.getvalue(), encoding="utf-8")
-    (out / "table.md").write_text(table_markdown(table), encoding="utf-8")
+    (out / "table.md").write_text(
+        table_markdown(table, skipped_note(experiment)), encoding="utf-8")
     png = compare_figure(table, out / "tracking.png")
     convergence = convergence_figure(table, out / "convergence.png")
     (out / "report.html").write_text(

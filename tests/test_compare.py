@@ -8,6 +8,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 from headless_chromium import CHROMIUM, SKIP_REASON, screenshot
+from scenario_runs import run_metrics
 
 from drake_vio.compare import (
     cell_rows,
@@ -48,6 +49,10 @@ TINY = {
      "controller.k_q"),
     ({"methods": {"m": {"controller": {"feedback": "sonar"}}}},
      "controller.feedback"),
+    ({"conditions": {"x": {"methods": ["vi", "sonar"]}}},
+     "conditions.x.methods names 'sonar'"),
+    ({"conditions": {"x": {"methods": []}}}, "conditions.x.methods must"),
+    ({"conditions": {"x": {"methods": "vi"}}}, "conditions.x.methods must"),
 ])
 def test_experiment_errors_name_the_field(change, match):
     with pytest.raises((SpecError, ScenarioError), match=match) as info:
@@ -174,6 +179,84 @@ def test_convergence_times_get_their_ecdf_figure(tmp_path):
              for r in table]
     write_outputs(experiment, plain, tmp_path / "plain")
     assert not (tmp_path / "plain" / "convergence.png").exists()
+
+
+def test_a_condition_runs_only_the_methods_it_names(tmp_path, monkeypatch):
+    """The cells a condition's ``methods`` leaves out are not run, are
+    absent from the table and are named as not run in table.md and the
+    report."""
+    experiment = parse_experiment({**TINY, "conditions": {
+        **TINY["conditions"],
+        "vi_map": {"group": "VI", "level": 2.0, "methods": ["vi"],
+                   "overrides": {"observer": {"landmark_map_error_m":
+                                              0.002}}}}})
+    assert experiment.skipped() == [("proprioceptive", "vi_map")]
+    ran = []
+
+    def fake_sweep(spec, cell, **_):
+        ran.append(cell.name)
+
+    monkeypatch.setattr("drake_vio.compare.run_sweep", fake_sweep)
+    monkeypatch.setattr("drake_vio.compare._read_rows", lambda folder, n: [
+        {"success": True, "tracking.rms_position_error_m": 1e-3}] * n)
+    table = run_compare(experiment, tmp_path, progress=False)
+    assert ran == ["vi__exact", "vi__links_1pct", "vi__vi_map",
+                   "proprioceptive__exact", "proprioceptive__links_1pct"]
+    assert [(r["method"], r["condition"]) for r in table] == [
+        tuple(name.split("__")) for name in ran]
+    note = "Not run (their condition names the methods it enters): " \
+           "proprioceptive × vi_map."
+    assert (tmp_path / "table.md").read_text().rstrip().endswith(note)
+    assert "proprioceptive × vi_map" in (tmp_path / "report.html").read_text()
+    with open(tmp_path / "table.csv") as f:
+        assert len(list(csv.DictReader(f))) == 5
+
+
+def _fields(tree, prefix=""):
+    """The dotted scenario fields a nested override sets."""
+    for key, value in tree.items():
+        if isinstance(value, dict) and value:
+            yield from _fields(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}"
+
+
+def test_the_calibration_experiment_skips_only_what_cannot_matter():
+    """Each cell calibration.yaml leaves out pairs a method whose loop does
+    not read the estimate (proprioceptive feedback, or the joint-space law)
+    with a condition that changes only the observer's calibration; and the
+    VI methods run every condition."""
+    experiment = load_experiment("models/experiments/calibration.yaml")
+    skipped = experiment.skipped()
+    assert len(skipped) == 4 and len(experiment.cells()) == 28
+    for method, condition in skipped:
+        controller = experiment.methods[method].get("controller", {})
+        assert (controller.get("feedback") == "proprioceptive"
+                or controller.get("law") == "joint_space_ik")
+        c = experiment.conditions[condition]
+        changed = list(_fields(c.overrides)) + list(c.vary)
+        assert changed and all(f.startswith("observer.") for f in changed)
+    for method in ("vi_hybrid", "vi_invariant_ekf"):
+        assert all(cell.method != method for cell in skipped)
+
+
+def test_the_observer_calibration_does_not_reach_a_proprioceptive_loop():
+    """What the skip relies on, measured: the observer's extrinsic and map
+    errors move the VI loop's tracking by about their size, and leave the
+    proprioceptive loop's as it is (to rounding: ideal encoders, exact
+    model, so its error is ~1e-14)."""
+    errors = ("observer: {landmark_map_error_m: 0.002, extrinsic_error: "
+              "{position_m: [0.001, -0.001, 0.001], rpy_deg: [0.1, 0.1, "
+              "-0.1]}}\n")
+    for feedback, moved in (("visual_inertial", True),
+                            ("proprioceptive", False)):
+        text = ("duration: 2.5\ntrajectory: {start_s: 1.0}\n"
+                f"controller: {{feedback: {feedback}}}\n")
+        exact = run_metrics(text)["tracking"]["rms_position_error_m"]
+        erred = run_metrics(text + errors)["tracking"]["rms_position_error_m"]
+        assert (abs(erred - exact) > 2e-4) == moved, (feedback, exact, erred)
+        if not moved:
+            assert erred == pytest.approx(exact, abs=1e-9)
 
 
 def test_quick_keeps_two_seeds_and_short_runs():

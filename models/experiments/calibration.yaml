@@ -4,6 +4,9 @@
 # calibration (extrinsics, landmark map) costs it. Realistic sensors.
 #   drake-vio compare models/experiments/calibration.yaml --out DIR
 # Every cell draws the same 20 seeds and, per seed, the same random signs.
+# The VI scheme's own calibration errors enter only the two VI methods
+# (the proprioceptive loops do not read the estimate): those conditions
+# name their methods, so 560 of the 4 x 8 x 20 runs are made.
 scenario: realistic
 seeds: 20
 seed: 0
@@ -49,6 +52,7 @@ conditions:
   vi_extrinsic_1mm_0.1deg:
     group: VI calibration
     level: 1.0                                    # mm (and 0.1 deg)
+    methods: [vi_hybrid, vi_invariant_ekf]
     vary:                                         # ±0.577 mm, ±0.0577 deg
       observer.extrinsic_error.position_m:        # per axis: norms 1 mm,
         {random_signs: {magnitude: 0.000577, size: 3}}   # 0.1 deg
@@ -57,4 +61,5 @@ conditions:
   vi_map_2mm:
     group: VI calibration
     level: 2.0                                    # mm RMS per landmark
+    methods: [vi_hybrid, vi_invariant_ekf]
     overrides: {observer: {landmark_map_error_m: 0.002}}
