@@ -17,11 +17,13 @@ camera): the table lists those as not run.
 """
 
 import base64
+import contextlib
 import csv
 import html
 import io
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -33,6 +35,7 @@ from drake_vio.sweep import (
     SpecError,
     merged,
     parse_spec,
+    process_pool,
     read_yaml_file,
     run_sweep,
 )
@@ -254,16 +257,20 @@ def run_compare(experiment, out, jobs=None, scheduler=None, progress=True):
     table.md, report.html and the experiment; returns the table rows."""
     out = Path(out)
     table = []
-    for method, condition in experiment.cells():
-        spec = cell_spec(experiment, method, condition)
-        cell = out / "cells" / f"{method}__{condition}"
-        if progress:
-            print(f"compare: {method} × {condition} "
-                  f"({experiment.seeds} seeds)", flush=True)
-        run_sweep(spec, cell, jobs=jobs, scheduler=scheduler,
-                  progress=progress)
-        rows = _read_rows(cell / "rows", experiment.seeds)
-        table.append(cell_rows(rows, method, condition, experiment))
+    # One pool for every cell (local runs): its workers start, import and
+    # build each diagram once, not once per cell.
+    with (process_pool(jobs or os.cpu_count() or 1) if scheduler is None
+          else contextlib.nullcontext()) as pool:
+        for method, condition in experiment.cells():
+            spec = cell_spec(experiment, method, condition)
+            cell = out / "cells" / f"{method}__{condition}"
+            if progress:
+                print(f"compare: {method} × {condition} "
+                      f"({experiment.seeds} seeds)", flush=True)
+            run_sweep(spec, cell, jobs=jobs, scheduler=scheduler,
+                      progress=progress, pool=pool)
+            rows = _read_rows(cell / "rows", experiment.seeds)
+            table.append(cell_rows(rows, method, condition, experiment))
     write_outputs(experiment, table, out)
     return table
 

@@ -400,18 +400,29 @@ def _worker_run(spec_data, index):
 # executors
 
 
-def _local_rows(spec, indices, jobs):
+def process_pool(jobs):
+    """The local executor: ``jobs`` spawned worker processes (each keeps
+    its imports and built diagrams for as long as the pool lives)."""
+    return ProcessPoolExecutor(max_workers=jobs,
+                               mp_context=get_context("spawn"))
+
+
+def _local_rows(spec, indices, jobs, pool=None):
+    """The rows of ``indices`` from ``pool``, or from a pool of ``jobs``
+    workers made for this sweep alone."""
+    if pool is None:
+        with process_pool(jobs) as own:
+            yield from _local_rows(spec, indices, jobs, own)
+        return
     data = spec.__dict__
-    with ProcessPoolExecutor(max_workers=jobs,
-                             mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(_worker_run, data, i) for i in indices]
-        try:
-            for future in as_completed(futures):
-                yield future.result()
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+    futures = [pool.submit(_worker_run, data, i) for i in indices]
+    try:
+        for future in as_completed(futures):
+            yield future.result()
+    except BaseException:
+        for future in futures:
+            future.cancel()
+        raise
 
 
 def _dask_rows(spec, indices, jobs, scheduler):
@@ -575,9 +586,12 @@ def _progress(done, total, failed, started, file=sys.stderr):
 
 
 def run_sweep(spec, out, jobs=None, scheduler=None, progress=True,
-              progress_every=None):
+              progress_every=None, pool=None):
     """Runs the samples not yet done in ``out``/rows and writes the table;
-    returns the summary."""
+    returns the summary. ``pool``: a ``process_pool`` to run them on (kept
+    open: ``drake-vio compare`` runs all its cells on one, so its workers
+    start and import once); None = one made for this sweep (local runs
+    only)."""
     out = Path(out)
     jobs = jobs or os.cpu_count() or 1
     rows_dir = out / "rows"
@@ -597,7 +611,7 @@ def run_sweep(spec, out, jobs=None, scheduler=None, progress=True,
     todo = [i for i in range(spec.samples) if i not in rows]
     started = time.perf_counter()
     executor = "local" if scheduler is None else f"dask:{scheduler}"
-    stream = (_local_rows(spec, todo, jobs) if scheduler is None
+    stream = (_local_rows(spec, todo, jobs, pool) if scheduler is None
               else _dask_rows(spec, todo, jobs, scheduler))
     every = progress_every or max(1, spec.samples // 50)
     failed = sum(not r["success"] for r in rows.values())

@@ -3,6 +3,7 @@ the same seeds, and the table, figure and report say what the cells hold."""
 
 import csv
 import json
+from concurrent.futures import ProcessPoolExecutor
 
 import matplotlib.image
 import numpy as np
@@ -191,10 +192,11 @@ def test_a_condition_runs_only_the_methods_it_names(tmp_path, monkeypatch):
                    "overrides": {"observer": {"landmark_map_error_m":
                                               0.002}}}}})
     assert experiment.skipped() == [("proprioceptive", "vi_map")]
-    ran = []
+    ran, pools = [], []
 
-    def fake_sweep(spec, cell, **_):
+    def fake_sweep(spec, cell, pool=None, **_):
         ran.append(cell.name)
+        pools.append(pool)
 
     monkeypatch.setattr("drake_vio.compare.run_sweep", fake_sweep)
     monkeypatch.setattr("drake_vio.compare._read_rows", lambda folder, n: [
@@ -202,6 +204,9 @@ def test_a_condition_runs_only_the_methods_it_names(tmp_path, monkeypatch):
     table = run_compare(experiment, tmp_path, progress=False)
     assert ran == ["vi__exact", "vi__links_1pct", "vi__vi_map",
                    "proprioceptive__exact", "proprioceptive__links_1pct"]
+    # every cell on one process pool (its workers import and build once)
+    assert isinstance(pools[0], ProcessPoolExecutor)
+    assert all(pool is pools[0] for pool in pools)
     assert [(r["method"], r["condition"]) for r in table] == [
         tuple(name.split("__")) for name in ran]
     note = "Not run (their condition names the methods it enters): " \

@@ -138,6 +138,13 @@ def test_both_executors_give_the_same_rows(tmp_path):
                     progress=False)
     local, dask = _rows(tmp_path / "local"), _rows(tmp_path / "dask")
     assert len(local) == 6 and local == dask
+    # on a pool that ran another sweep first (as compare's cells share one)
+    with sweep.process_pool(2) as pool:
+        sweep.run_sweep(_spec(samples=2, seed=5), tmp_path / "other",
+                        jobs=2, progress=False, pool=pool)
+        sweep.run_sweep(spec, tmp_path / "shared", jobs=2, progress=False,
+                        pool=pool)
+    assert _rows(tmp_path / "shared") == local
     summary = json.loads((tmp_path / "dask" / "summary.json").read_text())
     assert summary["executor"] == "dask:local"
     assert summary["samples"] == 6 and (tmp_path / "dask" /
