@@ -23,7 +23,6 @@ import html
 import io
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -67,6 +66,10 @@ class Condition:
     scenario: str | None = None  # None = the experiment's
     methods: list | None = None  # None = every method
 
+    def enters(self, method):
+        """Whether this condition has a cell for ``method``."""
+        return self.methods is None or method in self.methods
+
 
 class Cell(NamedTuple):
     method: str
@@ -89,13 +92,13 @@ class Experiment:
         """The (method, condition) cells that run, method by method."""
         return [Cell(m, c) for m in self.methods
                 for c, condition in self.conditions.items()
-                if condition.methods is None or m in condition.methods]
+                if condition.enters(m)]
 
     def skipped(self):
         """The cells a condition's ``methods`` leaves out."""
-        run = set(self.cells())
-        return [Cell(m, c) for m in self.methods for c in self.conditions
-                if Cell(m, c) not in run]
+        return [Cell(m, c) for m in self.methods
+                for c, condition in self.conditions.items()
+                if not condition.enters(m)]
 
 
 def _mapping(value, name, source):
@@ -259,7 +262,7 @@ def run_compare(experiment, out, jobs=None, scheduler=None, progress=True):
     table = []
     # One pool for every cell (local runs): its workers start, import and
     # build each diagram once, not once per cell.
-    with (process_pool(jobs or os.cpu_count() or 1) if scheduler is None
+    with (process_pool(jobs) if scheduler is None
           else contextlib.nullcontext()) as pool:
         for method, condition in experiment.cells():
             spec = cell_spec(experiment, method, condition)

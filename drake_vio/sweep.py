@@ -19,6 +19,7 @@ table (runs.csv, summary.json, summary.png, samples/) is written at the
 end, each file replaced whole.
 """
 
+import contextlib
 import copy
 import csv
 import hashlib
@@ -400,29 +401,32 @@ def _worker_run(spec_data, index):
 # executors
 
 
-def process_pool(jobs):
-    """The local executor: ``jobs`` spawned worker processes (each keeps
-    its imports and built diagrams for as long as the pool lives)."""
-    return ProcessPoolExecutor(max_workers=jobs,
+def worker_count(jobs):
+    """``jobs``, or the machine's cores when it is None (or 0)."""
+    return jobs or os.cpu_count() or 1
+
+
+def process_pool(jobs=None):
+    """The local executor: ``worker_count(jobs)`` spawned worker processes
+    (each keeps its imports and built diagrams while the pool lives)."""
+    return ProcessPoolExecutor(max_workers=worker_count(jobs),
                                mp_context=get_context("spawn"))
 
 
 def _local_rows(spec, indices, jobs, pool=None):
     """The rows of ``indices`` from ``pool``, or from a pool of ``jobs``
     workers made for this sweep alone."""
-    if pool is None:
-        with process_pool(jobs) as own:
-            yield from _local_rows(spec, indices, jobs, own)
-        return
-    data = spec.__dict__
-    futures = [pool.submit(_worker_run, data, i) for i in indices]
-    try:
-        for future in as_completed(futures):
-            yield future.result()
-    except BaseException:
-        for future in futures:
-            future.cancel()
-        raise
+    with (process_pool(jobs) if pool is None
+          else contextlib.nullcontext(pool)) as pool:
+        data = spec.__dict__
+        futures = [pool.submit(_worker_run, data, i) for i in indices]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
 
 
 def _dask_rows(spec, indices, jobs, scheduler):
@@ -593,7 +597,7 @@ def run_sweep(spec, out, jobs=None, scheduler=None, progress=True,
     start and import once); None = one made for this sweep (local runs
     only)."""
     out = Path(out)
-    jobs = jobs or os.cpu_count() or 1
+    jobs = worker_count(jobs)
     rows_dir = out / "rows"
     marker = rows_dir / "spec.txt"
     digest = spec.digest()

@@ -20,7 +20,7 @@ from drake_vio.compare import (
     table_markdown,
     write_outputs,
 )
-from drake_vio.sweep import SpecError, parse_spec, sample_values
+from drake_vio.sweep import SpecError, flatten, parse_spec, sample_values
 from drake_vio.validation import ScenarioError
 
 TINY = {
@@ -217,15 +217,6 @@ def test_a_condition_runs_only_the_methods_it_names(tmp_path, monkeypatch):
         assert len(list(csv.DictReader(f))) == 5
 
 
-def _fields(tree, prefix=""):
-    """The dotted scenario fields a nested override sets."""
-    for key, value in tree.items():
-        if isinstance(value, dict) and value:
-            yield from _fields(value, f"{prefix}{key}.")
-        else:
-            yield f"{prefix}{key}"
-
-
 def test_the_calibration_experiment_skips_only_what_cannot_matter():
     """Each cell calibration.yaml leaves out pairs a method whose loop does
     not read the estimate (proprioceptive feedback, or the joint-space law)
@@ -239,7 +230,7 @@ def test_the_calibration_experiment_skips_only_what_cannot_matter():
         assert (controller.get("feedback") == "proprioceptive"
                 or controller.get("law") == "joint_space_ik")
         c = experiment.conditions[condition]
-        changed = list(_fields(c.overrides)) + list(c.vary)
+        changed = list(flatten(c.overrides)) + list(c.vary)
         assert changed and all(f.startswith("observer.") for f in changed)
     for method in ("vi_hybrid", "vi_invariant_ekf"):
         assert all(cell.method != method for cell in skipped)
