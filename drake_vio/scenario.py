@@ -23,6 +23,7 @@ from drake_vio.arm import MODELS_DIR
 from drake_vio.controller.system import ControllerConfig
 from drake_vio.jib import FlexibilityConfig
 from drake_vio.landmarks import DEFAULT_LANDMARKS_W, validate_landmarks
+from drake_vio.loop import LoopConfig
 from drake_vio.observer.system import ObserverConfig
 from drake_vio.run_status import FailureConfig
 from drake_vio.sensors.encoders import EncoderConfig
@@ -81,6 +82,8 @@ class Scenario:
     # ideal torque (the default) or valves and cylinders.
     actuation: ActuationConfig = field(default_factory=ActuationConfig)
     failure: FailureConfig = field(default_factory=FailureConfig)
+    # Which form of each hybrid block sits in the loop (drake_vio.loop).
+    loop: LoopConfig = field(default_factory=LoopConfig)
     simulator: SimulatorConfig = field(
         default_factory=lambda: SimulatorConfig(
             integration_scheme="runge_kutta2", max_step_size=0.01,
@@ -120,6 +123,16 @@ class Scenario:
                 "controller: set controller.rate_hz > 0 (e.g. the encoders' "
                 "rate) or encoders: {ideal: true}")
         self.actuation.validate()
+        self.loop.validate()
+        if self.loop.sampled_controller and not self.controller.rate_hz > 0:
+            raise ValueError(
+                "loop.controller_form: sampled needs a control rate: set "
+                "controller.rate_hz > 0, e.g. 1000")
+        if self.loop.sampled_observer and (self.imu.ideal
+                                           or not self.imu.rate_hz > 0):
+            raise ValueError(
+                "loop.observer_form: sampled steps at the IMU's rate: it "
+                "needs a sampled IMU (imu: {ideal: false, rate_hz: > 0})")
         if self.actuation.hydraulic and not self.controller.rate_hz > 0:
             raise ValueError(
                 "actuation.kind: hydraulic needs a sampled controller (its "

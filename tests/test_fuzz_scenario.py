@@ -52,7 +52,8 @@ def _plausible(kind):
                          st.floats(-10, 10), st.sampled_from(EXTREME))
     if kind is str:
         return st.sampled_from(["xz", "xy", "corrected", "paper_literal",
-                                "none", "runge_kutta2", "bogus", ""])
+                                "none", "runge_kutta2", "continuous",
+                                "sampled", "bogus", ""])
     if origin is list:
         (item,) = typing.get_args(kind)
         if typing.get_origin(item) is list:  # landmarks

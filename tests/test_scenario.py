@@ -61,6 +61,12 @@ controller: {hybrid: false, variant: paper_literal}
     ("duration: 0", "duration must be a positive"),
     ("stereo: {focal_px: -700}", "stereo.focal_px"),
     ("imu: [1", "not valid YAML"),
+    ("loop: {observer_form: discrete}", "loop.observer_form must be one of"),
+    ("loop: {controller_form: 1}", "'loop.controller_form' must be"),
+    ("loop: {controller_form: sampled}", "loop.controller_form: sampled "
+     "needs a control rate"),
+    ("loop: {observer_form: sampled}", "loop.observer_form: sampled steps "
+     "at the IMU's rate"),
 ])
 def test_bad_scenarios_give_one_line_errors(text, message):
     with pytest.raises(ValueError, match=message) as info:
