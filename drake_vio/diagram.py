@@ -240,7 +240,9 @@ def _build_closed_loop(scenario, visualize, log, geometry):
         controller = builder.AddNamedSystem(
             "controller", HybridTaskSpaceController(
                 controller_plant, controller_arm, X_ST.multiply(X_err),
-                controller_config(scenario)))
+                controller_config(scenario), sampled_period=(
+                    1.0 / scenario.controller.rate_hz
+                    if scenario.loop.sampled_controller else None)))
         blocks["controller"] = controller
         if scenario.controller.feedback == "visual_inertial":
             builder.Connect(observer.GetOutputPort("pose"),
@@ -264,7 +266,10 @@ def _build_closed_loop(scenario, visualize, log, geometry):
     torque = controller.GetOutputPort("torque")
     blocks["control_hold"] = None
     demand = torque
-    if scenario.controller.rate_hz > 0:
+    # The sampled form holds its own torque between samples.
+    sampled = (scenario.loop.sampled_controller
+               and scenario.controller.law != "joint_space_ik")
+    if scenario.controller.rate_hz > 0 and not sampled:
         hold = builder.AddNamedSystem("control_hold", ZeroOrderHold(
             1.0 / scenario.controller.rate_hz, plant.num_actuators()))
         builder.Connect(torque, hold.get_input_port())

@@ -69,11 +69,12 @@ def _X_ST(plant, arm):
                                        arm.tool_frame)
 
 
-def _controller(**config):
+def _controller(sampled_period=None, **config):
     plant, arm = make_controller_plant()
     config = {**vars(GAINS), "startup": "none", **config}
     controller = HybridTaskSpaceController(
-        plant, arm, _X_ST(plant, arm), ControllerConfig(**config))
+        plant, arm, _X_ST(plant, arm), ControllerConfig(**config),
+        sampled_period=sampled_period)
     return controller, plant, arm
 
 
@@ -361,6 +362,104 @@ def test_outputs_at_a_fixed_state():
         controller.GetOutputPort("mode").Eval(context), [theta, j, 0, 1, 0])
 
 
+# --------------------------------------------------------------------------
+# the sampled form (loop.controller_form: sampled)
+
+
+@pytest.mark.parametrize("engaged", [True, False])
+def test_the_sampled_form_is_one_update_of_the_continuous_law(engaged):
+    """One sample at a fixed state: the held torque is the continuous
+    form's torque output and θ steps by h θ̇ with θ̇ the continuous form's
+    derivative (forward Euler); the outputs read the new state."""
+    h = 1e-3
+    x = np.r_[Q0, 0.1, -0.2, 0.1, 0.3, -0.1, 0.2]
+    X_e0 = psi(rodrigues(0.3, [1.0, -2.0, 0.5]), [0.01, 0.03, -0.02])
+    # (θ, j) at the argmin over the candidates: outside the jump set, so
+    # the sample does not jump
+    theta, j = reference.jump_target(X_e0, 0.0, 1, GAINS)[1]
+    theta += 1e-3
+    assert reference.jump_target(X_e0, theta, j, GAINS)[0] < 0.1 * \
+        _controller()[0].delta
+    plant_context = None
+    results = {}
+    for period in (None, h):
+        # not engaged: the hold, kept by a residual far above the rule's
+        controller, plant, arm = _controller(
+            sampled_period=period, startup="none" if engaged else
+            "hold_until_observer_converged")
+        context = controller.CreateDefaultContext()
+        controller.set_hybrid_state(context, theta, j, engaged=engaged)
+        controller.GetInputPort("observer_residual").FixValue(context, [1.0])
+        if plant_context is None:
+            plant_context = plant.CreateDefaultContext()
+            plant.SetPositions(plant_context, Q0)
+            X_WTd = plant.CalcRelativeTransform(
+                plant_context, plant.world_frame(), arm.tool_frame).multiply(
+                    RigidTransform(X_e0).inverse())
+        _fixed_inputs(controller, context, plant, arm, x, X_WTd,
+                      np.array([0.0, 0.1, 0.2, 0.05, 0.0, -0.03]),
+                      np.array([0.01, 0.0, -0.02, 0.0, 0.03, 0.0]))
+        if period is None:
+            results["tau"] = controller.GetOutputPort("torque").Eval(
+                context).copy()
+            results["thetadot"] = controller.EvalTimeDerivatives(
+                context).CopyToVector()[0]
+            continue
+        assert controller.sampled and controller.num_continuous_states() == 0
+        assert controller.GetWitnessFunctions(context) == []
+        after = context.Clone()
+        controller.CalcForcedUnrestrictedUpdate(
+            context, after.get_mutable_state())
+        context = after
+        np.testing.assert_allclose(
+            controller.GetOutputPort("torque").Eval(context),
+            results["tau"], rtol=1e-12, atol=1e-9)
+        expected = theta + h * results["thetadot"] if engaged else theta
+        assert controller.get_theta(context) == pytest.approx(expected,
+                                                              abs=1e-15)
+        if engaged:
+            assert results["thetadot"] != 0.0
+        mode = controller.GetOutputPort("mode").Eval(context)
+        np.testing.assert_array_equal(mode[1:4], [j, 0, float(engaged)])
+
+
+def test_the_sampled_form_jumps_from_180_degrees_and_converges():
+    """From 180° about z the sampled controller jumps at its first sample,
+    to reference.jump_target's (θ, j), counts it, and moves on the arm as
+    the continuous form does."""
+    X_e0 = _X_e(180.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])
+    config = ControllerConfig(**vars(GAINS), startup="none",
+                              compensate_friction=False)
+    finals = {}
+    for period in (None, 1e-3):
+        simulator, controller, _ = _closed_loop(config, X_e0,
+                                                sampled_period=period)
+        context = controller.GetMyContextFromRoot(simulator.get_context())
+        simulator.Initialize()
+        mode = controller.GetOutputPort("mode").Eval(context)
+        assert mode[2] >= 1
+        if period is not None:  # at initialization: no θ step yet
+            margin, (theta, j) = reference.jump_target(X_e0, 0.0, 1, GAINS)
+            assert margin >= controller.delta
+            assert (mode[0], mode[1]) == (theta, j)
+        simulator.AdvanceTo(2.0)
+        finals[period] = controller.GetOutputPort("tracking_error").Eval(
+            context).copy()
+        finals[period, "jumps"] = controller.GetOutputPort("mode").Eval(
+            context)[2]
+    # After 2 s both are at ~15.6° and < 0.1 mm (the attitude converges
+    # slowly from the jump's far side), within 1 % of each other.
+    assert finals[None, "jumps"] == finals[1e-3, "jumps"]
+    assert finals[1e-3][0] == pytest.approx(finals[None][0], rel=0.01)
+    assert finals[1e-3][0] < math.radians(20.0)
+    assert finals[1e-3][1] < 1e-4 and finals[None][1] < 1e-4
+
+
+def test_the_sampled_form_needs_the_check_times_on_its_samples():
+    with pytest.raises(ValueError, match="startup_check_hz must divide"):
+        _controller(sampled_period=1.0 / 150.0)
+
+
 def _dls_torque_reference(plant, arm, x, zdot_cmd, threshold, max_damping):
     """τ of docs/math.md §4 with the damped least squares written out here."""
     context = plant.CreateDefaultContext()
@@ -502,7 +601,7 @@ class _PoseChangedAtInitialization(LeafSystem):
 
 
 def _closed_loop(config, X_e0, z_d=None, residual=None, pose_at_init=None,
-                 landmark_count=None):
+                 landmark_count=None, sampled_period=None):
     """Arm plant (= the controller's model, no friction, gravity on), true
     pose and encoder inputs; returns (simulator, controller, plant)."""
     builder = DiagramBuilder()
@@ -516,7 +615,8 @@ def _closed_loop(config, X_e0, z_d=None, residual=None, pose_at_init=None,
                                         arm.tool_frame)
     X_WTd0 = X_WT0.multiply(RigidTransform(X_e0).inverse())
     controller = builder.AddSystem(HybridTaskSpaceController(
-        controller_plant, controller_arm, _X_ST(plant, arm), config))
+        controller_plant, controller_arm, _X_ST(plant, arm), config,
+        sampled_period=sampled_period))
     state = plant.get_state_output_port(arm.model_instance)
     builder.Connect(state, controller.GetInputPort("joint_state"))
     if pose_at_init is None:

@@ -66,6 +66,19 @@ state in the jump set is caught only by the per-step check (with a delay
 of at most one step). The jump witness is active only while engaged
 (``DoGetWitnessFunctions``).
 
+Sampled form (``sampled_period``; the scenario's ``loop.controller_form:
+sampled``, docs/controller.md, "The sampled form"). The same law as one
+periodic update at the control rate, for loops whose torque is held by a
+zero-order hold anyway: at each sample t_k it runs the housekeeping above
+(q_hold, the start-up rule on its check times, the jumps while in the jump
+set: each one counted in ``mode`` as in the continuous form), then computes
+the torque of the post-jump (θ, j) and steps θ by forward Euler,
+θ_{k+1} = θ_k⁺ + h θ̇_k. θ and the held torque are discrete state
+[θ, τ (nv)]; the ``torque`` output reads the held τ, so the diagram needs
+no zero-order hold. There is no witness, no continuous state and no per-
+step update: jumps are decided at the samples, where the held torque could
+use them first anyway.
+
 Cost. Kinematics (J_E, bias, z), the (damped) inverse of J_E, the error
 X_e and the commanded ż_cmd are Drake cache entries, so torque, θ̇ and the
 outputs at the same context share them; the controller plant's context is
@@ -393,10 +406,16 @@ class HybridTaskSpaceController(LeafSystem):
         arm: the arm's handles in ``controller_plant``.
         X_ST: the fixed pose of T in the IMU frame S.
         config: ControllerConfig.
+        sampled_period: None = the continuous form (θ continuous state,
+            jumps by a witness); h > 0 = the sampled form at period h
+            (module docstring), whose sample times must include the
+            start-up check times (1/h a multiple of
+            ``startup_check_hz``).
     """
 
     def __init__(self, controller_plant: MultibodyPlant, arm: Arm,
-                 X_ST: RigidTransform, config: ControllerConfig):
+                 X_ST: RigidTransform, config: ControllerConfig,
+                 sampled_period=None):
         super().__init__()
         plant = controller_plant
         if not plant.is_finalized():
@@ -446,7 +465,23 @@ class HybridTaskSpaceController(LeafSystem):
         self._velocity_limits = [float(joint.velocity_upper_limits()[0])
                                  for joint in arm.joints]
 
-        self.DeclareContinuousState(BasicVector([0.0]))
+        self._period = None
+        if sampled_period is not None:
+            self._period = require_positive("controller sampled_period",
+                                            sampled_period)
+            ratio = 1.0 / (self._period * config.startup_check_hz)
+            if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+                raise ValueError(
+                    f"controller.startup_check_hz must divide the control "
+                    f"rate in the sampled form (rate "
+                    f"{1.0 / self._period:g} Hz, check "
+                    f"{config.startup_check_hz:g} Hz)")
+            # [θ, held τ]
+            self._held = self.DeclareDiscreteState(nv + 1)
+            theta_ticket = self.xd_ticket()
+        else:
+            self.DeclareContinuousState(BasicVector([0.0]))
+            theta_ticket = self.xc_ticket()
         engaged = config.startup == "none" and not self._proprioceptive
         self._mode = self.DeclareAbstractState(AbstractValue.Make(
             ControllerMode(engaged=engaged,
@@ -504,21 +539,27 @@ class HybridTaskSpaceController(LeafSystem):
             "jump test", ValueProducer(
                 allocate=lambda: AbstractValue.Make((None, None)),
                 calc=self._calc_jump_test),
-            prerequisites_of_calc=errors | {self.xc_ticket(), mode_ticket})
+            prerequisites_of_calc=errors | {theta_ticket, mode_ticket})
         law_inputs = (poses | encoders | twists
-                      | {self.xc_ticket(), mode_ticket, self.time_ticket()})
+                      | {theta_ticket, mode_ticket, self.time_ticket()})
         self._command_cache = self.DeclareCacheEntry(
             "commanded twist rate", ValueProducer(
                 allocate=lambda: AbstractValue.Make((None, 0.0)),
                 calc=self._calc_command),
             prerequisites_of_calc=law_inputs | twists)
 
-        self.DeclareVectorOutputPort(
-            "torque", nv, self._calc_torque,
-            prerequisites_of_calc=law_inputs | twists)
+        if self._period is None:
+            self.DeclareVectorOutputPort(
+                "torque", nv, self._calc_torque,
+                prerequisites_of_calc=law_inputs | twists)
+        else:
+            self.DeclareVectorOutputPort(
+                "torque", nv, lambda context, output: output.SetFromVector(
+                    context.get_discrete_state(self._held).value()[1:]),
+                prerequisites_of_calc={theta_ticket})
         self.DeclareVectorOutputPort(
             "mode", 5, self._calc_mode,
-            prerequisites_of_calc={self.xc_ticket(), mode_ticket})
+            prerequisites_of_calc={theta_ticket, mode_ticket})
         self.DeclareVectorOutputPort(
             "sigma_min", 1, self._calc_sigma_min,
             prerequisites_of_calc=encoders)
@@ -533,6 +574,16 @@ class HybridTaskSpaceController(LeafSystem):
         # simultaneous events on the same pre-event context, so they must
         # agree); the periodic one puts a step boundary on each check time.
         self._check_hz = float(config.startup_check_hz)
+        if self._period is not None:
+            # At initialization: the housekeeping and a first torque, with
+            # no θ step (the sample at t = 0 takes the first).
+            self.DeclareInitializationUnrestrictedUpdateEvent(
+                lambda context, state: self._sample(context, state,
+                                                    advance=False))
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                self._period, 0.0, self._sample)
+            self.DeclareForcedUnrestrictedUpdateEvent(self._sample)
+            return
         self.DeclareInitializationUnrestrictedUpdateEvent(self._housekeeping)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             1.0 / self._check_hz, 0.0, self._housekeeping)
@@ -560,8 +611,13 @@ class HybridTaskSpaceController(LeafSystem):
         """The discrete state in ``context`` (this system's context)."""
         return context.get_abstract_state(self._mode).get_value()
 
+    @property
+    def sampled(self) -> bool:
+        """The sampled form (``sampled_period``)."""
+        return self._period is not None
+
     def get_theta(self, context) -> float:
-        return float(context.get_continuous_state_vector()[0])
+        return float(self._state(context)[0])
 
     def set_hybrid_state(self, context, theta, j, engaged=None):
         """Sets (θ, j) (and optionally the engaged flag) in ``context``."""
@@ -572,8 +628,12 @@ class HybridTaskSpaceController(LeafSystem):
             engaged = mode.engaged
         engage_time = (mode.engage_time if engaged == mode.engaged
                        else (context.get_time() if engaged else math.nan))
-        context.get_mutable_continuous_state_vector().SetFromVector(
-            [float(theta)])
+        if self._period is None:
+            context.get_mutable_continuous_state_vector().SetFromVector(
+                [float(theta)])
+        else:
+            context.get_mutable_discrete_state(self._held).SetAtIndex(
+                0, float(theta))
         context.get_mutable_abstract_state(self._mode).set_value(replace(
             mode, j=int(j), engaged=bool(engaged), engage_time=engage_time))
 
@@ -612,8 +672,11 @@ class HybridTaskSpaceController(LeafSystem):
         return np.array(friction_torque_floats(v.tolist(), *self._friction))
 
     def _state(self, context):
-        return (context.get_continuous_state_vector().GetAtIndex(0),
-                context.get_abstract_state(self._mode).get_value())
+        """(θ, the mode) of ``context``."""
+        theta = (context.get_continuous_state_vector().GetAtIndex(0)
+                 if self._period is None else
+                 context.get_discrete_state(self._held).GetAtIndex(0))
+        return theta, context.get_abstract_state(self._mode).get_value()
 
     # -------------------------------------------------------- cache entries
 
@@ -729,6 +792,8 @@ class HybridTaskSpaceController(LeafSystem):
         control rate) it is computed alone (``kernel``'s ``theta_rate``),
         which needs neither the kinematics nor the full law.
         """
+        if self._period is not None:
+            return  # the sampled form has no continuous state
         theta, mode = self._state(context)
         thetadot = 0.0
         if mode.engaged and self._hybrid and not self._paper:
@@ -741,7 +806,7 @@ class HybridTaskSpaceController(LeafSystem):
 
     def DoGetWitnessFunctions(self, context):
         mode = context.get_abstract_state(self._mode).get_value()
-        if not mode.engaged:
+        if self._period is not None or not mode.engaged:
             return []
         return [self._jump_set_witness] if self._hybrid else []
 
@@ -853,6 +918,52 @@ class HybridTaskSpaceController(LeafSystem):
     def _housekeeping(self, context, state):
         """q_hold, the start-up rule (on the check times of
         ``startup_check_hz``) and the jumps."""
+        theta, mode, new_mode = self._decide(context)
+        if new_mode == mode and theta == self.get_theta(context):
+            return EventStatus.DidNothing()
+        state.get_mutable_continuous_state().get_mutable_vector() \
+            .SetAtIndex(0, theta)
+        state.get_mutable_abstract_state(self._mode).set_value(new_mode)
+        return EventStatus.Succeeded()
+
+    def _sample(self, context, state, advance=True):
+        """The sampled form's update (module docstring): the housekeeping,
+        then the torque of the post-jump (θ, j), held until the next
+        sample, and (``advance``) θ's forward-Euler step. Before the
+        encoders' first sample (NaN at initialization) the held torque is
+        zero."""
+        theta, _, mode = self._decide(context)
+        x = self._joint_state.Eval(context)
+        tau, thetadot = np.zeros(x.size - self._nq), 0.0
+        if math.isfinite(x.sum()):
+            tau, thetadot = self._torque_for(context, x, theta, mode)
+        held = state.get_mutable_discrete_state(self._held)
+        held.SetAtIndex(0, theta + self._period * thetadot if advance
+                        else theta)
+        held.get_mutable_value()[1:] = tau
+        state.get_mutable_abstract_state(self._mode).set_value(mode)
+        return EventStatus.Succeeded()
+
+    def _torque_for(self, context, x, theta, mode):
+        """(τ, θ̇) of (θ, ``mode``) at the context's inputs: the law's
+        torque and θ̇ while engaged (θ̇ = 0 when θ does not flow), else
+        the hold's."""
+        if not mode.engaged:
+            return self._hold_torque(context, x, mode), 0.0
+        z = self._kinematics_cache.Eval(context)[1]
+        z_d, zdot_d = blended_twists(
+            mode.blend, context.get_time(),
+            self._vector(self._desired_twist, context),
+            self._vector(self._desired_twist_rate, context))
+        zdot, thetadot, _ = self._law.flow(
+            *self._error_at(context, mode), z, theta, mode.j, z_d, zdot_d)
+        if not (self._hybrid and not self._paper):
+            thetadot = 0.0
+        return self._inverse_dynamics(context, x, np.array(zdot)), thetadot
+
+    def _decide(self, context):
+        """(θ⁺, the mode before, the mode after) of the housekeeping: q_hold,
+        the start-up rule (on its check times) and the jumps."""
         theta, mode = self._state(context)
         start_up = self._on_check_time(context.get_time())
         changes = {}
@@ -887,12 +998,7 @@ class HybridTaskSpaceController(LeafSystem):
                     *self._error_at(context, new_mode), theta, j)
             if (j, jumps) != (new_mode.j, new_mode.jumps):
                 new_mode = replace(new_mode, j=j, jumps=jumps)
-        if new_mode == mode and theta == self.get_theta(context):
-            return EventStatus.DidNothing()
-        state.get_mutable_continuous_state().get_mutable_vector() \
-            .SetAtIndex(0, theta)
-        state.get_mutable_abstract_state(self._mode).set_value(new_mode)
-        return EventStatus.Succeeded()
+        return theta, mode, new_mode
 
     def _error_at(self, context, mode):
         """X_e for ``mode``'s transition (the error cache when it is the
@@ -907,19 +1013,23 @@ class HybridTaskSpaceController(LeafSystem):
 
     def _calc_torque(self, context, output):
         x = self._joint_state.Eval(context)
-        v = x[self._nq:]
         mode = context.get_abstract_state(self._mode).get_value()
         if not mode.engaged:
             output.SetFromVector(self._hold_torque(context, x, mode))
             return
         zdot_cmd, _ = self._command_cache.Eval(context)
+        output.SetFromVector(self._inverse_dynamics(context, x, zdot_cmd))
+
+    def _inverse_dynamics(self, context, x, zdot_cmd):
+        """τ = M v̇_des + C q̇ − τ_g + F̂(q̇) for ż_cmd (module docstring)."""
+        v = x[self._nq:]
         jdot_qdot = self._kinematics_cache.Eval(context)[2]
         vdot = self._inverse_cache.Eval(context)[0] @ (zdot_cmd - jdot_qdot)
         plant_context = self._sync_plant(context, x)
         forces = self._scratch.Eval(context)["forces"]
         self._plant.CalcForceElementsContribution(plant_context, forces)
         tau = self._plant.CalcInverseDynamics(plant_context, vdot, forces)
-        output.SetFromVector(tau + self._friction_compensation(v))
+        return tau + self._friction_compensation(v)
 
     def _hold_torque(self, context, x, mode):
         """τ = −τ_g(q) + K_p (q_hold − q) − K_d q̇ (+ F̂(q̇))."""
