@@ -9,10 +9,17 @@ same machine:
 3. both again on the integrators they used before (error-controlled RK3;
    RK2 on the 1 ms grid), which shows what the scenarios' own integrators
    buy;
-4. the all-C++ loop a Drake user would write instead: the same plant under
-   Drake's ``InverseDynamicsController`` tracking the same square through
-   inverse kinematics (a joint-space spline through IK solutions), with no
-   Python system in the loop;
+4. the yardstick, per scenario (``paper``, ``realistic``, ``hydraulic``):
+   the joint-space loop a Drake user would write instead, Drake's
+   ``InverseDynamicsController`` tracking the square through an IK joint
+   spline, built by diagram.py from the scenario itself with
+   ``controller.law: joint_space_ik`` (``JointSpaceIkController``) and
+   without the IMU, the camera and the observer, which that controller does
+   not read: the same plant with its joint friction, the same encoders,
+   control hold, actuation and integrator (``start_simulator``) as the
+   loop it is compared with; and the same again without the friction (its
+   two blocks, the plant's and the compensation's, are Python systems),
+   which says what they cost (``joint_space_yardstick``);
 
 and reports the median real-time factor of each with its spread, the
 ratios, the cost per call of the observer's derivative and of the
@@ -32,16 +39,12 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.systems.framework import Diagram
 
-from drake_vio.arm import add_hydraulic_arm
 from drake_vio.controller import reference
 from drake_vio.controller.gains import ControllerGains
 from drake_vio.controller.kernel import CorrectedLaw
+from drake_vio.diagram import build_closed_loop
 from drake_vio.landmarks import DEFAULT_LANDMARKS_W
 from drake_vio.lie import psi, quaternion_from_rotation, rodrigues
 from drake_vio.observer import invariant_ekf
@@ -49,43 +52,81 @@ from drake_vio.observer import kernel as observer_kernel
 from drake_vio.observer import reference as observer_reference
 from drake_vio.observer.gains import ObserverGains, landmark_geometry
 from drake_vio.scenario import load_scenario
-from drake_vio.simulate import simulate
-from drake_vio.trajectory import square_joint_path
+from drake_vio.simulate import simulate, start_simulator
+
+# The scenarios the yardstick is built for, and the text that makes each
+# one's loop the joint-space baseline.
+YARDSTICKS = ("paper", "realistic", "hydraulic")
+_JOINT_SPACE = "controller: {law: joint_space_ik}"
 
 
-def cpp_loop_realtime_factor(scenario, duration):
-    """Real-time factor of plant + InverseDynamicsController + IK spline."""
-    builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-    arm = add_hydraulic_arm(plant)
-    plant.Finalize()
-    path = square_joint_path(plant, arm, scenario.trajectory)
-    nq = plant.num_positions()
-    controller = builder.AddSystem(InverseDynamicsController(
-        plant, kp=np.full(nq, 400.0), ki=np.zeros(nq), kd=np.full(nq, 40.0),
-        has_reference_acceleration=True))
-    desired = builder.AddSystem(TrajectorySource(path, 1))
-    accel = builder.AddSystem(TrajectorySource(path.derivative(2)))
-    state = plant.get_state_output_port()
-    builder.Connect(state, controller.get_input_port_estimated_state())
-    builder.Connect(desired.get_output_port(),
-                    controller.get_input_port_desired_state())
-    builder.Connect(accel.get_output_port(),
-                    controller.get_input_port_desired_acceleration())
-    builder.Connect(controller.get_output_port_control(),
-                    plant.get_actuation_input_port())
-    LogVectorOutput(state, builder, scenario.log_period_s)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    context.SetAccuracy(scenario.simulator.accuracy)
-    simulator.get_mutable_integrator().set_target_accuracy(
-        scenario.simulator.accuracy)
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
-                       path.value(0.0).ravel())
+def joint_space_yardstick(name, duration=None, friction=True):
+    """The yardstick of scenario ``name``, ready to run: (scenario, handles
+    with ``simulator``).
+
+    The scenario's own closed loop with ``controller.law: joint_space_ik``
+    (IK spline + ``InverseDynamicsController`` + friction compensation:
+    ``JointSpaceIkController``), built by ``build_closed_loop`` without the
+    estimation (IMU, camera, observer: the joint-space controller reads the
+    encoders alone, so they would only run beside it) and logging the
+    state only, and started by ``start_simulator`` as every run is: the
+    scenario's SimulatorConfig, hence the same integrator and step grid as
+    the loop it is compared with, and its control-rate hold if it has one.
+    ``friction`` False: the plant without its joint friction and the
+    controller without its compensation (not a physical arm; what the two
+    Python blocks cost). On ``hydraulic`` the valves, cylinders and force
+    loop are in (Python blocks, the cylinders' own friction included):
+    it is the same plant, not an all-C++ loop."""
+    scenario = load_scenario(name=name, text=_JOINT_SPACE)
+    if duration is not None:
+        scenario.duration = duration
+    handles = build_closed_loop(scenario, log=("state",), estimation=False,
+                                friction=friction)
+    handles["simulator"] = start_simulator(scenario, handles)
+    return scenario, handles
+
+
+def python_leaf_systems(diagram):
+    """Path names of the leaf systems of ``diagram`` (at any depth) that
+    are written in Python, i.e. that cross into the interpreter when
+    evaluated."""
+    names = []
+    for system in diagram.GetSystems():
+        if isinstance(system, Diagram):
+            names += python_leaf_systems(system)
+        elif not type(system).__module__.startswith("pydrake"):
+            names.append(system.GetSystemPathname())
+    return sorted(names)
+
+
+def yardstick_realtime_factor(name, duration=None, friction=True):
+    """(real-time factor, handles) of one run of ``joint_space_yardstick``;
+    like ``simulate``, the wall time of ``AdvanceTo`` alone."""
+    scenario, handles = joint_space_yardstick(name, duration, friction)
+    simulator = handles["simulator"]
     start = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    return duration / (time.perf_counter() - start)
+    simulator.AdvanceTo(scenario.duration)
+    return scenario.duration / (time.perf_counter() - start), handles
+
+
+def _yardstick_entry(name, duration, friction, factors, handles):
+    """The results entry of one scenario's yardstick."""
+    scenario = load_scenario(name=name, text=_JOINT_SPACE)
+    config = scenario.simulator
+    factors = sorted(factors)
+    hold = handles["control_hold"]
+    return {
+        "simulated_s": duration if duration is not None
+        else scenario.duration,
+        "realtime_factor": float(np.median(factors)),
+        "realtime_factor_min_max": [factors[0], factors[-1]],
+        "steps": handles["simulator"].get_num_steps_taken(),
+        "integration_scheme": config.integration_scheme,
+        "max_step_size": config.max_step_size,
+        "use_error_control": config.use_error_control,
+        "control_hold_s": None if hold is None else hold.period(),
+        "friction": friction,
+        "python_blocks": python_leaf_systems(handles["diagram"])}
 
 
 def _cost_per_call(fn, calls=2000):
@@ -306,10 +347,10 @@ def run(duration=None, repeat=3):
     of the machine hits all of them alike), and reports the median real-
     time factor of each with its spread."""
     walls = {name: [] for name in LOOPS}
-    cpp = []
+    yardsticks = {(name, friction): [] for name in YARDSTICKS
+                  for friction in (True, False)}
+    yardstick_handles = {}
     per_call = None
-    paper = load_scenario(name="paper")
-    length = duration if duration is not None else paper.duration
     for round_ in range(repeat):
         for name in LOOPS:
             scenario = _scenario(name, duration)
@@ -319,9 +360,14 @@ def run(duration=None, repeat=3):
             walls[name].append(wall)
             if name == "paper" and per_call is None:
                 per_call = per_call_costs(handles)
-        print(f"bench {round_ + 1}/{repeat}: all-C++ inverse-dynamics loop …",
-              file=sys.stderr)
-        cpp.append(cpp_loop_realtime_factor(paper, length))
+        for name, friction in yardsticks:
+            print(f"bench {round_ + 1}/{repeat}: joint-space yardstick of "
+                  f"{name}{'' if friction else ', no friction'} …",
+                  file=sys.stderr)
+            factor, handles = yardstick_realtime_factor(name, duration,
+                                                        friction)
+            yardsticks[name, friction].append(factor)
+            yardstick_handles[name, friction] = handles
     results = {}
     for name, values in walls.items():
         simulated = _scenario(name, duration).duration
@@ -334,14 +380,28 @@ def run(duration=None, repeat=3):
     results["per_call"] = per_call
     results["kernels"] = kernel_costs()
     results["estimators"] = estimator_costs()
-    results["cpp_inverse_dynamics"] = {
-        "simulated_s": length, "realtime_factor": float(np.median(cpp)),
-        "realtime_factor_min_max": [min(cpp), max(cpp)]}
+    for key, friction in (("cpp_joint_space", True),
+                          ("cpp_joint_space_no_friction", False)):
+        results[key] = {
+            name: _yardstick_entry(name, duration, friction,
+                                   yardsticks[name, friction],
+                                   yardstick_handles[name, friction])
+            for name in YARDSTICKS}
+    # The old key, kept for readers of earlier figures: it was a second
+    # copy of the loop (no joint friction, error-controlled integrator)
+    # and is now the paper scenario's yardstick (module docstring).
+    results["cpp_inverse_dynamics"] = dict(
+        results["cpp_joint_space"]["paper"],
+        note="alias of cpp_joint_space.paper (until issue 21: a frictionless "
+             "copy of the loop on an error-controlled integrator)")
     rtf = {name: results[name]["realtime_factor"] for name in walls}
-    cpp_rtf = results["cpp_inverse_dynamics"]["realtime_factor"]
+
+    def yardstick(name, key="cpp_joint_space"):
+        return results[key][name]["realtime_factor"]
+
     results["ratios"] = {
-        "paper_over_cpp": rtf["paper"] / cpp_rtf,
-        "realistic_over_cpp": rtf["realistic"] / cpp_rtf,
+        "paper_over_cpp": rtf["paper"] / yardstick("paper"),
+        "realistic_over_cpp": rtf["realistic"] / yardstick("realistic"),
         "paper_over_realistic": rtf["paper"] / rtf["realistic"],
         "hydraulic_over_realistic": rtf["hydraulic"] / rtf["realistic"],
         "paper_over_paper_rk3": rtf["paper"]
@@ -349,6 +409,17 @@ def run(duration=None, repeat=3):
         "realistic_over_realistic_rk2": rtf["realistic"]
         / rtf["realistic_rk2"],
     }
+    # Per scenario, on the same plant, grid and integrator: the Python loop
+    # over its yardstick, with and without the friction blocks in the
+    # yardstick, and what those blocks cost the yardstick.
+    for name in YARDSTICKS:
+        results["ratios"].update({
+            f"{name}_over_cpp_same_grid": rtf[name] / yardstick(name),
+            f"{name}_over_cpp_same_grid_no_friction":
+                rtf[name] / yardstick(name, "cpp_joint_space_no_friction"),
+            f"cpp_same_grid_{name}_no_friction_over_friction":
+                yardstick(name, "cpp_joint_space_no_friction")
+                / yardstick(name)})
     results["repeat"] = repeat
     return results
 
@@ -439,13 +510,27 @@ def main(duration=None, repeat=3):
             ("hydraulic closed loop", results["hydraulic"]),
             ("paper, RK3 1e-4", results["paper_rk3_error_controlled"]),
             ("realistic, RK2", results["realistic_rk2"]),
-            ("all-C++ IDC + IK loop", results["cpp_inverse_dynamics"])]
+            *((f"yardstick {name}", results["cpp_joint_space"][name])
+              for name in YARDSTICKS),
+            *((f"yardstick {name}, no fr.",
+               results["cpp_joint_space_no_friction"][name])
+              for name in YARDSTICKS)]
     print(f"\nreal-time factor (simulated s per wall s), same process, "
           f"median of {repeat} [min – max]:")
     for label, entry in rows:
         low, high = entry["realtime_factor_min_max"]
         print(f"  {label:24s} {entry['realtime_factor']:8.2f}×   "
               f"[{low:.2f} – {high:.2f}]")
+    print("\nPython loop / its joint-space yardstick (same plant, grid and "
+          "integrator), with and without the yardstick's friction blocks; "
+          "what those cost it:")
+    ratios = results["ratios"]
+    for name in YARDSTICKS:
+        print(f"  {name:10s} {ratios[f'{name}_over_cpp_same_grid']:.3f}  "
+              f"{ratios[f'{name}_over_cpp_same_grid_no_friction']:.3f}  "
+              f"(yardstick without/with friction "
+              f"{ratios[f'cpp_same_grid_{name}_no_friction_over_friction']:.2f}"
+              f"×)")
     for key, value in results["per_call"].items():
         print(f"  {key:24s} {value:8.1f} µs")
     print("\nper call, numpy reference against float kernel:")

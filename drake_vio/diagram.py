@@ -119,13 +119,15 @@ def controller_config(scenario):
         epsilon=friction.epsilon))
 
 
-def build_closed_loop(scenario, visualize=None, log=True, geometry=None):
+def build_closed_loop(scenario, visualize=None, log=True, geometry=None,
+                      estimation=True, friction=True):
     """``_build_closed_loop`` (below), with every rejected value raised as
     a ``ScenarioError`` naming its field (a square the arm cannot reach
     names the trajectory's fields)."""
     with scenario_errors():
         try:
-            return _build_closed_loop(scenario, visualize, log, geometry)
+            return _build_closed_loop(scenario, visualize, log, geometry,
+                                      estimation, friction)
         except UnreachablePoseError as e:
             raise ValueError(
                 f"trajectory: the arm cannot reach the square "
@@ -133,7 +135,8 @@ def build_closed_loop(scenario, visualize=None, log=True, geometry=None):
                 f"arm.initial_joint_offset_deg): {e}") from None
 
 
-def _build_closed_loop(scenario, visualize, log, geometry):
+def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
+                       friction=True):
     """Builds the closed-loop diagram of ``scenario``.
 
     ``visualize``: None, or ``visualize(builder, scene_graph)`` that adds a
@@ -147,6 +150,18 @@ def _build_closed_loop(scenario, visualize, log, geometry):
     tests/test_arm.py) but saves the continuous plant's contact queries at
     every derivative evaluation and SceneGraph's state in every state copy
     (about 14 % of a run).
+
+    ``log``: True (every log), False (none), or the names of the logs to
+    keep (``logs`` below; e.g. ``("state",)``).
+
+    ``estimation`` False leaves out the IMU, the stereo camera and the
+    observer (their blocks are None): only for ``controller.law:
+    joint_space_ik``, whose controller reads the encoders alone, so that
+    the loop left is the joint-space one a Drake user would write (the
+    bench's yardstick, drake_vio/bench.py). ``friction`` False leaves out
+    the plant's joint friction and the controller's compensation of it
+    (``friction`` None): not a physical arm, the bench's measure of what
+    the friction blocks cost.
 
     Returns:
         dict with ``diagram``, ``plant``, ``arm``, the blocks by name
@@ -189,35 +204,42 @@ def _build_closed_loop(scenario, visualize, log, geometry):
         state, jib_logs["jib_deflection"] = _split_state(builder, plant,
                                                          arm, state)
 
-    friction = builder.AddNamedSystem(
-        "friction", Friction(plant, arm.model_instance,
-                             joint_friction(scenario.actuation),
-                             joints=None if jib is None else arm.joints))
-    builder.Connect(state, friction.GetInputPort("state"))
-    builder.Connect(friction.GetOutputPort("generalized_force"),
-                    plant.get_applied_generalized_force_input_port())
-    blocks["friction"] = friction
-    blocks["imu"] = add_imu(builder, plant, arm.imu_frame, scenario.imu)
+    if not estimation and scenario.controller.law != "joint_space_ik":
+        raise ValueError("build_closed_loop: only controller.law: "
+                         "joint_space_ik runs without the estimation")
+    blocks["friction"] = None
+    if friction:
+        friction = builder.AddNamedSystem(
+            "friction", Friction(plant, arm.model_instance,
+                                 joint_friction(scenario.actuation),
+                                 joints=None if jib is None else arm.joints))
+        builder.Connect(state, friction.GetInputPort("state"))
+        builder.Connect(friction.GetOutputPort("generalized_force"),
+                        plant.get_applied_generalized_force_input_port())
+        blocks["friction"] = friction
     X_err = scenario.observer.extrinsic_error.transform()
-    X_SC = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
-        arm.pose_in_gripper(plant, arm.camera_frame))
-    blocks["stereo"] = add_stereo_landmark_sensor(
-        builder, plant, arm.camera_frame, arm.imu_frame, scenario.landmarks,
-        scenario.stereo, miscalibration=None
-        if scenario.observer.extrinsic_error.is_zero()
-        else X_SC.multiply(X_err).multiply(X_SC.inverse()))
+    observer = blocks["imu"] = blocks["stereo"] = blocks["observer"] = None
+    if estimation:
+        blocks["imu"] = add_imu(builder, plant, arm.imu_frame, scenario.imu)
+        X_SC = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
+            arm.pose_in_gripper(plant, arm.camera_frame))
+        blocks["stereo"] = add_stereo_landmark_sensor(
+            builder, plant, arm.camera_frame, arm.imu_frame,
+            scenario.landmarks, scenario.stereo, miscalibration=None
+            if scenario.observer.extrinsic_error.is_zero()
+            else X_SC.multiply(X_err).multiply(X_SC.inverse()))
     blocks["encoders"] = add_encoders(builder, plant, arm.model_instance,
                                       scenario.encoders,
                                       state=None if jib is None else state)
-
-    observer = builder.AddNamedSystem("observer", make_observer(
-        scenario, perturbed_landmarks(scenario.landmarks,
-                                      scenario.observer.landmark_map_error_m,
-                                      scenario.seed), gravity))
-    for port, source in _OBSERVER_INPUTS.items():
-        builder.Connect(blocks[source].GetOutputPort(port),
-                        observer.GetInputPort(port))
-    blocks["observer"] = observer
+    if estimation:
+        observer = builder.AddNamedSystem("observer", make_observer(
+            scenario, perturbed_landmarks(
+                scenario.landmarks, scenario.observer.landmark_map_error_m,
+                scenario.seed), gravity))
+        for port, source in _OBSERVER_INPUTS.items():
+            builder.Connect(blocks[source].GetOutputPort(port),
+                            observer.GetInputPort(port))
+        blocks["observer"] = observer
 
     builder.AddNamedSystem("trajectory", trajectory)
     blocks["trajectory"] = trajectory
@@ -229,10 +251,13 @@ def _build_closed_loop(scenario, visualize, log, geometry):
     X_ST = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
         arm.pose_in_gripper(plant, arm.tool_frame))
     if scenario.controller.law == "joint_space_ik":
+        config = controller_config(scenario)
+        if not friction:
+            config = replace(config, compensate_friction=False)
         controller = builder.AddNamedSystem(
             "controller", JointSpaceIkController(
                 controller_plant, controller_arm, scenario.trajectory,
-                controller_config(scenario), _IK_GUESS))
+                config, _IK_GUESS))
         blocks["controller"] = controller
         builder.Connect(blocks["encoders"].GetOutputPort("joint_state"),
                         controller.GetInputPort("joint_state"))
@@ -279,20 +304,21 @@ def _build_closed_loop(scenario, visualize, log, geometry):
 
     logs = {}
     if log:
-        period = scenario.log_period_s
-        for name, port in (
-                ("state", state),
-                ("estimate", observer.GetOutputPort("estimate")),
-                ("observer_mode", observer.GetOutputPort("mode")),
-                ("landmark_count", observer.GetOutputPort("landmark_count")),
-                ("normalized_residual",
-                 observer.GetOutputPort("normalized_residual")),
-                ("torque", torque),
-                ("controller_mode", controller.GetOutputPort("mode")),
-                ("sigma_min", controller.GetOutputPort("sigma_min"))):
-            logs[name] = LogVectorOutput(port, builder, period)
-        for name, port in {**hydraulic_logs, **jib_logs}.items():
-            logs[name] = LogVectorOutput(port, builder, period)
+        ports = {"state": state}
+        if observer is not None:
+            ports.update({
+                "estimate": observer.GetOutputPort("estimate"),
+                "observer_mode": observer.GetOutputPort("mode"),
+                "landmark_count": observer.GetOutputPort("landmark_count"),
+                "normalized_residual":
+                    observer.GetOutputPort("normalized_residual")})
+        ports.update({"torque": torque,
+                      "controller_mode": controller.GetOutputPort("mode"),
+                      "sigma_min": controller.GetOutputPort("sigma_min"),
+                      **hydraulic_logs, **jib_logs})
+        for name in ports if log is True else log:
+            logs[name] = LogVectorOutput(ports[name], builder,
+                                         scenario.log_period_s)
     visualizer = (visualize(builder, scene_graph)
                   if visualize is not None else None)
     diagram = builder.Build()

@@ -73,15 +73,8 @@ def simulate(scenario, meshcat=None, progress=True, geometry=None,
             lambda builder, scene_graph: replay.add_visualizer(
                 builder, scene_graph, meshcat))
         handles = build_closed_loop(scenario, visualize, geometry=geometry)
-    diagram, plant = handles["diagram"], handles["plant"]
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
+    simulator = start_simulator(scenario, handles)
     context = simulator.get_mutable_context()
-    context.SetAccuracy(scenario.simulator.accuracy)
-    diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
-                       handles["q0"])
-    set_actuation_state(scenario, handles, context, handles["q0"])
     # The initial estimate comes from the scenario, not from the diagram's
     # defaults, so that a diagram built for another sample can be reused.
     o, observer = scenario.observer, handles["observer"]
@@ -127,6 +120,23 @@ def simulate(scenario, meshcat=None, progress=True, geometry=None,
             tr.start_s + 4 * tr.seconds_per_side) or status
     handles["simulator"] = simulator
     return handles, data, wall, status
+
+
+def start_simulator(scenario, handles):
+    """The Simulator of a built loop (``handles``) as every run starts it:
+    the scenario's integrator (``ApplySimulatorConfig`` of its
+    ``simulator`` section) and accuracy, the random context of its seed,
+    the arm at ``q0`` and the actuators holding it there."""
+    diagram, plant = handles["diagram"], handles["plant"]
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    context.SetAccuracy(scenario.simulator.accuracy)
+    diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
+                       handles["q0"])
+    set_actuation_state(scenario, handles, context, handles["q0"])
+    return simulator
 
 
 def visible_landmarks(scenario, handles):

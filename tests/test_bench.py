@@ -1,17 +1,26 @@
-"""``drake-vio bench``'s pieces that run fast: the kernel timings and the
---against guard (the loops themselves are timed by the command, not in
-tests)."""
+"""``drake-vio bench``'s pieces that run fast: the kernel timings, the
+--against guard, the joint-space yardstick's diagram and simulator, and
+the results' keys on a short run (the figures themselves are measured by
+the command, not in tests)."""
 
 import math
 
 import pytest
+from pydrake.systems.analysis import ExtractSimulatorConfig
 
 from drake_vio.bench import (
     REALISTIC_RATES,
+    YARDSTICKS,
     against,
     estimator_costs,
+    joint_space_yardstick,
     kernel_costs,
+    python_leaf_systems,
+    run,
 )
+from drake_vio.controller.joint_space import JointSpaceIkController
+from drake_vio.diagram import build_closed_loop
+from drake_vio.scenario import load_scenario
 
 
 def test_kernel_costs_time_every_formula_pair():
@@ -38,3 +47,76 @@ def test_estimator_costs_add_up_to_the_per_second_budget():
 def test_against_needs_a_checkout(tmp_path):
     with pytest.raises(ValueError, match="has no drake_vio package"):
         against(tmp_path, repeat=1)
+
+
+# The joint-space yardstick (issue 21): the scenario's own plant, friction,
+# encoders, hold and integrator under JointSpaceIkController.
+def _subsystem_names(diagram):
+    return {s.get_name() for s in diagram.GetSystems()}
+
+
+@pytest.mark.parametrize("name", ["paper", "realistic"])
+def test_yardstick_runs_the_scenarios_plant_and_step_grid(name):
+    scenario, handles = joint_space_yardstick(name, duration=1.0)
+    loaded = load_scenario(name=name)
+    diagram, simulator = handles["diagram"], handles["simulator"]
+    names = _subsystem_names(diagram)
+    # The plant's joint friction, and the joint-space controller with its
+    # compensation; no estimation beside it.
+    assert {"plant", "friction", "encoders", "controller"} <= names
+    assert not {"observer", "imu", "stereo"} & names
+    assert isinstance(handles["controller"], JointSpaceIkController)
+    assert "friction_model" in _subsystem_names(handles["controller"])
+    assert diagram.AreConnected(
+        handles["friction"].GetOutputPort("generalized_force"),
+        handles["plant"].get_applied_generalized_force_input_port())
+    # The scenario's integrator on its grid, its control hold.
+    assert repr(scenario.simulator) == repr(loaded.simulator)
+    used = ExtractSimulatorConfig(simulator)
+    assert used.integration_scheme == loaded.simulator.integration_scheme
+    assert not used.use_error_control
+    assert used.max_step_size == loaded.simulator.max_step_size
+    assert simulator.get_integrator().get_fixed_step_mode()
+    hold = handles["control_hold"]
+    if loaded.controller.rate_hz > 0:
+        assert hold.period() == pytest.approx(1.0 / loaded.controller.rate_hz)
+    else:
+        assert hold is None
+    assert "::drake_vio_closed_loop::friction" in python_leaf_systems(diagram)
+    simulator.AdvanceTo(scenario.duration)
+    assert simulator.get_num_steps_taken() == pytest.approx(
+        scenario.duration / loaded.simulator.max_step_size, abs=2)
+
+
+def test_yardstick_without_friction_has_neither_friction_block():
+    _, handles = joint_space_yardstick("paper", duration=1.0, friction=False)
+    assert "friction" not in _subsystem_names(handles["diagram"])
+    assert "friction_model" not in _subsystem_names(handles["controller"])
+    assert not any("friction" in path for path in
+                   python_leaf_systems(handles["diagram"]))
+
+
+def test_only_the_joint_space_law_runs_without_estimation():
+    with pytest.raises(ValueError, match="joint_space_ik"):
+        build_closed_loop(load_scenario(name="paper"), estimation=False)
+
+
+def test_run_reports_a_same_grid_ratio_per_scenario():
+    results = run(duration=0.3, repeat=1)
+    for key in ("cpp_joint_space", "cpp_joint_space_no_friction"):
+        assert set(results[key]) == set(YARDSTICKS)
+    assert results["cpp_joint_space"]["realistic"]["control_hold_s"] == \
+        pytest.approx(1e-3)
+    assert results["cpp_inverse_dynamics"]["realtime_factor"] == \
+        results["cpp_joint_space"]["paper"]["realtime_factor"]
+    ratios = results["ratios"]
+    for name in YARDSTICKS:
+        for key in (f"{name}_over_cpp_same_grid",
+                    f"{name}_over_cpp_same_grid_no_friction",
+                    f"cpp_same_grid_{name}_no_friction_over_friction"):
+            assert math.isfinite(ratios[key]) and ratios[key] > 0, key
+        assert ratios[f"{name}_over_cpp_same_grid"] == pytest.approx(
+            results[name]["realtime_factor"]
+            / results["cpp_joint_space"][name]["realtime_factor"])
+    for key in ("paper_over_cpp", "realistic_over_cpp"):
+        assert math.isfinite(ratios[key]) and ratios[key] > 0
