@@ -456,30 +456,48 @@ def _loop_in_checkout(checkout, name, duration):
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+# The loops --against times: paper and realistic, and hydraulic when both
+# checkouts have that scenario (it came later).
+AGAINST_LOOPS = ("paper", "realistic", "hydraulic")
+
+
+def _has_scenario(checkout, name):
+    """Whether the source tree ``checkout`` ships the scenario ``name``
+    (in ``models/`` or ``drake_vio/models/``, as ``arm.MODELS_DIR``
+    finds it)."""
+    return any((checkout / models / "scenarios" / f"{name}.yaml").is_file()
+               for models in ("models", Path("drake_vio") / "models"))
+
+
 def against(other, duration=None, repeat=3):
-    """Real-time factors of the ``paper`` and ``realistic`` loops of this
-    checkout and of the checkout ``other`` (a source tree with a
-    ``drake_vio`` package, e.g. a ``git worktree`` of an older commit),
-    each run in a fresh interpreter, interleaved; medians and the ratio
-    this / other."""
+    """Real-time factors of the ``paper``, ``realistic`` and (when both
+    checkouts have it) ``hydraulic`` loops of this checkout and of the
+    checkout ``other`` (a source tree with a ``drake_vio`` package, e.g. a
+    ``git worktree`` of an older commit), each run in a fresh interpreter,
+    interleaved; medians and the ratio this / other. ``skipped`` names the
+    loops one side lacks."""
     here = Path(__file__).resolve().parent.parent
     other = Path(other).resolve()
     if not (other / "drake_vio" / "__init__.py").is_file():
         raise ValueError(f"--against: {other} has no drake_vio package; "
                          f"give the root of a checkout (git worktree add)")
+    names = [name for name in AGAINST_LOOPS
+             if _has_scenario(here, name) and _has_scenario(other, name)]
     walls = {(side, name): [] for side in ("this", "other")
-             for name in ("paper", "realistic")}
+             for name in names}
     sides = [("this", here), ("other", other)]
     for round_ in range(repeat):
-        for name in ("paper", "realistic"):
+        for name in names:
             # Alternate which goes first, so that neither gains from order.
             for side, checkout in sides[::1 - 2 * (round_ % 2)]:
                 print(f"bench --against {round_ + 1}/{repeat}: {name}, "
                       f"{side} ({checkout}) …", file=sys.stderr)
                 run = _loop_in_checkout(checkout, name, duration)
                 walls[side, name].append(run["simulated_s"] / run["wall_s"])
-    results = {"this": str(here), "other": str(other), "repeat": repeat}
-    for name in ("paper", "realistic"):
+    results = {"this": str(here), "other": str(other), "repeat": repeat,
+               "loops": names,
+               "skipped": [n for n in AGAINST_LOOPS if n not in names]}
+    for name in names:
         this = float(np.median(walls["this", name]))
         that = float(np.median(walls["other", name]))
         results[name] = {"this_realtime_factor": this,
@@ -495,11 +513,13 @@ def main_against(other, duration=None, repeat=3):
     print(json.dumps(results, indent=2))
     print(f"\nreal-time factor, median of {repeat}, this checkout against "
           f"{results['other']}:")
-    for name in ("paper", "realistic"):
+    for name in results["loops"]:
         entry = results[name]
         print(f"  {name:10s} {entry['this_realtime_factor']:7.2f}×  "
               f"{entry['other_realtime_factor']:7.2f}×   this/other "
               f"{entry['this_over_other']:.3f}")
+    for name in results["skipped"]:
+        print(f"  {name:10s} (not in both checkouts)")
 
 
 def main(duration=None, repeat=3):
@@ -519,7 +539,7 @@ def main(duration=None, repeat=3):
           f"median of {repeat} [min – max]:")
     for label, entry in rows:
         low, high = entry["realtime_factor_min_max"]
-        print(f"  {label:24s} {entry['realtime_factor']:8.2f}×   "
+        print(f"  {label:28s} {entry['realtime_factor']:8.2f}×   "
               f"[{low:.2f} – {high:.2f}]")
     print("\nPython loop / its joint-space yardstick (same plant, grid and "
           "integrator), with and without the yardstick's friction blocks; "

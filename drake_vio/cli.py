@@ -321,8 +321,9 @@ def make_parser():
                        help="runs of each loop, interleaved; the median is "
                             "reported (default: %(default)s)")
     bench.add_argument("--against", metavar="CHECKOUT", default=None,
-                       help="instead: the paper and realistic loops of this "
-                            "checkout against those of another source tree "
+                       help="instead: the paper and realistic loops (and "
+                            "hydraulic, when both have it) of this checkout "
+                            "against those of another source tree "
                             "(e.g. `git worktree add /tmp/old HEAD~3`), "
                             "each in a fresh interpreter, interleaved")
     bench.set_defaults(func=_bench)

@@ -4,11 +4,14 @@ the results' keys on a short run (the figures themselves are measured by
 the command, not in tests)."""
 
 import math
+from pathlib import Path
 
 import pytest
 from pydrake.systems.analysis import ExtractSimulatorConfig
 
+from drake_vio import bench
 from drake_vio.bench import (
+    AGAINST_LOOPS,
     REALISTIC_RATES,
     YARDSTICKS,
     against,
@@ -120,3 +123,31 @@ def test_run_reports_a_same_grid_ratio_per_scenario():
             / results["cpp_joint_space"][name]["realtime_factor"])
     for key in ("paper_over_cpp", "realistic_over_cpp"):
         assert math.isfinite(ratios[key]) and ratios[key] > 0
+
+
+def test_against_times_hydraulic_only_when_both_checkouts_have_it(
+        tmp_path, monkeypatch):
+    (tmp_path / "drake_vio").mkdir()
+    (tmp_path / "drake_vio" / "__init__.py").write_text("")
+    scenarios = tmp_path / "models" / "scenarios"
+    scenarios.mkdir(parents=True)
+    for name in ("paper", "realistic"):
+        (scenarios / f"{name}.yaml").write_text("")
+    timed = []
+
+    def fake_loop(checkout, name, duration):
+        timed.append((Path(checkout), name))
+        return {"wall_s": 1.0, "simulated_s": 2.0, "status": "ok"}
+
+    monkeypatch.setattr(bench, "_loop_in_checkout", fake_loop)
+    results = against(tmp_path, repeat=1)
+    assert results["loops"] == ["paper", "realistic"]
+    assert results["skipped"] == ["hydraulic"]
+    (scenarios / "hydraulic.yaml").write_text("")
+    timed.clear()
+    results = against(tmp_path, repeat=1)
+    assert results["loops"] == list(AGAINST_LOOPS)
+    assert {name for _, name in timed} == set(AGAINST_LOOPS)
+    assert {checkout for checkout, _ in timed} == {
+        tmp_path.resolve(), Path(bench.__file__).resolve().parent.parent}
+    assert results["hydraulic"]["this_over_other"] == 1.0
