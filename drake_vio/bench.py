@@ -428,12 +428,15 @@ def run(duration=None, repeat=3):
 # one closed loop (building excluded), as a line of JSON. A 1 s run first
 # takes the one-off costs of a process's first simulation (lazy imports,
 # first-call set-up), which a sweep worker pays once, out of the timing.
+# argv: scenario name, duration ("none": the scenario's), and the
+# scenario text merged over it (empty: none).
 _ONE_LOOP = """
 import json, sys
 from drake_vio.scenario import load_scenario
 from drake_vio.simulate import simulate
-scenario = load_scenario(name=sys.argv[1])
-warm_up = load_scenario(name=sys.argv[1])
+extra = {"text": sys.argv[3]} if sys.argv[3] else {}
+scenario = load_scenario(name=sys.argv[1], **extra)
+warm_up = load_scenario(name=sys.argv[1], **extra)
 warm_up.duration = 1.0
 simulate(warm_up, progress=False)
 if sys.argv[2] != "none":
@@ -444,10 +447,11 @@ print(json.dumps({"wall_s": wall, "simulated_s": scenario.duration,
 """
 
 
-def _loop_in_checkout(checkout, name, duration):
+def _loop_in_checkout(checkout, name, duration, text=None):
     env = dict(os.environ, PYTHONPATH=str(checkout))
     done = subprocess.run(
-        [sys.executable, "-c", _ONE_LOOP, name, str(duration or "none")],
+        [sys.executable, "-c", _ONE_LOOP, name, str(duration or "none"),
+         text or ""],
         env=env, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
@@ -469,20 +473,31 @@ def _has_scenario(checkout, name):
                for models in ("models", Path("drake_vio") / "models"))
 
 
-def against(other, duration=None, repeat=3):
+def against(other, duration=None, repeat=3, text=None, loops=None):
     """Real-time factors of the ``paper``, ``realistic`` and (when both
     checkouts have it) ``hydraulic`` loops of this checkout and of the
     checkout ``other`` (a source tree with a ``drake_vio`` package, e.g. a
     ``git worktree`` of an older commit), each run in a fresh interpreter,
     interleaved; medians and the ratio this / other. ``skipped`` names the
-    loops one side lacks."""
+    loops one side lacks.
+
+    ``loops``: only these of ``AGAINST_LOOPS``. ``text``: scenario YAML
+    merged over each loop's scenario on both sides (e.g. ``"loop:
+    {controller_form: sampled}"``; a side whose scenario rejects it fails
+    with its one-line error)."""
+    if loops is not None:
+        unknown = sorted(set(loops) - set(AGAINST_LOOPS))
+        if unknown:
+            raise ValueError(f"--loop: {', '.join(unknown)} is not one of "
+                             f"{', '.join(AGAINST_LOOPS)}")
     here = Path(__file__).resolve().parent.parent
     other = Path(other).resolve()
     if not (other / "drake_vio" / "__init__.py").is_file():
         raise ValueError(f"--against: {other} has no drake_vio package; "
                          f"give the root of a checkout (git worktree add)")
     names = [name for name in AGAINST_LOOPS
-             if _has_scenario(here, name) and _has_scenario(other, name)]
+             if (loops is None or name in loops)
+             and _has_scenario(here, name) and _has_scenario(other, name)]
     walls = {(side, name): [] for side in ("this", "other")
              for name in names}
     sides = [("this", here), ("other", other)]
@@ -492,11 +507,12 @@ def against(other, duration=None, repeat=3):
             for side, checkout in sides[::1 - 2 * (round_ % 2)]:
                 print(f"bench --against {round_ + 1}/{repeat}: {name}, "
                       f"{side} ({checkout}) …", file=sys.stderr)
-                run = _loop_in_checkout(checkout, name, duration)
+                run = _loop_in_checkout(checkout, name, duration, text)
                 walls[side, name].append(run["simulated_s"] / run["wall_s"])
     results = {"this": str(here), "other": str(other), "repeat": repeat,
-               "loops": names,
-               "skipped": [n for n in AGAINST_LOOPS if n not in names]}
+               "scenario_text": text, "loops": names,
+               "skipped": [n for n in AGAINST_LOOPS if n not in names
+                           and (loops is None or n in loops)]}
     for name in names:
         this = float(np.median(walls["this", name]))
         that = float(np.median(walls["other", name]))
@@ -508,8 +524,8 @@ def against(other, duration=None, repeat=3):
     return results
 
 
-def main_against(other, duration=None, repeat=3):
-    results = against(other, duration, repeat)
+def main_against(other, duration=None, repeat=3, text=None, loops=None):
+    results = against(other, duration, repeat, text, loops)
     print(json.dumps(results, indent=2))
     print(f"\nreal-time factor, median of {repeat}, this checkout against "
           f"{results['other']}:")

@@ -160,8 +160,12 @@ def _bench(args):
     if args.against is not None:
         from drake_vio.bench import main_against
         main_against(args.against, duration=args.duration,
-                     repeat=args.repeat)
+                     repeat=args.repeat, text=args.scenario_text,
+                     loops=args.loop)
         return
+    if args.scenario_text is not None or args.loop is not None:
+        raise SystemExit("drake-vio bench: --scenario-text and --loop go "
+                         "with --against")
     from drake_vio.bench import main as bench_main
     bench_main(duration=args.duration, repeat=args.repeat)
 
@@ -326,6 +330,14 @@ def make_parser():
                             "against those of another source tree "
                             "(e.g. `git worktree add /tmp/old HEAD~3`), "
                             "each in a fresh interpreter, interleaved")
+    bench.add_argument("--loop", action="append", default=None,
+                       choices=("paper", "realistic", "hydraulic"),
+                       help="with --against: time only this loop "
+                            "(repeatable; default: all that both have)")
+    bench.add_argument("--scenario-text", default=None, metavar="YAML",
+                       help="with --against: YAML merged over each timed "
+                            "scenario on both sides, e.g. \"loop: "
+                            "{controller_form: sampled}\"")
     bench.set_defaults(func=_bench)
 
     demo = _demo_parser(

@@ -135,7 +135,7 @@ def test_against_times_hydraulic_only_when_both_checkouts_have_it(
         (scenarios / f"{name}.yaml").write_text("")
     timed = []
 
-    def fake_loop(checkout, name, duration):
+    def fake_loop(checkout, name, duration, text=None):
         timed.append((Path(checkout), name))
         return {"wall_s": 1.0, "simulated_s": 2.0, "status": "ok"}
 
@@ -151,3 +151,33 @@ def test_against_times_hydraulic_only_when_both_checkouts_have_it(
     assert {checkout for checkout, _ in timed} == {
         tmp_path.resolve(), Path(bench.__file__).resolve().parent.parent}
     assert results["hydraulic"]["this_over_other"] == 1.0
+
+
+def test_against_passes_the_scenario_text_and_loop_choice(tmp_path,
+                                                          monkeypatch):
+    (tmp_path / "drake_vio").mkdir()
+    (tmp_path / "drake_vio" / "__init__.py").write_text("")
+    (tmp_path / "models" / "scenarios").mkdir(parents=True)
+    for name in AGAINST_LOOPS:
+        (tmp_path / "models" / "scenarios" / f"{name}.yaml").write_text("")
+    calls = []
+
+    def fake_loop(checkout, name, duration, text=None):
+        calls.append((name, text))
+        return {"wall_s": 1.0, "simulated_s": 2.0, "status": "ok"}
+
+    monkeypatch.setattr(bench, "_loop_in_checkout", fake_loop)
+    text = "loop: {controller_form: sampled}"
+    results = against(tmp_path, repeat=1, text=text, loops=["realistic"])
+    assert results["loops"] == ["realistic"] and results["skipped"] == []
+    assert calls == [("realistic", text)] * 2
+    with pytest.raises(ValueError, match="--loop: nope"):
+        against(tmp_path, repeat=1, loops=["nope"])
+
+
+def test_the_checkout_run_reads_the_scenario_text():
+    # The text reaches load_scenario in the fresh interpreter: a field it
+    # does not know fails there, with the scenario's one-line error.
+    here = Path(bench.__file__).resolve().parent.parent
+    with pytest.raises(RuntimeError, match="no_such_field"):
+        bench._loop_in_checkout(here, "paper", 0.1, "no_such_field: 1")
