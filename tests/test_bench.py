@@ -68,6 +68,7 @@ def test_yardstick_runs_the_scenarios_plant_and_step_grid(name):
     # compensation; no estimation beside it.
     assert {"plant", "friction", "encoders", "controller"} <= names
     assert not {"observer", "imu", "stereo"} & names
+    assert set(handles["logs"]) == {"state"}
     assert isinstance(handles["controller"], JointSpaceIkController)
     assert "friction_model" in _subsystem_names(handles["controller"])
     assert diagram.AreConnected(
@@ -89,6 +90,16 @@ def test_yardstick_runs_the_scenarios_plant_and_step_grid(name):
     simulator.AdvanceTo(scenario.duration)
     assert simulator.get_num_steps_taken() == pytest.approx(
         scenario.duration / loaded.simulator.max_step_size, abs=2)
+
+
+def test_hydraulic_yardstick_carries_the_scenarios_actuation():
+    # The same plant: valves, cylinders and force loop behind the hold.
+    _, handles = joint_space_yardstick("hydraulic", duration=1.0)
+    names = _subsystem_names(handles["diagram"])
+    assert {"lift_cylinder", "tilt_cylinder", "actuator_controller",
+            "rotary_actuators", "control_hold", "friction"} <= names
+    assert ExtractSimulatorConfig(handles["simulator"]).max_step_size == \
+        load_scenario(name="hydraulic").simulator.max_step_size
 
 
 def test_yardstick_without_friction_has_neither_friction_block():
