@@ -61,6 +61,7 @@ from drake_vio.jib import (
 )
 from drake_vio.observer.ekf_system import InvariantEkfObserver
 from drake_vio.observer.invariant_ekf import IDEAL_IMU_NOISE, AssumedImuNoise
+from drake_vio.observer.sampled import SampledHybridObserver
 from drake_vio.observer.system import HybridObserver
 from drake_vio.sensors.encoders import add_encoders
 from drake_vio.sensors.imu import add_imu
@@ -88,13 +89,22 @@ def observer_config(scenario):
 
 
 def make_observer(scenario, landmarks_W, gravity):
-    """The estimator of ``observer.kind``: the HybridObserver (hybrid,
-    flow_only) or the InvariantEkfObserver, which assumes the IMU's
-    datasheet noise (``imu.*``; an ideal IMU's floor if ideal)."""
+    """The estimator of ``observer.kind``: for hybrid and flow_only the
+    HybridObserver, or with ``loop.observer_form: sampled`` the
+    SampledHybridObserver stepping at the IMU's rate (docs/observer.md,
+    "The sampled form"); for invariant_ekf the InvariantEkfObserver,
+    which assumes the IMU's datasheet noise (``imu.*``; an ideal IMU's
+    floor if ideal) and is a discrete filter at the IMU's rate under
+    either form (``loop.observer_form`` does not change it)."""
     config = observer_config(scenario)
+    frame_rate_hz = scenario.stereo.rate_hz or None
     if config.kind != "invariant_ekf":
+        if scenario.loop.sampled_observer:
+            return SampledHybridObserver(
+                landmarks_W, gravity, config, frame_rate_hz=frame_rate_hz,
+                imu_period=1.0 / scenario.imu.rate_hz)
         return HybridObserver(landmarks_W, gravity, config,
-                              frame_rate_hz=scenario.stereo.rate_hz or None)
+                              frame_rate_hz=frame_rate_hz)
     imu = scenario.imu
     densities = None if imu.ideal else {
         name: getattr(imu, source) for name, source in zip(

@@ -17,7 +17,7 @@ the witness, the residual and the outputs see is a rotation
 import math
 from operator import mul
 
-from drake_vio.lie_floats import mat_mul, transpose
+from drake_vio.lie_floats import cross, mat_mul, mat_vec, transpose
 
 STATE_SIZE = 20
 Q_HAT, V_HAT, P_HAT = slice(0, 4), slice(4, 7), slice(7, 10)
@@ -204,3 +204,118 @@ def frame_statistics(y, weights, weighted_offsets):
     C = tuple(sum(map(mul, Y_a, W_b)) for Y_a in Y for W_b in W)
     s = tuple(sum(map(mul, weights, Y_a)) for Y_a in Y)
     return C, s
+
+
+# ---------------------------------------------------------------------------
+# The sampled form's step (docs/math.md §2.5, ``sampled``)
+
+
+def innovation(R, p, C, s, k_c, p_c, k_R, k_v2, k_p):
+    """``reference.innovation`` on floats: (δ, Δ_v, Δ_p) with
+    hat(δ) = Δ_R = k_R skew(M3 − R̂C) = ½k_R((R̂C)ᵀ − R̂C),
+    ē = k_c (p_c − p̂) − R̂s, Δ_v = k_v2 ē, Δ_p = k_p ē − Δ_R p_c."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
+    h = 0.5 * k_R
+    x01 = h * ((r3 * c0 + r4 * c3 + r5 * c6)
+               - (r0 * c1 + r1 * c4 + r2 * c7))
+    x02 = h * ((r6 * c0 + r7 * c3 + r8 * c6)
+               - (r0 * c2 + r1 * c5 + r2 * c8))
+    x12 = h * ((r6 * c1 + r7 * c4 + r8 * c7)
+               - (r3 * c2 + r4 * c5 + r5 * c8))
+    delta = (-x12, x02, -x01)
+    Rs = mat_vec(R, s)
+    e_bar = [k_c * (p_c[i] - p[i]) - Rs[i] for i in range(3)]
+    turn = cross(delta, p_c)
+    return (delta, tuple(k_v2 * e for e in e_bar),
+            tuple(k_p * e_bar[i] - turn[i] for i in range(3)))
+
+
+def _exp_coefficients(t2):
+    """(sin t/t, (1 − cos t)/t², (t − sin t)/t³, (t²/2 + cos t − 1)/t⁴)
+    for t² = ‖w‖², by their series for t < 0.02 (where the last two lose
+    digits to cancellation; truncation error < 1e-15)."""
+    if t2 < 4e-4:
+        return (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0),
+                0.5 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0)),
+                (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0)) / 6.0,
+                (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0)) / 24.0)
+    t = math.sqrt(t2)
+    sin, cos = math.sin(t), math.cos(t)
+    return sin / t, (1.0 - cos) / t2, (t - sin) / (t2 * t), \
+        (0.5 * t2 + cos - 1.0) / (t2 * t2)
+
+
+def expm_se23(w, a, b, c):
+    """``lie.expm_se23`` of W = [[hat(w), a, b], [0, 0, c], [0, 0, 0]] on
+    floats: (R, J a, J b + c N a) with R = exp(hat(w)),
+    J = I + B hat(w) + C hat(w)², N = ½I + C hat(w) + D hat(w)² (the
+    coefficients of ``_exp_coefficients``)."""
+    A, B, C, D = _exp_coefficients(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    w0, w1, w2 = w
+    # R = I + A hat(w) + B hat(w)², hat(w)² = w wᵀ − |w|² I
+    t2 = w0 * w0 + w1 * w1 + w2 * w2
+    R = (1.0 + B * (w0 * w0 - t2), B * w0 * w1 - A * w2,
+         B * w0 * w2 + A * w1,
+         B * w0 * w1 + A * w2, 1.0 + B * (w1 * w1 - t2),
+         B * w1 * w2 - A * w0,
+         B * w0 * w2 - A * w1, B * w1 * w2 + A * w0,
+         1.0 + B * (w2 * w2 - t2))
+    wa = cross(w, a)
+    wwa = cross(w, wa)
+    wb = cross(w, b)
+    wwb = cross(w, wb)
+    return R, tuple(a[i] + B * wa[i] + C * wwa[i] for i in range(3)), \
+        tuple(b[i] + B * wb[i] + C * wwb[i]
+              + c * (0.5 * a[i] + C * wa[i] + D * wwa[i]) for i in range(3))
+
+
+def _orthonormalized(R):
+    """R (3I − RᵀR)/2: one Newton step towards the polar factor of a
+    matrix within rounding of a rotation (``lie.project_to_so3`` to
+    second order in RᵀR − I)."""
+    E = mat_mul(transpose(R), R)
+    H = tuple(0.5 * ((3.0 if i % 4 == 0 else 0.0) - e)
+              for i, e in enumerate(E))
+    return mat_mul(R, H)
+
+
+def imu_factor(gyro, accel, dt):
+    """expm(dt U) (docs/math.md §2.1) as (R_E, v_E, p_E) =
+    (exp(hat(ω dt)), J a dt, N a dt²): the IMU increments of one step."""
+    return expm_se23(tuple(w * dt for w in gyro),
+                     tuple(x * dt for x in accel), _ZERO3, dt)
+
+
+def exact_step(R, v, p, factor, delta, gravity, dt):
+    """``reference.exact_step`` on floats: X̂⁺ = expm(dt (G + Δ)) X̂ E with
+    E = expm(dt U) given as ``imu_factor``'s (R_E, v_E, p_E) and Δ as
+    ``innovation``'s (δ, Δ_v, Δ_p). With expm(dt (G + Δ)) =
+    (R_L, v_L, p_L) and (4, 5) entry −dt:
+    R̂⁺ = R_L R̂ R_E, v̂⁺ = R_L (R̂ v_E + v̂) + v_L,
+    p̂⁺ = R_L (R̂ p_E + v̂ dt + p̂) + v_L dt + p_L; R̂⁺ re-orthonormalised.
+    """
+    R_E, v_E, p_E = factor
+    d_R, d_v, d_p = delta
+    R_L, v_L, p_L = expm_se23(
+        tuple(x * dt for x in d_R),
+        tuple((gravity[i] + d_v[i]) * dt for i in range(3)),
+        tuple(x * dt for x in d_p), -dt)
+    Rv, Rp = mat_vec(R, v_E), mat_vec(R, p_E)
+    v1 = tuple(Rv[i] + v[i] for i in range(3))
+    p1 = tuple(Rp[i] + v[i] * dt + p[i] for i in range(3))
+    Lv, Lp = mat_vec(R_L, v1), mat_vec(R_L, p1)
+    return (_orthonormalized(mat_mul(R_L, mat_mul(R, R_E))),
+            tuple(Lv[i] + v_L[i] for i in range(3)),
+            tuple(Lp[i] + v_L[i] * dt + p_L[i] for i in range(3)))
+
+
+def increment_step(D, dv, dp, factor, dt):
+    """``reference.increment_step`` on floats: Γ⁺ = Γ E, i.e.
+    ΔR⁺ = ΔR R_E, Δv⁺ = ΔR v_E + Δv, Δp⁺ = ΔR p_E + Δv dt + Δp
+    (``imu_factor``); ΔR⁺ re-orthonormalised."""
+    R_E, v_E, p_E = factor
+    Dv, Dp = mat_vec(D, v_E), mat_vec(D, p_E)
+    return (_orthonormalized(mat_mul(D, R_E)),
+            tuple(Dv[i] + dv[i] for i in range(3)),
+            tuple(Dp[i] + dv[i] * dt + dp[i] for i in range(3)))

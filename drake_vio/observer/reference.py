@@ -27,7 +27,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_vio.lie import hat, project_to_so3, skew, so3_exp
+from drake_vio.lie import (
+    expm_se23,
+    hat,
+    project_to_so3,
+    psi_bar,
+    skew,
+    so3_exp,
+)
 
 
 @dataclass(frozen=True)
@@ -203,6 +210,65 @@ def extrapolated_increments(gyro, accel, tau):
     delta_R = so3_exp(np.asarray(gyro) * tau)
     delta_v = np.asarray(accel) * tau
     return delta_R, delta_v, 0.5 * tau * delta_v
+
+
+def innovation(R_hat, p_hat, stats, geometry, k_R, k_v2, k_p):
+    """The innovation Δ ∈ se_2(3) of docs/math.md §2.3 as a 5×5 matrix,
+    [[Δ_R, Δ_v, Δ_p], [0, 0, 0]], with Δ_R = k_R skew(M3 − R̂C),
+    ē = k_c (p_c − p̂) − R̂s, Δ_v = k_v2 ē and Δ_p = k_p ē − Δ_R p_c, so
+    that ΔX̂ holds the correction terms of ``flow``. k_R is explicit (the
+    gain schedule's, ``gains.AttitudeGainSchedule``, or ḡ²)."""
+    delta_R = k_R * skew(geometry.M3 - R_hat @ stats.C)
+    e_bar = geometry.total_weight * (geometry.centroid - p_hat) \
+        - R_hat @ stats.s
+    delta = np.zeros((5, 5))
+    delta[:3, :3] = delta_R
+    delta[:3, 3] = k_v2 * e_bar
+    delta[:3, 4] = k_p * e_bar - delta_R @ geometry.centroid
+    return delta
+
+
+def _imu_matrices(gyro, accel, gravity):
+    """(U, G) of docs/math.md §2.1: dX/dt = X U + G X for the true state,
+    U = [[hat(ω), a, 0], [0, 0, 1], [0, 0, 0]] and
+    G = [[0, g, 0], [0, 0, −1], [0, 0, 0]]."""
+    U = np.zeros((5, 5))
+    U[:3, :3] = hat(gyro)
+    U[:3, 3] = accel
+    U[3, 4] = 1.0
+    G = np.zeros((5, 5))
+    G[:3, 3] = gravity
+    G[3, 4] = -1.0
+    return U, G
+
+
+def exact_step(R_hat, v_hat, p_hat, gyro, accel, delta, gravity, dt):
+    """One step of the sampled observer (docs/math.md §2.5):
+    X̂⁺ = expm(dt (G + Δ)) X̂ expm(dt U), the exact flow of §2.3 over dt
+    for ω, a and the innovation Δ (``innovation``) held constant, both
+    exponentials in closed form (``lie.expm_se23``); R̂⁺ re-orthonormalised.
+
+    Returns:
+        (R̂⁺, v̂⁺, p̂⁺).
+    """
+    U, G = _imu_matrices(gyro, accel, gravity)
+    X = (expm_se23(dt * (G + delta)) @ psi_bar(R_hat, v_hat, p_hat)
+         @ expm_se23(dt * U))
+    return project_to_so3(X[:3, :3]), X[:3, 3].copy(), X[:3, 4].copy()
+
+
+def increment_step(delta_R, delta_v, delta_p, gyro, accel, dt):
+    """The IMU increments of ``predict_measurements`` one step on:
+    Γ⁺ = Γ expm(dt U) with Γ = Ψ̄(ΔR, Δv, Δp), exact for ω, a constant
+    over dt (dΔR/dt = ΔR hat(ω), dΔv/dt = ΔR a, dΔp/dt = Δv; the (4, 5)
+    entry of the product, τ, is dropped). ΔR⁺ re-orthonormalised.
+
+    Returns:
+        (ΔR⁺, Δv⁺, Δp⁺).
+    """
+    U, _ = _imu_matrices(gyro, accel, np.zeros(3))
+    X = psi_bar(delta_R, delta_v, delta_p) @ expm_se23(dt * U)
+    return project_to_so3(X[:3, :3]), X[:3, 3].copy(), X[:3, 4].copy()
 
 
 

@@ -189,7 +189,139 @@ class ObserverConfig(ObserverGains):
         return RollPitchYaw(np.radians(self.initial_rpy_deg)).ToRotationMatrix()
 
 
-class HybridObserver(LeafSystem):
+def scheduled_mode(schedule, mode, t, residual, jumped):
+    """``mode`` (an ``ObserverMode``) with the gain schedule's rule applied
+    at time t and landmark residual ``residual`` (``gains.
+    AttitudeGainSchedule``): settle once the residual has stayed below
+    ``residual_m`` for ``dwell_s``; leave at a jump, above
+    ``exit_residual_m`` or with too few landmarks (residual ∞). Both forms
+    of the observer apply it."""
+    settled, below_since = mode.settled, mode.below_since
+    if jumped or not mode.initialized:
+        settled, below_since = False, math.nan
+    elif settled:
+        if not residual <= schedule.exit_residual_m:
+            settled, below_since = False, math.nan
+    elif residual < schedule.residual_m:
+        if math.isnan(below_since):
+            below_since = t
+        settled = t - below_since >= schedule.dwell_s
+    else:
+        below_since = math.nan
+    return replace(mode, settled=settled, below_since=below_since)
+
+
+class HeldFrameMixin:
+    """What both forms of the hybrid observer (this module's block and
+    ``sampled.SampledHybridObserver``) read of the held camera frame and
+    the IMU: the landmark geometry of a validity mask, the frame's
+    statistics (a cache entry on the landmark inputs), its capture time,
+    the constants as floats, and the ``degraded`` and ``landmark_count``
+    outputs. The block sets ``_p_W``, ``_n``, ``_gains``, ``_geometries``,
+    ``_floats`` and the input ports, then calls ``_declare_frame_cache``.
+    """
+
+    def _declare_frame_cache(self):
+        # The frame's geometry and statistics change only with the inputs
+        # (30 Hz), not with every derivative evaluation.
+        self._frame_cache = self.DeclareCacheEntry(
+            "landmark frame", ValueProducer(
+                allocate=lambda: AbstractValue.Make((None,) * 4),
+                calc=self._calc_frame),
+            prerequisites_of_calc={self._landmarks.ticket(),
+                                   self._valid.ticket()})
+
+    def _declare_frame_outputs(self):
+        """Declares ``degraded`` and ``landmark_count`` (inputs only)."""
+        frame = {self._valid.ticket(), self._landmarks.ticket()}
+        self.DeclareVectorOutputPort(
+            "degraded", 1, self._calc_degraded, prerequisites_of_calc=frame)
+        self.DeclareVectorOutputPort(
+            "landmark_count", 1, self._calc_landmark_count,
+            prerequisites_of_calc=frame)
+
+    @property
+    def num_landmarks(self):
+        return self._n
+
+    def geometry(self, valid):
+        """LandmarkGeometry of a validity mask (cached), or None."""
+        key = np.asarray(valid, dtype=bool).tobytes()
+        if key not in self._geometries:
+            self._geometries[key] = landmark_geometry(
+                self._p_W, np.frombuffer(key, dtype=bool), self._gains)
+        return self._geometries[key]
+
+    def _imu(self, context):
+        """(gyro, accel) as lists of floats; raises on a non-finite one."""
+        gyro = self._gyro.Eval(context).tolist()
+        accel = self._accel.Eval(context).tolist()
+        if not math.isfinite(sum(gyro) + sum(accel)):
+            raise RuntimeError(
+                f"{type(self).__name__}: the IMU input is not finite at t = "
+                f"{context.get_time():.6g} s (gyro {gyro}, accel {accel})")
+        return gyro, accel
+
+    def _calc_frame(self, context, value):
+        """(geometry, valid mask, (C, s) at capture, the valid rows y_i) of
+        the held frame, on floats; non-finite rows are rejected as
+        invalid."""
+        y = np.reshape(self._landmarks.Eval(context), (self._n, 3))
+        valid = self._valid.Eval(context) > 0.5
+        if not np.isfinite(y.sum()):
+            valid &= np.all(np.isfinite(y), axis=1)
+        geometry = self.geometry(valid)
+        if geometry is None:
+            value.set_value((None, valid, None, None))
+            return
+        rows = [tuple(row) for row in y[geometry.index].tolist()]
+        _, _, _, weights, weighted_offsets = self._geometry_floats(geometry)
+        value.set_value((geometry, valid, kernel.frame_statistics(
+            rows, weights, weighted_offsets), rows))
+
+    def _frame(self, context):
+        return self._frame_cache.Eval(context)
+
+    def _capture(self, context):
+        """Capture time of the held frame; None if unconnected or if no
+        frame has been taken yet (the sensor reports −∞)."""
+        if not self._capture_time.HasValue(context):
+            return None
+        t_c = float(self._capture_time.Eval(context)[0])
+        return t_c if np.isfinite(t_c) else None
+
+    def _geometry_floats(self, geometry):
+        """(k_c, p_c, the candidates R_q, the weights k_i, the weighted
+        offsets k_i o_i) of ``geometry`` as floats (constants of the
+        landmark subset, shared by every context)."""
+        key = id(geometry)  # geometries live as long as this system
+        if key not in self._floats:
+            self._floats[key] = (
+                geometry.total_weight, tuple(geometry.centroid.tolist()),
+                [tuple(R.ravel().tolist()) for R in geometry.candidates],
+                tuple(geometry.weights.tolist()),
+                [tuple(w) for w in geometry.weighted_offsets.tolist()])
+        return self._floats[key]
+
+    def _landmark_floats(self, geometry):
+        """(p_i, k_i) of ``geometry``'s landmarks as float tuples."""
+        key = ("points", id(geometry))  # geometries live as long as this
+        if key not in self._floats:
+            self._floats[key] = (
+                [tuple(p) for p in self._p_W[geometry.index].tolist()],
+                geometry.weights.tolist())
+        return self._floats[key]
+
+    def _calc_degraded(self, context, output):
+        output.SetFromVector([float(self._frame(context)[0] is None)])
+
+    def _calc_landmark_count(self, context, output):
+        geometry = self._frame(context)[0]
+        output.SetAtIndex(0, 0.0 if geometry is None else
+                          float(geometry.index.size))
+
+
+class HybridObserver(HeldFrameMixin, LeafSystem):
     """Hybrid visual-inertial observer of the IMU frame S (docs/math.md §2).
 
     Input ports: ``gyro`` (3), ``accel`` (3), ``landmarks`` (3n, y_i in S),
@@ -261,14 +393,7 @@ class HybridObserver(LeafSystem):
             "landmark_covariance", 9 * n)
         self._floor = float(config.residual_floor_m)
 
-        # The frame's geometry and statistics change only with the inputs
-        # (30 Hz), not with every derivative evaluation.
-        self._frame_cache = self.DeclareCacheEntry(
-            "landmark frame", ValueProducer(
-                allocate=lambda: AbstractValue.Make((None,) * 4),
-                calc=self._calc_frame),
-            prerequisites_of_calc={self._landmarks.ticket(),
-                                   self._valid.ticket()})
+        self._declare_frame_cache()
 
         # The held frame moved to the present, shared by the derivative, the
         # witness and the residual output at one context.
@@ -306,14 +431,7 @@ class HybridObserver(LeafSystem):
         self.DeclareVectorOutputPort(
             "normalized_residual", 1, self._calc_normalized_residual,
             prerequisites_of_calc=frame_now | {self._covariance.ticket()})
-        self.DeclareVectorOutputPort(
-            "degraded", 1, self._calc_degraded,
-            prerequisites_of_calc={self._valid.ticket(),
-                                   self._landmarks.ticket()})
-        self.DeclareVectorOutputPort(
-            "landmark_count", 1, self._calc_landmark_count,
-            prerequisites_of_calc={self._valid.ticket(),
-                                   self._landmarks.ticket()})
+        self._declare_frame_outputs()
 
         self.DeclareInitializationUnrestrictedUpdateEvent(self._housekeeping)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
@@ -334,18 +452,6 @@ class HybridObserver(LeafSystem):
 
     # ----------------------------------------------------------------- API
 
-    @property
-    def num_landmarks(self):
-        return self._n
-
-    def geometry(self, valid):
-        """LandmarkGeometry of a validity mask (cached), or None."""
-        key = np.asarray(valid, dtype=bool).tobytes()
-        if key not in self._geometries:
-            self._geometries[key] = landmark_geometry(
-                self._p_W, np.frombuffer(key, dtype=bool), self._gains)
-        return self._geometries[key]
-
     def set_estimate(self, context, R_WS, v_WS, p_WS):
         """Sets X̂ in ``context`` (its own context); R_WS is projected onto
         SO(3) first."""
@@ -361,57 +467,6 @@ class HybridObserver(LeafSystem):
         return quaternion_to_rotation(x[_Q]), x[_V], x[_P]
 
     # ------------------------------------------------------------- helpers
-
-    def _imu(self, context):
-        """(gyro, accel) as lists of floats; raises on a non-finite one."""
-        gyro = self._gyro.Eval(context).tolist()
-        accel = self._accel.Eval(context).tolist()
-        if not math.isfinite(sum(gyro) + sum(accel)):
-            raise RuntimeError(
-                f"HybridObserver: the IMU input is not finite at t = "
-                f"{context.get_time():.6g} s (gyro {gyro}, accel {accel})")
-        return gyro, accel
-
-    def _calc_frame(self, context, value):
-        """(geometry, valid mask, (C, s) at capture, the valid rows y_i) of
-        the held frame, on floats; non-finite rows are rejected as
-        invalid."""
-        y = np.reshape(self._landmarks.Eval(context), (self._n, 3))
-        valid = self._valid.Eval(context) > 0.5
-        if not np.isfinite(y.sum()):
-            valid &= np.all(np.isfinite(y), axis=1)
-        geometry = self.geometry(valid)
-        if geometry is None:
-            value.set_value((None, valid, None, None))
-            return
-        rows = [tuple(row) for row in y[geometry.index].tolist()]
-        _, _, _, weights, weighted_offsets = self._geometry_floats(geometry)
-        value.set_value((geometry, valid, kernel.frame_statistics(
-            rows, weights, weighted_offsets), rows))
-
-    def _frame(self, context):
-        return self._frame_cache.Eval(context)
-
-    def _capture(self, context):
-        """Capture time of the held frame; None if unconnected or if no
-        frame has been taken yet (the sensor reports −∞)."""
-        if not self._capture_time.HasValue(context):
-            return None
-        t_c = float(self._capture_time.Eval(context)[0])
-        return t_c if np.isfinite(t_c) else None
-
-    def _geometry_floats(self, geometry):
-        """(k_c, p_c, the candidates R_q, the weights k_i, the weighted
-        offsets k_i o_i) of ``geometry`` as floats (constants of the
-        landmark subset, shared by every context)."""
-        key = id(geometry)  # geometries live as long as this system
-        if key not in self._floats:
-            self._floats[key] = (
-                geometry.total_weight, tuple(geometry.centroid.tolist()),
-                [tuple(R.ravel().tolist()) for R in geometry.candidates],
-                tuple(geometry.weights.tolist()),
-                [tuple(w) for w in geometry.weighted_offsets.tolist()])
-        return self._floats[key]
 
     def _increments_now(self, context, x, mode):
         """(τ, ΔR, Δv, Δp) that move the held frame to the present, for
@@ -558,25 +613,10 @@ class HybridObserver(LeafSystem):
         return EventStatus.Succeeded()
 
     def _scheduled(self, context, x, mode, jumped):
-        """``mode`` with the gain schedule's rule applied at the state list
-        ``x`` (``gains.AttitudeGainSchedule``): settle once the residual has
-        stayed below ``residual_m`` for ``dwell_s``; leave at a jump, above
-        ``exit_residual_m`` or with too few landmarks (residual ∞)."""
-        schedule, t = self._schedule, context.get_time()
-        residual = self._residual_at(context, x, mode)
-        settled, below_since = mode.settled, mode.below_since
-        if jumped or not mode.initialized:
-            settled, below_since = False, math.nan
-        elif settled:
-            if not residual <= schedule.exit_residual_m:
-                settled, below_since = False, math.nan
-        elif residual < schedule.residual_m:
-            if math.isnan(below_since):
-                below_since = t
-            settled = t - below_since >= schedule.dwell_s
-        else:
-            below_since = math.nan
-        return replace(mode, settled=settled, below_since=below_since)
+        """``mode`` with the gain schedule's rule (``scheduled_mode``)
+        applied at the state list ``x``."""
+        return scheduled_mode(self._schedule, mode, context.get_time(),
+                              self._residual_at(context, x, mode), jumped)
 
     # ------------------------------------------------------------ outputs
 
@@ -636,20 +676,3 @@ class HybridObserver(LeafSystem):
         output.SetAtIndex(0, reference.normalized_residual(
             np.reshape(A, (3, 3)), b, self._p_W[geometry.index], y, Sigma,
             self._floor))
-
-    def _landmark_floats(self, geometry):
-        """(p_i, k_i) of ``geometry``'s landmarks as float tuples."""
-        key = ("points", id(geometry))  # geometries live as long as this
-        if key not in self._floats:
-            self._floats[key] = (
-                [tuple(p) for p in self._p_W[geometry.index].tolist()],
-                geometry.weights.tolist())
-        return self._floats[key]
-
-    def _calc_degraded(self, context, output):
-        output.SetFromVector([float(self._frame(context)[0] is None)])
-
-    def _calc_landmark_count(self, context, output):
-        geometry = self._frame(context)[0]
-        output.SetAtIndex(0, 0.0 if geometry is None else
-                          float(geometry.index.size))

@@ -1,0 +1,440 @@
+"""The SampledHybridObserver block: the hybrid observer of docs/math.md §2
+as one discrete update at the IMU's rate, the exact step of §2.5.
+
+The same observer as ``system.HybridObserver`` (its ports, its config,
+its jump rule, held-frame prediction, gain schedule and ``kabsch``
+initialization), without continuous states or a witness function: the
+simulator evaluates nothing of it between ticks but its outputs.
+
+Timing, as the ``ekf_system.InvariantEkfObserver``'s: a sampled IMU's
+reading describes the interval that ends at its sample time, so the
+block ticks 1 µs after each IMU sample (``imu_period``), when Drake shows
+the new reading, and moves the estimate from the previous sample time
+t_{k−1} to this one t_k. Each tick:
+
+1. a frame whose ``capture_time`` moved on since the last tick is picked
+   up: the IMU increments Γ = (ΔR, Δv, Δp) restart at its capture time
+   t_c, extrapolated on this tick's reading from t_c to t_{k−1}
+   (``reference.extrapolated_increments``; τ = t_{k−1} − t_c ≤ 0, the
+   frame was taken within the interval this tick covers); with
+   ``initialization: kabsch`` the first frame with ≥ 3 valid,
+   non-collinear landmarks sets (R̂, p̂), carried from t_c to t_{k−1};
+2. the held frame's statistics are moved to t_{k−1} with Γ
+   (``kernel.predict_statistics``), and the observer jumps while X̂ is in
+   the jump set (docs/math.md §2.4; each jump counted in ``mode``);
+3. the step X̂ ← expm(dt (G + Δ)) X̂ expm(dt U) and Γ ← Γ expm(dt U)
+   (``reference.exact_step``, ``reference.increment_step``) with Δ the
+   innovation of the statistics of step 2 (``reference.innovation``) and
+   the attitude gain the schedule's;
+4. the landmark residual of the held frame moved to t_k is computed at
+   the new estimate, and the gain schedule's rule applied to it.
+
+Between ticks, ``pose`` and ``estimate`` are the last tick's estimate
+carried to the present on that tick's reading (IMU only, no innovation;
+``invariant_ekf.carry_floats``), as an estimator serving a 1 kHz
+controller from a 200 Hz IMU must; ``residual`` and
+``normalized_residual`` hold the values of step 4 until the next tick
+(at most one IMU period old).
+
+The step is stable near the estimate's convergence for
+dt·(k_R/2)·λ_max(tr(M3) I − M3) < 2 (attitude), dt·k_p·k_c < 2 and
+dt·k_v2 < 2 k_p (translation) (docs/math.md §2.5); the constructor
+rejects gains beyond either bound at the full landmark set, which bounds
+every subset (``stability_margins``).
+
+State: discrete [R̂ row-major (9), v̂, p̂, ΔR row-major (9), Δv, Δp] and an
+abstract ``SampledObserverMode``.
+"""
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import (
+    BasicVector,
+    EventStatus,
+    LeafSystem,
+    ValueProducer,
+)
+
+from drake_vio.landmarks import validate_landmarks
+from drake_vio.lie import project_to_so3
+from drake_vio.observer import kernel, reference
+from drake_vio.observer.invariant_ekf import carry_floats
+from drake_vio.observer.ports import declare_inputs
+from drake_vio.observer.system import (
+    HeldFrameMixin,
+    ObserverConfig,
+    ObserverMode,
+    scheduled_mode,
+)
+from drake_vio.validation import require_positive, require_shape
+
+# A sampled IMU's new reading is picked up this long after its sample
+# (as ``ekf_system``).
+_PICKUP_S = 1e-6
+_R, _V, _P = slice(0, 9), slice(9, 12), slice(12, 15)
+_DR, _DV, _DP = slice(15, 24), slice(24, 27), slice(27, 30)
+STATE_SIZE = 30
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class SampledObserverMode(ObserverMode):
+    """``system.ObserverMode`` and what the sampled form keeps between
+    ticks.
+
+    Attributes:
+        last_time: the sample time the state refers to (the last tick's).
+        reading: the last tick's IMU reading (gyro, accel), which carries
+            the estimate to the present between ticks (None before one).
+        residual: the ``residual`` output at the last tick [m] (∞ before
+            one, or with too few landmarks).
+        normalized_residual: the ``normalized_residual`` output at the
+            last tick (∞ likewise).
+    """
+
+    last_time: float = 0.0
+    reading: tuple | None = None
+    residual: float = math.inf
+    normalized_residual: float = math.inf
+
+
+def stability_margins(geometry, k_R, k_v2, k_p, dt):
+    """The step's stability numbers near convergence (docs/math.md §2.5),
+    each stable below 2: {field: value} for the attitude
+    dt·(k_R/2)·λ_max(tr(M3) I − M3) = dt·(k_R/2)(λ2 + λ3) ("k_R"), and
+    for the translational error of the held correction, whose one-step
+    map [[1 − dt·k_p k_c − ½dt²·k_v2 k_c, dt], [−dt·k_v2 k_c, 1]] has
+    its eigenvalues inside the unit circle iff dt·k_p·k_c < 2 ("k_p")
+    and dt·k_v2/k_p < 2 ("k_v2")."""
+    lam = np.sort(geometry.eigenvalues)
+    return {"k_R": dt * 0.5 * k_R * float(lam[1] + lam[2]),
+            "k_p": dt * k_p * geometry.total_weight,
+            "k_v2": dt * k_v2 / k_p}
+
+
+class SampledHybridObserver(HeldFrameMixin, LeafSystem):
+    """Hybrid visual-inertial observer of the IMU frame S (docs/math.md §2)
+    as a discrete update at the IMU's rate (§2.5; module docstring).
+
+    Input ports, as ``system.HybridObserver``'s: ``gyro`` (3), ``accel``
+    (3), ``landmarks`` (3n, y_i in S), ``landmark_valid`` (n),
+    ``capture_time`` (1, optional: unconnected = frames are current),
+    ``landmark_covariance`` (9n, optional).
+
+    Output ports, as ``system.HybridObserver``'s: ``pose`` (X̂_WS),
+    ``estimate`` (15: [R̂ row-major, v̂, p̂]) — both the last tick's
+    estimate carried to the present on its IMU reading; ``mode`` (3: jump
+    count, last q, 1 while the settled attitude gain is in use);
+    ``residual`` (1: RMS landmark residual √(Σ k_i‖p_i − p̂ − R̂ y_i‖²/k_c)
+    of the held frame moved to the last tick's sample time, at the
+    estimate there; held until the next tick; ∞ when degraded),
+    ``normalized_residual`` (1: the same residual in units of the
+    measurement noise, ``reference.normalized_residual``; held likewise),
+    ``degraded`` (1) and ``landmark_count`` (1) of the held frame.
+
+    Args:
+        landmarks_W: n×3 known landmark positions p_i.
+        gravity: g in world.
+        config: ObserverConfig (kind hybrid or flow_only).
+        frame_rate_hz: the camera's frame rate, accepted for the
+            HybridObserver's signature; unused (a new frame is picked up
+            at the first tick after its capture, whatever the rate).
+        imu_period: the IMU's sample period dt [s] (required): the step.
+
+    Raises:
+        ValueError: one line naming the field, for a bad config, a missing
+            or bad ``imu_period``, or gains the step would make unstable
+            at this period (``stability_margins`` ≥ 2).
+    """
+
+    def __init__(self, landmarks_W, gravity, config: ObserverConfig,
+                 frame_rate_hz=None, imu_period=None):
+        super().__init__()
+        config.validate()
+        if config.kind == "invariant_ekf":
+            raise ValueError("SampledHybridObserver: observer.kind "
+                             "invariant_ekf is the InvariantEkfObserver "
+                             "block (ekf_system)")
+        if frame_rate_hz is not None:
+            require_positive("frame_rate_hz", frame_rate_hz)
+        if imu_period is None:
+            raise ValueError("SampledHybridObserver: imu_period is required "
+                             "(the step runs at the IMU's sample period)")
+        self._dt = require_positive("imu_period", imu_period)
+        self._p_W = validate_landmarks(landmarks_W)
+        n = self._p_W.shape[0]
+        self._n = n
+        self._g = require_shape("gravity", gravity, (3,))
+        self._g_floats = tuple(self._g.tolist())
+        self._gains = config
+        self._jumps = config.kind == "hybrid"
+        self._k_R = config.attitude_gain(self._g)
+        self._schedule = (config.schedule if config.schedule.k_R is not None
+                          else None)
+        self._predict = config.predict_held_measurements
+        self._floor = float(config.residual_floor_m)
+        self._geometries = {}
+        self._floats = {}
+        self._check_stability(config)
+
+        x0 = np.concatenate([
+            config.initial_rotation().matrix().ravel(),
+            config.initial_velocity, config.initial_position,
+            np.eye(3).ravel(), np.zeros(6)])
+        self._x = self.DeclareDiscreteState(BasicVector(x0))
+        self._mode = self.DeclareAbstractState(AbstractValue.Make(
+            SampledObserverMode(
+                initialized=config.initialization == "given")))
+
+        (self._gyro, self._accel, self._landmarks, self._valid,
+         self._capture_time) = declare_inputs(self, n)
+        self._covariance = self.DeclareVectorInputPort(
+            "landmark_covariance", 9 * n)
+        self._declare_frame_cache()
+
+        state_mode = {self.discrete_state_ticket(self._x),
+                      self.abstract_state_ticket(self._mode)}
+        # The estimate carried to the present (module docstring).
+        self._now_cache = self.DeclareCacheEntry(
+            "estimate now", ValueProducer(
+                allocate=lambda: AbstractValue.Make((None,) * 3),
+                calc=lambda c, value: value.set_value(self._estimate_now(c))),
+            prerequisites_of_calc=state_mode | {self.time_ticket()})
+        now = {self._now_cache.ticket()}
+        mode = {self.abstract_state_ticket(self._mode)}
+        self.DeclareAbstractOutputPort(
+            "pose", lambda: AbstractValue.Make(RigidTransform()),
+            self._calc_pose, prerequisites_of_calc=now)
+        self.DeclareVectorOutputPort(
+            "estimate", 15, self._calc_estimate, prerequisites_of_calc=now)
+        self.DeclareVectorOutputPort(
+            "mode", 3, self._calc_mode, prerequisites_of_calc=mode)
+        self.DeclareVectorOutputPort(
+            "residual", 1, lambda c, out: out.SetAtIndex(
+                0, c.get_abstract_state(self._mode).get_value().residual),
+            prerequisites_of_calc=mode)
+        self.DeclareVectorOutputPort(
+            "normalized_residual", 1, lambda c, out: out.SetAtIndex(
+                0, c.get_abstract_state(self._mode).get_value()
+                .normalized_residual),
+            prerequisites_of_calc=mode)
+        self._declare_frame_outputs()
+
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._tick)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            self._dt, _PICKUP_S, self._tick)
+
+    def _check_stability(self, config):
+        """Rejects gains the step makes unstable (``stability_margins``)
+        at the full landmark set: a subset's M3 (about its own centroid)
+        and k_c are no larger, so every subset is then stable too."""
+        geometry = self.geometry(np.ones(self._n, dtype=bool))
+        if geometry is None:
+            return
+        gains = [("observer.k_R", self._k_R)]
+        if self._schedule is not None:
+            gains.append(("observer.schedule.k_R", self._schedule.k_R))
+        for name, k_R in gains:
+            margins = stability_margins(geometry, k_R, config.k_v2,
+                                        config.k_p, self._dt)
+            checks = [(name, margins["k_R"], "dt·(k_R/2)·λ_max(tr(M3)I − M3)"),
+                      ("observer.k_p", margins["k_p"], "dt·k_p·k_c"),
+                      ("observer.k_v2", margins["k_v2"], "dt·k_v2/k_p")]
+            for field, value, formula in checks:
+                if not value < 2.0:
+                    raise ValueError(
+                        f"{field}: the sampled observer's step at the IMU "
+                        f"period {self._dt:g} s is unstable with these "
+                        f"gains: {formula} = {value:.3g} ≥ 2 (docs/math.md "
+                        f"§2.5); lower the gain or raise imu.rate_hz")
+
+    # ----------------------------------------------------------------- API
+
+    def set_estimate(self, context, R_WS, v_WS, p_WS):
+        """Sets X̂ in ``context`` (its own context), at the time the state
+        refers to; R_WS is projected onto SO(3) first; the increments
+        restart at the identity."""
+        R = project_to_so3(np.asarray(
+            RotationMatrix(R_WS).matrix() if not isinstance(
+                R_WS, np.ndarray) else R_WS, dtype=float))
+        context.get_mutable_discrete_state(self._x).SetFromVector(
+            np.concatenate([R.ravel(), v_WS, p_WS, np.eye(3).ravel(),
+                            np.zeros(6)]))
+
+    def get_estimate(self, context):
+        """(R̂, v̂, p̂) at the context's time: the last tick's estimate
+        carried to it on that tick's IMU reading."""
+        return self._now_cache.Eval(context)
+
+    def get_sampled_state(self, context):
+        """(t_k, R̂, v̂, p̂, ΔR, Δv, Δp) as the last tick left them: the
+        estimate at its sample time t_k and the IMU increments from the
+        held frame's capture time to t_k."""
+        x = context.get_discrete_state(self._x).value()
+        mode = context.get_abstract_state(self._mode).get_value()
+        return (mode.last_time, np.reshape(x[_R], (3, 3)), x[_V].copy(),
+                x[_P].copy(), np.reshape(x[_DR], (3, 3)), x[_DV].copy(),
+                x[_DP].copy())
+
+    # ------------------------------------------------------------- helpers
+
+    def _estimate_now(self, context):
+        x = context.get_discrete_state(self._x).value()
+        mode = context.get_abstract_state(self._mode).get_value()
+        R, v, p = np.reshape(x[_R], (3, 3)), x[_V], x[_P]
+        tau = context.get_time() - mode.last_time
+        if tau <= 0.0 or mode.reading is None:
+            return R.copy(), v.copy(), p.copy()
+        R, v, p = carry_floats(
+            tuple(x[_R].tolist()), tuple(v.tolist()), tuple(p.tolist()),
+            mode.reading[0], mode.reading[1], self._g_floats, tau)
+        return np.reshape(R, (3, 3)), np.array(v), np.array(p)
+
+    def _statistics(self, geometry, floats, tau, R, v, increments):
+        """(C, s) of the held frame moved by τ with the increments
+        (``kernel.predict_statistics``; all float tuples); as captured for
+        τ = 0 or without prediction (``increments`` None)."""
+        C, s = floats
+        if increments is None or tau == 0.0:
+            return C, s
+        D, dv, dp = increments
+        return kernel.predict_statistics(C, s, tau, R, v, D, dv, dp,
+                                         self._g_floats,
+                                         geometry.total_weight)
+
+    def _residuals(self, context, geometry, rows, R, v, p, increments,
+                   tau):
+        """(residual, normalized residual) of the held frame moved by τ at
+        the estimate (R̂, v̂, p̂) (∞ with too few valid landmarks)."""
+        if geometry is None:
+            return math.inf, math.inf
+        moved = None if increments is None or tau == 0.0 else (
+            (tau,) + tuple(increments))
+        A, b = kernel.held_frame_map(R, p, moved, v, self._g_floats)
+        points, weights = self._landmark_floats(geometry)
+        residual = kernel.landmark_residual(A, b, points, weights, rows,
+                                            geometry.total_weight)
+        if self._covariance.HasValue(context):
+            Sigma = np.reshape(self._covariance.Eval(context),
+                               (-1, 3, 3))[geometry.index]
+        else:
+            Sigma = np.zeros((len(geometry.index), 3, 3))
+        normalized = reference.normalized_residual(
+            np.reshape(A, (3, 3)), b, self._p_W[geometry.index], rows,
+            Sigma, self._floor)
+        return residual, normalized
+
+    def _jump(self, R, v, p, q, geometry):
+        """``reference.jump`` on the float tuples of the state."""
+        R, v, p = reference.jump(np.reshape(R, (3, 3)), np.array(v),
+                                 np.array(p), q, geometry)
+        return (tuple(R.ravel().tolist()), tuple(v.tolist()),
+                tuple(p.tolist()))
+
+    # ----------------------------------------------------------- the tick
+
+    def _tick(self, context, state):
+        """Frame pickup, jumps, the exact step, the residual and the
+        schedule (module docstring, steps 1–4), on floats (``kernel``;
+        tests/test_sampled_observer.py checks it against ``reference``).
+        """
+        mode = context.get_abstract_state(self._mode).get_value()
+        start = mode.last_time
+        now = max(context.get_time() - _PICKUP_S, start)
+        dt = now - start
+        x = context.get_discrete_state(self._x).value().tolist()
+        R, v, p = tuple(x[_R]), tuple(x[_V]), tuple(x[_P])
+        increments = (tuple(x[_DR]), tuple(x[_DV]), tuple(x[_DP]))
+        gyro, accel = self._imu(context)
+        geometry, _, floats, rows = self._frame(context)
+        t_c = self._capture(context)
+        frame_time, initialized = mode.frame_time, mode.initialized
+        # 1. A new frame: the increments restart at its capture, moved to
+        # the start of the interval (τ ≤ 0).
+        tau = 0.0 if t_c is None else start - t_c
+        if t_c is not None and t_c != frame_time:
+            D, dv, dp = reference.extrapolated_increments(gyro, accel, tau)
+            increments = (tuple(D.ravel().tolist()), tuple(dv.tolist()),
+                          tuple(dp.tolist()))
+            frame_time = t_c
+        if not initialized and geometry is not None:
+            R0, p0 = reference.kabsch(geometry.centroid + geometry.offsets,
+                                      rows, geometry.weights)
+            R, v, p = carry_floats(
+                tuple(R0.ravel().tolist()), v, tuple(p0.tolist()), gyro,
+                accel, self._g_floats, tau)
+            initialized = True
+        predicted = (increments if self._predict and t_c is not None
+                     else None)
+        # 2. The held frame at the start of the interval; the jumps.
+        jumps, last_q = mode.jumps, mode.last_q
+        C = s = None
+        if geometry is not None:
+            C, s = self._statistics(geometry, floats, tau, R, v, predicted)
+            candidates = self._geometry_floats(geometry)[2]
+            # Each jump lowers Φ by ≥ δ; the bound is a guard, not a limit.
+            for _ in range(100 if self._jumps else 0):
+                margin, q = kernel.jump_margin(R, C, candidates)
+                if margin < geometry.delta:
+                    break
+                R, v, p = self._jump(R, v, p, q, geometry)
+                jumps, last_q = jumps + 1, q + 1
+                # The held frame's prediction uses R̂ and v̂.
+                C, s = self._statistics(geometry, floats, tau, R, v,
+                                        predicted)
+        jumped = jumps != mode.jumps
+        # 3. The step.
+        k_R = self._k_R
+        if self._schedule is not None and mode.settled and not jumped:
+            k_R = self._schedule.k_R
+        if dt > 0.0:
+            if geometry is None:
+                delta = (_ZERO3, _ZERO3, _ZERO3)
+            else:
+                k_c, p_c = self._geometry_floats(geometry)[:2]
+                delta = kernel.innovation(R, p, C, s, k_c, p_c, k_R,
+                                          self._gains.k_v2, self._gains.k_p)
+            factor = kernel.imu_factor(gyro, accel, dt)
+            R, v, p = kernel.exact_step(R, v, p, factor, delta,
+                                        self._g_floats, dt)
+            increments = kernel.increment_step(*increments, factor, dt)
+            if predicted is not None:
+                predicted = increments
+        if not math.isfinite(sum(R) + sum(v) + sum(p)):
+            raise RuntimeError(
+                f"SampledHybridObserver: the estimate became non-finite at "
+                f"t = {now:.6g} s")
+        # 4. The residual at the sample time; the schedule.
+        residual, normalized = self._residuals(
+            context, geometry, rows, R, v, p, predicted,
+            0.0 if t_c is None else now - t_c)
+        new_mode = replace(
+            mode, jumps=jumps, last_q=last_q, frame_time=frame_time,
+            initialized=initialized, last_time=now,
+            reading=(tuple(gyro), tuple(accel)), residual=residual,
+            normalized_residual=normalized)
+        if self._schedule is not None:
+            new_mode = scheduled_mode(self._schedule, new_mode, now,
+                                      residual, jumped)
+        state.get_mutable_discrete_state(self._x).SetFromVector(
+            R + v + p + increments[0] + increments[1] + increments[2])
+        state.get_mutable_abstract_state(self._mode).set_value(new_mode)
+        return EventStatus.Succeeded()
+
+    # ------------------------------------------------------------ outputs
+
+    def _calc_pose(self, context, output):
+        R, _, p = self.get_estimate(context)
+        output.set_value(RigidTransform(RotationMatrix(R), p))
+
+    def _calc_estimate(self, context, output):
+        R, v, p = self.get_estimate(context)
+        output.SetFromVector(np.concatenate([R.ravel(), v, p]))
+
+    def _calc_mode(self, context, output):
+        mode = context.get_abstract_state(self._mode).get_value()
+        output.SetFromVector([mode.jumps, mode.last_q, float(mode.settled)])
