@@ -88,6 +88,19 @@ def observer_config(scenario):
         config.predict_held_measurements and scenario.stereo.rate_hz > 0))
 
 
+def sampled_observer_pickup(scenario):
+    """How long after each IMU sample the SampledHybridObserver ticks: one
+    control period when the controller is sampled faster than the IMU
+    (its ticks are step boundaries the simulator takes anyway, so the
+    observer's tick adds none; docs/observer.md, "The sampled form"), else
+    1 µs (the InvariantEkfObserver's pickup)."""
+    imu_period = 1.0 / scenario.imu.rate_hz
+    rate = scenario.controller.rate_hz
+    if rate > 0 and 1.0 / rate < imu_period:
+        return 1.0 / rate
+    return 1e-6
+
+
 def make_observer(scenario, landmarks_W, gravity):
     """The estimator of ``observer.kind``: for hybrid and flow_only the
     HybridObserver, or with ``loop.observer_form: sampled`` the
@@ -102,7 +115,8 @@ def make_observer(scenario, landmarks_W, gravity):
         if scenario.loop.sampled_observer:
             return SampledHybridObserver(
                 landmarks_W, gravity, config, frame_rate_hz=frame_rate_hz,
-                imu_period=1.0 / scenario.imu.rate_hz)
+                imu_period=1.0 / scenario.imu.rate_hz,
+                pickup_s=sampled_observer_pickup(scenario))
         return HybridObserver(landmarks_W, gravity, config,
                               frame_rate_hz=frame_rate_hz)
     imu = scenario.imu

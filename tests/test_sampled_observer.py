@@ -367,3 +367,27 @@ def test_sampled_and_continuous_closed_loops_agree():
     assert s["settled_gain_at_s"] is not None
     assert abs(sampled["tracking"]["rms_position_error_m"]
                - continuous["tracking"]["rms_position_error_m"]) < 1e-3
+
+
+def test_the_pickup_delay_does_not_change_the_estimate():
+    """The tick's delay after the sample (1 µs, or the diagram's one
+    control period) changes when the step runs, not what it computes."""
+    R_true, p_true = rodrigues(0.4, [0.2, 0.5, 1.0]), np.array([0.3, -0.2,
+                                                                0.8])
+    y = (rb.LANDMARKS_6_1 - p_true) @ R_true
+    states = []
+    for pickup_s in (1e-6, 1e-3):
+        observer = SampledHybridObserver(
+            rb.LANDMARKS_6_1, rb.GRAVITY,
+            ObserverConfig(landmark_weight=0.25), imu_period=DT,
+            pickup_s=pickup_s)
+        simulator, context = _fixed(observer, y)
+        observer.set_estimate(context, R_true, np.zeros(3),
+                              p_true + [0.1, 0.0, 0.0])
+        simulator.AdvanceTo(10 * DT + 0.002)
+        states.append(observer.get_sampled_state(context))
+    for a, b in zip(*states, strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-13)
+    with pytest.raises(ValueError, match="pickup_s"):
+        SampledHybridObserver(rb.LANDMARKS_6_1, rb.GRAVITY,
+                              ObserverConfig(), imu_period=DT, pickup_s=DT)

@@ -8,9 +8,12 @@ simulator evaluates nothing of it between ticks but its outputs.
 
 Timing, as the ``ekf_system.InvariantEkfObserver``'s: a sampled IMU's
 reading describes the interval that ends at its sample time, so the
-block ticks 1 µs after each IMU sample (``imu_period``), when Drake shows
-the new reading, and moves the estimate from the previous sample time
-t_{k−1} to this one t_k. Each tick:
+block ticks ``pickup_s`` after each IMU sample (``imu_period``), once
+Drake shows the new reading, and moves the estimate from the previous
+sample time t_{k−1} to this one t_k. The pickup is 1 µs by default (the
+EKF's); the diagram uses one control period, a step boundary the
+simulator takes anyway, so that the tick adds no step of its own
+(``diagram.sampled_observer_pickup``). Each tick:
 
 1. a frame whose ``capture_time`` moved on since the last tick is picked
    up: the IMU increments Γ = (ΔR, Δv, Δp) restart at its capture time
@@ -144,6 +147,8 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             HybridObserver's signature; unused (a new frame is picked up
             at the first tick after its capture, whatever the rate).
         imu_period: the IMU's sample period dt [s] (required): the step.
+        pickup_s: how long after each sample the block ticks, in
+            (0, imu_period); the estimate still refers to the sample time.
 
     Raises:
         ValueError: one line naming the field, for a bad config, a missing
@@ -152,7 +157,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
     """
 
     def __init__(self, landmarks_W, gravity, config: ObserverConfig,
-                 frame_rate_hz=None, imu_period=None):
+                 frame_rate_hz=None, imu_period=None, pickup_s=_PICKUP_S):
         super().__init__()
         config.validate()
         if config.kind == "invariant_ekf":
@@ -165,6 +170,10 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             raise ValueError("SampledHybridObserver: imu_period is required "
                              "(the step runs at the IMU's sample period)")
         self._dt = require_positive("imu_period", imu_period)
+        self._lag = require_positive("pickup_s", pickup_s)
+        if not self._lag < self._dt:
+            raise ValueError(f"SampledHybridObserver: pickup_s ({pickup_s}) "
+                             f"must be below imu_period ({imu_period})")
         self._p_W = validate_landmarks(landmarks_W)
         n = self._p_W.shape[0]
         self._n = n
@@ -226,7 +235,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
 
         self.DeclareInitializationUnrestrictedUpdateEvent(self._tick)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
-            self._dt, _PICKUP_S, self._tick)
+            self._dt, self._lag, self._tick)
 
     def _check_stability(self, config):
         """Rejects gains the step makes unstable (``stability_margins``)
@@ -344,7 +353,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
         """
         mode = context.get_abstract_state(self._mode).get_value()
         start = mode.last_time
-        now = max(context.get_time() - _PICKUP_S, start)
+        now = max(context.get_time() - self._lag, start)
         dt = now - start
         x = context.get_discrete_state(self._x).value().tolist()
         R, v, p = tuple(x[_R]), tuple(x[_V]), tuple(x[_P])
