@@ -222,7 +222,7 @@ def test_the_float_step_is_the_reference_step(scale):
     np.testing.assert_allclose(b3, E[:3, 4], atol=1e-14)
 
 
-def _run(R_err, duration=3.0, **kwargs):
+def _run(R_err, duration=3.0, v_hat=(0.0, 0.0, 0.0), **kwargs):
     """The observer on the prescribed motion with 30 Hz held frames, from
     R̃(0) = R_err; returns the error log and the mode output."""
     observer = _observer(**kwargs)
@@ -231,7 +231,7 @@ def _run(R_err, duration=3.0, **kwargs):
     context = simulator.get_mutable_context()
     R0, _, _, _ = rb.pose(0.0)
     observer.set_estimate(observer.GetMyMutableContextFromRoot(context),
-                          R_err.T @ R0, np.zeros(3), np.zeros(3))
+                          R_err.T @ R0, np.array(v_hat), np.zeros(3))
     log = []
     for t in np.arange(0.01, duration + 1e-9, 0.01):
         simulator.AdvanceTo(t)
@@ -391,3 +391,15 @@ def test_the_pickup_delay_does_not_change_the_estimate():
     with pytest.raises(ValueError, match="pickup_s"):
         SampledHybridObserver(rb.LANDMARKS_6_1, rb.GRAVITY,
                               ObserverConfig(), imu_period=DT, pickup_s=DT)
+
+
+def test_kabsch_initialization_converges_without_a_jump():
+    """``initialization: kabsch`` on the sampled form: (R̂, p̂) from the
+    first frame (carried from its capture to the step's start), so from
+    180° and 1 m off no jump is needed (v̂ stays the given one: the
+    true velocity here, the motion's 0.5 m/s)."""
+    log, mode = _run(rodrigues(np.pi, [0.3, -0.8, 0.52]), duration=0.1,
+                     v_hat=rb.pose(0.0)[2], initialization="kabsch")
+    assert mode[0] == 0
+    assert log[:, 1].max() < 0.5  # degrees, from the first sample on
+    assert log[:, 2].max() < 0.01  # metres
