@@ -10,7 +10,9 @@ of the two hybrid blocks:
   the flow of docs/math.md §2.3 and jumps through a witness function (the
   default; the paper's form); ``sampled`` = the same observer as one
   discrete update at the IMU's rate, the exact step of docs/math.md §2.5
-  (needs a sampled IMU).
+  (``observer.sampled.SampledHybridObserver``; needs a sampled IMU). The
+  invariant EKF (``observer.kind: invariant_ekf``) is a discrete filter at
+  the IMU's rate already and is the same block under either form.
 * ``controller_form``: ``continuous`` = the HybridTaskSpaceController,
   whose θ is a continuous state and whose jumps fire through a witness
   function, sampled by a zero-order hold at ``controller.rate_hz`` (the

@@ -115,6 +115,12 @@ def test_one_tick_is_the_exact_step():
     assert observer.GetOutputPort("residual").Eval(context)[0] == \
         pytest.approx(expected, rel=1e-12)
     assert expected > 1e-3  # the estimate is still off: a real check
+    # The normalized residual (covariance unconnected: the floor σ₀ alone):
+    # Σ‖e_i‖² / (3 m σ₀²) of the same moved frame.
+    e_now = rb.LANDMARKS_6_1 - p - y_now @ R.T
+    sigma0 = ObserverConfig().residual_floor_m
+    assert observer.GetOutputPort("normalized_residual").Eval(context)[0] \
+        == pytest.approx(np.sum(e_now**2) / (3 * 4 * sigma0**2), rel=1e-9)
     np.testing.assert_array_equal(
         observer.GetOutputPort("mode").Eval(context), [0, 0, 0])
     # Between ticks the estimate is carried on the IMU alone.

@@ -59,7 +59,6 @@ from pydrake.systems.framework import (
     BasicVector,
     EventStatus,
     LeafSystem,
-    ValueProducer,
 )
 
 from drake_vio.landmarks import validate_landmarks
@@ -95,14 +94,16 @@ class SampledObserverMode(ObserverMode):
             the estimate to the present between ticks (None before one).
         residual: the ``residual`` output at the last tick [m] (∞ before
             one, or with too few landmarks).
-        normalized_residual: the ``normalized_residual`` output at the
-            last tick (∞ likewise).
+        held_map: what the ``normalized_residual`` output needs of the
+            last tick, (A, b, geometry, rows y_i, their covariances Σ_i)
+            with R̂y_i + p̂ = A y_i + b for the held frame moved to the
+            tick's sample time (``kernel.held_frame_map``); None = ∞.
     """
 
     last_time: float = 0.0
     reading: tuple | None = None
     residual: float = math.inf
-    normalized_residual: float = math.inf
+    held_map: tuple | None = None
 
 
 def stability_margins(geometry, k_R, k_v2, k_p, dt):
@@ -205,15 +206,10 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             "landmark_covariance", 9 * n)
         self._declare_frame_cache()
 
-        state_mode = {self.discrete_state_ticket(self._x),
-                      self.abstract_state_ticket(self._mode)}
-        # The estimate carried to the present (module docstring).
-        self._now_cache = self.DeclareCacheEntry(
-            "estimate now", ValueProducer(
-                allocate=lambda: AbstractValue.Make((None,) * 3),
-                calc=lambda c, value: value.set_value(self._estimate_now(c))),
-            prerequisites_of_calc=state_mode | {self.time_ticket()})
-        now = {self._now_cache.ticket()}
+        # The estimate carried to the present (module docstring); each
+        # output is cached on these.
+        now = {self.discrete_state_ticket(self._x),
+               self.abstract_state_ticket(self._mode), self.time_ticket()}
         mode = {self.abstract_state_ticket(self._mode)}
         self.DeclareAbstractOutputPort(
             "pose", lambda: AbstractValue.Make(RigidTransform()),
@@ -226,10 +222,10 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             "residual", 1, lambda c, out: out.SetAtIndex(
                 0, c.get_abstract_state(self._mode).get_value().residual),
             prerequisites_of_calc=mode)
+        # Computed when evaluated, from what the tick stored (an output
+        # is cached on its prerequisites: at most once per tick).
         self.DeclareVectorOutputPort(
-            "normalized_residual", 1, lambda c, out: out.SetAtIndex(
-                0, c.get_abstract_state(self._mode).get_value()
-                .normalized_residual),
+            "normalized_residual", 1, self._calc_normalized_residual,
             prerequisites_of_calc=mode)
         self._declare_frame_outputs()
 
@@ -277,7 +273,8 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
     def get_estimate(self, context):
         """(R̂, v̂, p̂) at the context's time: the last tick's estimate
         carried to it on that tick's IMU reading."""
-        return self._now_cache.Eval(context)
+        R, v, p = self._estimate_now(context)
+        return np.reshape(R, (3, 3)), np.array(v), np.array(p)
 
     def get_sampled_state(self, context):
         """(t_k, R̂, v̂, p̂, ΔR, Δv, Δp) as the last tick left them: the
@@ -292,16 +289,16 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
     # ------------------------------------------------------------- helpers
 
     def _estimate_now(self, context):
-        x = context.get_discrete_state(self._x).value()
+        """(R̂, v̂, p̂) at the context's time as float sequences
+        (``get_estimate``)."""
+        x = context.get_discrete_state(self._x).value()[:15].tolist()
         mode = context.get_abstract_state(self._mode).get_value()
-        R, v, p = np.reshape(x[_R], (3, 3)), x[_V], x[_P]
+        R, v, p = x[_R], x[_V], x[_P]
         tau = context.get_time() - mode.last_time
-        if tau <= 0.0 or mode.reading is None:
-            return R.copy(), v.copy(), p.copy()
-        R, v, p = carry_floats(
-            tuple(x[_R].tolist()), tuple(v.tolist()), tuple(p.tolist()),
-            mode.reading[0], mode.reading[1], self._g_floats, tau)
-        return np.reshape(R, (3, 3)), np.array(v), np.array(p)
+        if tau > 0.0 and mode.reading is not None:
+            R, v, p = carry_floats(R, v, p, mode.reading[0],
+                                   mode.reading[1], self._g_floats, tau)
+        return R, v, p
 
     def _statistics(self, geometry, floats, tau, R, v, increments):
         """(C, s) of the held frame moved by τ with the increments
@@ -315,27 +312,39 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
                                          self._g_floats,
                                          geometry.total_weight)
 
-    def _residuals(self, context, geometry, rows, R, v, p, increments,
-                   tau):
-        """(residual, normalized residual) of the held frame moved by τ at
-        the estimate (R̂, v̂, p̂) (∞ with too few valid landmarks)."""
+    def _residual(self, context, geometry, rows, R, v, p, increments,
+                  tau):
+        """(the residual, the ``held_map`` of ``SampledObserverMode``) of
+        the held frame moved by τ at the estimate (R̂, v̂, p̂) (∞ and None
+        with too few valid landmarks)."""
         if geometry is None:
-            return math.inf, math.inf
+            return math.inf, None
         moved = None if increments is None or tau == 0.0 else (
             (tau,) + tuple(increments))
         A, b = kernel.held_frame_map(R, p, moved, v, self._g_floats)
         points, weights = self._landmark_floats(geometry)
         residual = kernel.landmark_residual(A, b, points, weights, rows,
                                             geometry.total_weight)
-        if self._covariance.HasValue(context):
-            Sigma = np.reshape(self._covariance.Eval(context),
-                               (-1, 3, 3))[geometry.index]
-        else:
+        Sigma = (np.array(self._covariance.Eval(context))
+                 if self._covariance.HasValue(context) else None)
+        return residual, (A, b, geometry, rows, Sigma)
+
+    def _calc_normalized_residual(self, context, output):
+        """r² of ``reference.normalized_residual`` for the held frame as
+        the last tick moved it, at that tick's estimate (∞ when
+        degraded)."""
+        held = context.get_abstract_state(self._mode).get_value().held_map
+        if held is None:
+            output.SetAtIndex(0, math.inf)
+            return
+        A, b, geometry, rows, Sigma = held
+        if Sigma is None:
             Sigma = np.zeros((len(geometry.index), 3, 3))
-        normalized = reference.normalized_residual(
+        else:
+            Sigma = np.reshape(Sigma, (-1, 3, 3))[geometry.index]
+        output.SetAtIndex(0, reference.normalized_residual(
             np.reshape(A, (3, 3)), b, self._p_W[geometry.index], rows,
-            Sigma, self._floor)
-        return residual, normalized
+            Sigma, self._floor))
 
     def _jump(self, R, v, p, q, geometry):
         """``reference.jump`` on the float tuples of the state."""
@@ -365,7 +374,8 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
         # 1. A new frame: the increments restart at its capture, moved to
         # the start of the interval (τ ≤ 0).
         tau = 0.0 if t_c is None else start - t_c
-        if t_c is not None and t_c != frame_time:
+        picked_up = t_c is not None and t_c != frame_time
+        if picked_up:
             D, dv, dp = reference.extrapolated_increments(gyro, accel, tau)
             increments = (tuple(D.ravel().tolist()), tuple(dv.tolist()),
                           tuple(dp.tolist()))
@@ -396,6 +406,13 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
                 C, s = self._statistics(geometry, floats, tau, R, v,
                                         predicted)
         jumped = jumps != mode.jumps
+        # The schedule's residual: at a frame's pickup, the new frame
+        # against the estimate before the step uses it (as the continuous
+        # form's housekeeping at the pickup sees it).
+        scheduled_residual = None
+        if self._schedule is not None and picked_up:
+            scheduled_residual = self._residual(
+                context, geometry, rows, R, v, p, predicted, tau)[0]
         # 3. The step.
         k_R = self._k_R
         if self._schedule is not None and mode.settled and not jumped:
@@ -418,17 +435,21 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
                 f"SampledHybridObserver: the estimate became non-finite at "
                 f"t = {now:.6g} s")
         # 4. The residual at the sample time; the schedule.
-        residual, normalized = self._residuals(
+        residual, held_map = self._residual(
             context, geometry, rows, R, v, p, predicted,
             0.0 if t_c is None else now - t_c)
         new_mode = replace(
             mode, jumps=jumps, last_q=last_q, frame_time=frame_time,
             initialized=initialized, last_time=now,
             reading=(tuple(gyro), tuple(accel)), residual=residual,
-            normalized_residual=normalized)
-        if self._schedule is not None:
-            new_mode = scheduled_mode(self._schedule, new_mode, now,
-                                      residual, jumped)
+            held_map=held_map)
+        if self._schedule is not None and t_c is None:
+            scheduled_residual = residual  # no pickups to wait for
+        if scheduled_residual is not None or jumped:
+            new_mode = scheduled_mode(
+                self._schedule, new_mode, now, math.inf
+                if scheduled_residual is None else scheduled_residual,
+                jumped)
         state.get_mutable_discrete_state(self._x).SetFromVector(
             R + v + p + increments[0] + increments[1] + increments[2])
         state.get_mutable_abstract_state(self._mode).set_value(new_mode)
@@ -437,12 +458,13 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
     # ------------------------------------------------------------ outputs
 
     def _calc_pose(self, context, output):
-        R, _, p = self.get_estimate(context)
-        output.set_value(RigidTransform(RotationMatrix(R), p))
+        R, _, p = self._estimate_now(context)
+        output.set_value(RigidTransform(
+            RotationMatrix(np.array(R).reshape(3, 3)), np.array(p)))
 
     def _calc_estimate(self, context, output):
-        R, v, p = self.get_estimate(context)
-        output.SetFromVector(np.concatenate([R.ravel(), v, p]))
+        R, v, p = self._estimate_now(context)
+        output.SetFromVector(list(R) + list(v) + list(p))
 
     def _calc_mode(self, context, output):
         mode = context.get_abstract_state(self._mode).get_value()
