@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import rigid_body_truth as rb
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from drake_vio.lie import (
     expm_se23,
@@ -30,11 +31,11 @@ GEOMETRY = landmark_geometry(rb.LANDMARKS_6_1, [1] * 4,
                              ObserverGains(landmark_weight=0.25))
 
 
-def _observer(imu_period=DT, **kwargs):
+def _observer(imu_period=DT, pickup_s=1e-6, **kwargs):
     return SampledHybridObserver(
         rb.LANDMARKS_6_1, rb.GRAVITY,
         ObserverConfig(landmark_weight=0.25, **kwargs),
-        imu_period=imu_period)
+        imu_period=imu_period, pickup_s=pickup_s)
 
 
 def _fixed(observer, y, valid=None, gyro=(0.3, -0.2, 0.5),
@@ -409,3 +410,59 @@ def test_kabsch_initialization_converges_without_a_jump():
     assert mode[0] == 0
     assert log[:, 1].max() < 0.5  # degrees, from the first sample on
     assert log[:, 2].max() < 0.01  # metres
+
+
+class _MeanImu(LeafSystem):
+    """The prescribed motion's IMU as a sampled IMU reports it
+    (``imu.sampling: mean``): each sample at t_k the mean of ω, a over
+    [t_k − dt, t_k] (Gauss–Legendre), held until the next."""
+
+    def __init__(self):
+        super().__init__()
+        self._nodes, self._weights = np.polynomial.legendre.leggauss(6)
+        self._s = self.DeclareDiscreteState(6)
+        self.DeclarePeriodicDiscreteUpdateEvent(DT, 0.0, self._sample)
+        self.DeclareInitializationDiscreteUpdateEvent(self._first)
+        ticket = {self.discrete_state_ticket(self._s)}
+        for name, part in (("gyro", slice(0, 3)), ("accel", slice(3, 6))):
+            self.DeclareVectorOutputPort(
+                name, 3, lambda c, o, part=part: o.SetFromVector(
+                    c.get_discrete_state(self._s).value()[part]),
+                prerequisites_of_calc=ticket)
+
+    def _first(self, context, state):
+        state.set_value(self._s, np.concatenate(rb.imu(context.get_time())))
+
+    def _sample(self, context, state):
+        t = context.get_time() - 0.5 * DT + 0.5 * DT * self._nodes
+        values = np.array([np.concatenate(rb.imu(ti)) for ti in t])
+        state.set_value(self._s, 0.5 * self._weights @ values)
+
+
+def test_with_interval_means_the_estimate_is_on_time():
+    """Started at the truth, with exact interval-mean IMU samples and
+    30 Hz held frames, the sampled form stays on the motion (0.5 m/s) to
+    micrometres: each reading is used over the interval it describes, and
+    between ticks the estimate is carried to the present (a 1 ms lag
+    would show as 0.5 mm)."""
+    builder = DiagramBuilder()
+    truth = builder.AddSystem(rb.RigidBodyTruth(rb.LANDMARKS_6_1, 30.0))
+    imu = builder.AddSystem(_MeanImu())
+    observer = builder.AddSystem(_observer(pickup_s=1e-3))
+    for name in ("landmarks", "landmark_valid", "capture_time"):
+        builder.Connect(truth.GetOutputPort(name),
+                        observer.GetInputPort(name))
+    for name in ("gyro", "accel"):
+        builder.Connect(imu.GetOutputPort(name), observer.GetInputPort(name))
+    simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    R0, p0, v0, _ = rb.pose(0.0)
+    observer.set_estimate(observer.GetMyMutableContextFromRoot(context), R0,
+                          v0, p0)
+    errors = []
+    for t in np.arange(0.5, 1.5, 0.0013):
+        simulator.AdvanceTo(t)
+        _, _, p_hat = observer.get_estimate(
+            observer.GetMyContextFromRoot(context))
+        errors.append(np.linalg.norm(p_hat - rb.pose(t)[1]))
+    assert max(errors) < 1e-5, max(errors)  # measured 1.2 µm
