@@ -318,14 +318,22 @@ def estimator_costs(calls=2000):
     return out
 
 
-# The loops timed, by name: (scenario, YAML merged over it). The last two
-# are the same scenarios on the integrators they used before (error-
-# controlled RK3; RK2 on the 1 ms grid), to show what the scenarios' own
-# integrators buy (docs/performance.md).
+# The loops timed, by name: (scenario, YAML merged over it). The
+# ``_sampled`` and ``_continuous`` loops are the same scenarios with the
+# other forms of the two hybrid blocks (drake_vio/loop.py; hydraulic ships
+# the sampled ones, realistic the continuous ones); the last two are the
+# same scenarios on the integrators they used before (error-controlled
+# RK3; RK2 on the 1 ms grid), to show what the scenarios' own integrators
+# buy (docs/performance.md).
+_SAMPLED = "loop: {observer_form: sampled, controller_form: sampled}"
+_CONTINUOUS = ("loop: {observer_form: continuous, "
+               "controller_form: continuous}")
 LOOPS = {
     "paper": ("paper", None),
     "realistic": ("realistic", None),
     "hydraulic": ("hydraulic", None),
+    "realistic_sampled": ("realistic", _SAMPLED),
+    "hydraulic_continuous": ("hydraulic", _CONTINUOUS),
     "paper_rk3_error_controlled": (
         "paper", "simulator: {integration_scheme: runge_kutta3, "
                  "use_error_control: true, accuracy: 1.0e-4}"),
@@ -404,6 +412,10 @@ def run(duration=None, repeat=3):
         "realistic_over_cpp": rtf["realistic"] / yardstick("realistic"),
         "paper_over_realistic": rtf["paper"] / rtf["realistic"],
         "hydraulic_over_realistic": rtf["hydraulic"] / rtf["realistic"],
+        "realistic_sampled_over_realistic": rtf["realistic_sampled"]
+        / rtf["realistic"],
+        "hydraulic_over_hydraulic_continuous": rtf["hydraulic"]
+        / rtf["hydraulic_continuous"],
         "paper_over_paper_rk3": rtf["paper"]
         / rtf["paper_rk3_error_controlled"],
         "realistic_over_realistic_rk2": rtf["realistic"]
@@ -544,6 +556,9 @@ def main(duration=None, repeat=3):
     rows = [("paper closed loop", results["paper"]),
             ("realistic closed loop", results["realistic"]),
             ("hydraulic closed loop", results["hydraulic"]),
+            ("realistic, sampled forms", results["realistic_sampled"]),
+            ("hydraulic, continuous forms",
+             results["hydraulic_continuous"]),
             ("paper, RK3 1e-4", results["paper_rk3_error_controlled"]),
             ("realistic, RK2", results["realistic_rk2"]),
             *((f"yardstick {name}", results["cpp_joint_space"][name])

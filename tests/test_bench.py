@@ -132,8 +132,25 @@ def test_run_reports_a_same_grid_ratio_per_scenario():
         assert ratios[f"{name}_over_cpp_same_grid"] == pytest.approx(
             results[name]["realtime_factor"]
             / results["cpp_joint_space"][name]["realtime_factor"])
-    for key in ("paper_over_cpp", "realistic_over_cpp"):
+    for key in ("paper_over_cpp", "realistic_over_cpp",
+                "realistic_sampled_over_realistic",
+                "hydraulic_over_hydraulic_continuous"):
         assert math.isfinite(ratios[key]) and ratios[key] > 0
+
+
+def test_the_form_loops_time_the_other_forms():
+    """hydraulic ships the sampled forms and realistic the continuous ones;
+    the bench times each with the other forms beside it."""
+    forms = {name: bench._scenario(name, None).loop for name in
+             ("realistic", "realistic_sampled", "hydraulic",
+              "hydraulic_continuous")}
+    assert forms["hydraulic"].sampled_observer
+    assert forms["hydraulic"].sampled_controller
+    assert forms["realistic_sampled"].sampled_observer
+    assert forms["realistic_sampled"].sampled_controller
+    for name in ("realistic", "hydraulic_continuous"):
+        assert not (forms[name].sampled_observer
+                    or forms[name].sampled_controller)
 
 
 def test_against_times_hydraulic_only_when_both_checkouts_have_it(

@@ -288,6 +288,27 @@ def test_shipped_specs_load():
     for name in ("global_convergence", "realistic_convergence"):
         spec = sweep.load_spec(sweep_spec_path(name))
         assert spec.samples in (1000, 200)
+    for path in sorted(sweep_spec_path("x").parent.glob("*.yaml")):
+        sweep.load_spec(path)
+
+
+def test_the_sampled_sweep_draws_the_continuous_sweeps_samples():
+    """realistic_convergence_sampled differs from realistic_convergence
+    only by the forms of the two hybrid blocks: the same draws, seed and
+    bounds, so the two compare sample by sample."""
+    continuous = sweep.load_spec(sweep_spec_path("realistic_convergence"))
+    sampled = sweep.load_spec(sweep_spec_path(
+        "realistic_convergence_sampled"))
+    assert (sampled.samples, sampled.seed, sampled.success) == (
+        continuous.samples, continuous.seed, continuous.success)
+    for index in (0, 7, 199):
+        assert sweep.sample_values(sampled, index) == \
+            sweep.sample_values(continuous, index)
+        a = sweep.sample_scenario(continuous, index)
+        b = sweep.sample_scenario(sampled, index)
+        assert not a.loop.sampled_observer and b.loop.sampled_observer
+        assert b.loop.sampled_controller
+        assert a.observer.initial_position == b.observer.initial_position
 
 
 def sweep_spec_path(name):

@@ -70,6 +70,15 @@ controller:
 # made the attitude loop ring (peak torque demand 7.7x the slew limit).
 actuation:
   kind: hydraulic
+# Both hybrid blocks in their sampled forms (drake_vio/loop.py): the
+# observer's exact step at the IMU's 200 Hz, the controller's law as one
+# update at its 1 kHz (docs/observer.md and docs/controller.md, "The
+# sampled form"). Seed 0, 24 s, against the continuous forms: tracking
+# 2.06 mm / 0.315 deg against 2.30 mm / 0.387 deg, estimate 1.77 / 1.78
+# mm, 4-14 % less wall time.
+loop:
+  observer_form: sampled
+  controller_form: sampled
 # realistic's integrator: semi-explicit Euler on the 1 ms grid the 1 kHz
 # hold fixes. Against RK3 with error control at 1e-6 (steps <= 0.5 ms),
 # 12 s, seed 0: tracking 2.32 mm / 0.399 deg against 2.24 mm / 0.387 deg,
