@@ -64,6 +64,19 @@ def _quaternion_rate(q, w, d):
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
+def _attitude_innovation(R, C, h):
+    """(x01, x02, x12) of Δ_R = ½k_R((R̂C)ᵀ − R̂C) = [[0, x01, x02],
+    [−x01, 0, x12], [−x02, −x12, 0]], h = ½k_R (row-major R and C)."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
+    return (h * ((r3 * c0 + r4 * c3 + r5 * c6)
+                 - (r0 * c1 + r1 * c4 + r2 * c7)),
+            h * ((r6 * c0 + r7 * c3 + r8 * c6)
+                 - (r0 * c2 + r1 * c5 + r2 * c8)),
+            h * ((r6 * c1 + r7 * c4 + r8 * c7)
+                 - (r3 * c2 + r4 * c5 + r5 * c8)))
+
+
 def flow(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
     """The observer's 20 state derivatives: ``reference.flow`` (§2.3) for
     X̂ = (q̂, v̂, p̂) with the statistics (C, s) now, then the IMU
@@ -87,15 +100,7 @@ def flow(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
     out_p = [v0, v1, v2]
     delta = _ZERO3
     if C is not None:
-        c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
-        h = 0.5 * k_R
-        # Δ_R = [[0, x01, x02], [−x01, 0, x12], [−x02, −x12, 0]]
-        x01 = h * ((r3 * c0 + r4 * c3 + r5 * c6)
-                   - (r0 * c1 + r1 * c4 + r2 * c7))
-        x02 = h * ((r6 * c0 + r7 * c3 + r8 * c6)
-                   - (r0 * c2 + r1 * c5 + r2 * c8))
-        x12 = h * ((r6 * c1 + r7 * c4 + r8 * c7)
-                   - (r3 * c2 + r4 * c5 + r5 * c8))
+        x01, x02, x12 = _attitude_innovation(R, C, 0.5 * k_R)
         s0, s1, s2 = s
         e0 = k_c * (p_c[0] - p0) - (r0 * s0 + r1 * s1 + r2 * s2)
         e1 = k_c * (p_c[1] - p1) - (r3 * s0 + r4 * s1 + r5 * s2)
@@ -214,15 +219,7 @@ def innovation(R, p, C, s, k_c, p_c, k_R, k_v2, k_p):
     """``reference.innovation`` on floats: (δ, Δ_v, Δ_p) with
     hat(δ) = Δ_R = k_R skew(M3 − R̂C) = ½k_R((R̂C)ᵀ − R̂C),
     ē = k_c (p_c − p̂) − R̂s, Δ_v = k_v2 ē, Δ_p = k_p ē − Δ_R p_c."""
-    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
-    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
-    h = 0.5 * k_R
-    x01 = h * ((r3 * c0 + r4 * c3 + r5 * c6)
-               - (r0 * c1 + r1 * c4 + r2 * c7))
-    x02 = h * ((r6 * c0 + r7 * c3 + r8 * c6)
-               - (r0 * c2 + r1 * c5 + r2 * c8))
-    x12 = h * ((r6 * c1 + r7 * c4 + r8 * c7)
-               - (r3 * c2 + r4 * c5 + r5 * c8))
+    x01, x02, x12 = _attitude_innovation(R, C, 0.5 * k_R)
     delta = (-x12, x02, -x01)
     Rs = mat_vec(R, s)
     e_bar = [k_c * (p_c[i] - p[i]) - Rs[i] for i in range(3)]
