@@ -52,7 +52,7 @@ from drake_vio.observer import kernel as observer_kernel
 from drake_vio.observer import reference as observer_reference
 from drake_vio.observer.gains import ObserverGains, landmark_geometry
 from drake_vio.scenario import load_scenario
-from drake_vio.simulate import simulate, start_simulator
+from drake_vio.simulate import run_closed_loop, start_simulator
 
 # The scenarios the yardstick is built for, and the text that makes each
 # one's loop the joint-space baseline.
@@ -61,8 +61,8 @@ _JOINT_SPACE = "controller: {law: joint_space_ik}"
 
 
 def joint_space_yardstick(name, duration=None, friction=True):
-    """The yardstick of scenario ``name``, ready to run: (scenario, handles
-    with ``simulator``).
+    """The yardstick of scenario ``name``, ready to run: (scenario, its
+    ClosedLoop, its started Simulator).
 
     The scenario's own closed loop with ``controller.law: joint_space_ik``
     (IK spline + ``InverseDynamicsController`` + friction compensation:
@@ -82,8 +82,7 @@ def joint_space_yardstick(name, duration=None, friction=True):
         scenario.duration = duration
     handles = build_closed_loop(scenario, log=("state",), estimation=False,
                                 friction=friction)
-    handles["simulator"] = start_simulator(scenario, handles)
-    return scenario, handles
+    return scenario, handles, start_simulator(scenario, handles)
 
 
 def python_leaf_systems(diagram):
@@ -100,33 +99,36 @@ def python_leaf_systems(diagram):
 
 
 def yardstick_realtime_factor(name, duration=None, friction=True):
-    """(real-time factor, handles) of one run of ``joint_space_yardstick``;
-    like ``simulate``, the wall time of ``AdvanceTo`` alone."""
-    scenario, handles = joint_space_yardstick(name, duration, friction)
-    simulator = handles["simulator"]
+    """(real-time factor, ClosedLoop, Simulator) of one run of
+    ``joint_space_yardstick``; like ``simulate``, the wall time of
+    ``AdvanceTo`` alone."""
+    scenario, handles, simulator = joint_space_yardstick(name, duration,
+                                                         friction)
     start = time.perf_counter()
     simulator.AdvanceTo(scenario.duration)
-    return scenario.duration / (time.perf_counter() - start), handles
+    return (scenario.duration / (time.perf_counter() - start), handles,
+            simulator)
 
 
-def _yardstick_entry(name, duration, friction, factors, handles):
+def _yardstick_entry(name, duration, friction, factors, handles,
+                     simulator):
     """The results entry of one scenario's yardstick."""
     scenario = load_scenario(name=name, text=_JOINT_SPACE)
     config = scenario.simulator
     factors = sorted(factors)
-    hold = handles["control_hold"]
+    hold = handles.control_hold
     return {
         "simulated_s": duration if duration is not None
         else scenario.duration,
         "realtime_factor": float(np.median(factors)),
         "realtime_factor_min_max": [factors[0], factors[-1]],
-        "steps": handles["simulator"].get_num_steps_taken(),
+        "steps": simulator.get_num_steps_taken(),
         "integration_scheme": config.integration_scheme,
         "max_step_size": config.max_step_size,
         "use_error_control": config.use_error_control,
         "control_hold_s": None if hold is None else hold.period(),
         "friction": friction,
-        "python_blocks": python_leaf_systems(handles["diagram"])}
+        "python_blocks": python_leaf_systems(handles.diagram)}
 
 
 def _cost_per_call(fn, calls=2000):
@@ -150,13 +152,14 @@ def _isolated_context(system, root_context):
     return context
 
 
-def per_call_costs(handles):
-    """µs per observer derivative and per controller torque output, each
-    system alone with its inputs fixed at their end-of-run values; the
-    state (observer) or the encoder input (controller) is nudged every call
-    so that no cache answers."""
-    root = handles["simulator"].get_context()
-    observer, controller = handles["observer"], handles["controller"]
+def per_call_costs(loop_run):
+    """µs per observer derivative and per controller torque output of
+    ``loop_run`` (a ``simulate.ClosedLoopRun``), each system alone with its
+    inputs fixed at their end-of-run values; the state (observer) or the
+    encoder input (controller) is nudged every call so that no cache
+    answers."""
+    root = loop_run.simulator.get_context()
+    observer, controller = loop_run.loop.observer, loop_run.loop.controller
     observer_context = _isolated_context(observer, root)
     controller_context = _isolated_context(controller, root)
     derivatives = observer.AllocateTimeDerivatives()
@@ -364,18 +367,18 @@ def run(duration=None, repeat=3):
             scenario = _scenario(name, duration)
             print(f"bench {round_ + 1}/{repeat}: {name} "
                   f"({scenario.duration:.0f} s simulated) …", file=sys.stderr)
-            handles, _, wall, _ = simulate(scenario, progress=False)
-            walls[name].append(wall)
+            loop_run = run_closed_loop(scenario, progress=False)
+            walls[name].append(loop_run.wall)
             if name == "paper" and per_call is None:
-                per_call = per_call_costs(handles)
+                per_call = per_call_costs(loop_run)
         for name, friction in yardsticks:
             print(f"bench {round_ + 1}/{repeat}: joint-space yardstick of "
                   f"{name}{'' if friction else ', no friction'} …",
                   file=sys.stderr)
-            factor, handles = yardstick_realtime_factor(name, duration,
-                                                        friction)
+            factor, handles, simulator = yardstick_realtime_factor(
+                name, duration, friction)
             yardsticks[name, friction].append(factor)
-            yardstick_handles[name, friction] = handles
+            yardstick_handles[name, friction] = handles, simulator
     results = {}
     for name, values in walls.items():
         simulated = _scenario(name, duration).duration
@@ -393,7 +396,7 @@ def run(duration=None, repeat=3):
         results[key] = {
             name: _yardstick_entry(name, duration, friction,
                                    yardsticks[name, friction],
-                                   yardstick_handles[name, friction])
+                                   *yardstick_handles[name, friction])
             for name in YARDSTICKS}
     # The old key, kept for readers of earlier figures: it was a second
     # copy of the loop (no joint friction, error-controlled integrator)

@@ -27,7 +27,7 @@ def closed_loop_dot(scenario=None):
     connections; subsystems of the sensor blocks collapsed)."""
     scenario = scenario or load_scenario(name="realistic")
     diagram = build_closed_loop(scenario, log=False,
-                                geometry=True)["diagram"]
+                                geometry=True).diagram
     dot = diagram.GetGraphvizString(max_depth=1)
     ids = {}
 

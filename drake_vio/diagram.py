@@ -45,6 +45,7 @@ from drake_vio.arm import (
     solve_tool_pose_ik,
 )
 from drake_vio.calibration import perturbed_landmarks
+from drake_vio.closed_loop import ClosedLoop
 from drake_vio.controller.joint_space import JointSpaceIkController
 from drake_vio.controller.model import make_controller_plant
 from drake_vio.controller.system import (
@@ -69,14 +70,16 @@ from drake_vio.sensors.stereo import add_stereo_landmark_sensor
 from drake_vio.trajectory import SquareTrajectory
 from drake_vio.validation import scenario_errors
 
-# Blocks of the block diagram, by name ("scene_graph" only with geometry, see
+# Blocks of the block diagram: the names of their systems in the diagram
+# and of their ``ClosedLoop`` fields ("scene_graph" only with geometry, see
 # build_closed_loop).
 BLOCKS = ("plant", "scene_graph", "friction", "imu", "stereo", "encoders",
           "observer", "trajectory", "controller")
 
-_OBSERVER_INPUTS = {"gyro": "imu", "accel": "imu", "landmarks": "stereo",
-                    "landmark_valid": "stereo", "capture_time": "stereo",
-                    "landmark_covariance": "stereo"}
+# The observer's inputs, by the block they come from.
+_IMU_OUTPUTS = ("gyro", "accel")
+_STEREO_OUTPUTS = ("landmarks", "landmark_valid", "capture_time",
+                   "landmark_covariance")
 
 
 def observer_config(scenario):
@@ -188,11 +191,12 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     the friction blocks cost.
 
     Returns:
-        dict with ``diagram``, ``plant``, ``arm``, the blocks by name
-        (``BLOCKS``; ``scene_graph`` None without geometry), ``q0`` (the
-        arm's start: the trajectory's first pose
-        by inverse kinematics), ``X_ST`` (the tool in the IMU frame),
-        ``logs`` (name → VectorLogSink) and ``visualizer`` (or None).
+        ClosedLoop (drake_vio/closed_loop.py): ``diagram``, ``plant``,
+        ``arm``, the blocks (``BLOCKS``; ``scene_graph`` None without
+        geometry; the hydraulic blocks None with torque actuation), ``q0``
+        (the arm's start: the trajectory's first pose by inverse
+        kinematics), ``X_ST`` (the tool in the IMU frame), ``logs`` (name →
+        VectorLogSink), ``visualizer`` (or None) and ``jib`` (or None).
     """
     scenario.validate()
     builder = DiagramBuilder()
@@ -220,7 +224,6 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     plant.Finalize()
     gravity = plant.gravity_field().gravity_vector()
     state = plant.get_state_output_port(arm.model_instance)
-    blocks = {"plant": plant, "scene_graph": scene_graph}
     jib_logs = {}
     if jib is not None:
         # Everything downstream reads the six actuated joints' [q; v]; the
@@ -231,42 +234,41 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     if not estimation and scenario.controller.law != "joint_space_ik":
         raise ValueError("build_closed_loop: only controller.law: "
                          "joint_space_ik runs without the estimation")
-    blocks["friction"] = None
+    friction_block = None
     if friction:
-        friction = builder.AddNamedSystem(
+        friction_block = builder.AddNamedSystem(
             "friction", Friction(plant, arm.model_instance,
                                  joint_friction(scenario.actuation),
                                  joints=None if jib is None else arm.joints))
-        builder.Connect(state, friction.GetInputPort("state"))
-        builder.Connect(friction.GetOutputPort("generalized_force"),
+        builder.Connect(state, friction_block.GetInputPort("state"))
+        builder.Connect(friction_block.GetOutputPort("generalized_force"),
                         plant.get_applied_generalized_force_input_port())
-        blocks["friction"] = friction
     X_err = scenario.observer.extrinsic_error.transform()
-    observer = blocks["imu"] = blocks["stereo"] = blocks["observer"] = None
+    observer = imu = stereo = None
     if estimation:
-        blocks["imu"] = add_imu(builder, plant, arm.imu_frame, scenario.imu)
+        imu = add_imu(builder, plant, arm.imu_frame, scenario.imu)
         X_SC = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
             arm.pose_in_gripper(plant, arm.camera_frame))
-        blocks["stereo"] = add_stereo_landmark_sensor(
+        stereo = add_stereo_landmark_sensor(
             builder, plant, arm.camera_frame, arm.imu_frame,
             scenario.landmarks, scenario.stereo, miscalibration=None
             if scenario.observer.extrinsic_error.is_zero()
             else X_SC.multiply(X_err).multiply(X_SC.inverse()))
-    blocks["encoders"] = add_encoders(builder, plant, arm.model_instance,
-                                      scenario.encoders,
-                                      state=None if jib is None else state)
+    encoders = add_encoders(builder, plant, arm.model_instance,
+                            scenario.encoders,
+                            state=None if jib is None else state)
     if estimation:
         observer = builder.AddNamedSystem("observer", make_observer(
             scenario, perturbed_landmarks(
                 scenario.landmarks, scenario.observer.landmark_map_error_m,
                 scenario.seed), gravity))
-        for port, source in _OBSERVER_INPUTS.items():
-            builder.Connect(blocks[source].GetOutputPort(port),
-                            observer.GetInputPort(port))
-        blocks["observer"] = observer
+        for source, ports in ((imu, _IMU_OUTPUTS),
+                              (stereo, _STEREO_OUTPUTS)):
+            for port in ports:
+                builder.Connect(source.GetOutputPort(port),
+                                observer.GetInputPort(port))
 
     builder.AddNamedSystem("trajectory", trajectory)
-    blocks["trajectory"] = trajectory
 
     errors = scenario.controller.model_errors
     controller_plant, controller_arm = make_controller_plant(
@@ -282,8 +284,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
             "controller", JointSpaceIkController(
                 controller_plant, controller_arm, scenario.trajectory,
                 config, _IK_GUESS))
-        blocks["controller"] = controller
-        builder.Connect(blocks["encoders"].GetOutputPort("joint_state"),
+        builder.Connect(encoders.GetOutputPort("joint_state"),
                         controller.GetInputPort("joint_state"))
     else:
         controller = builder.AddNamedSystem(
@@ -292,7 +293,6 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
                 controller_config(scenario), sampled_period=(
                     1.0 / scenario.controller.rate_hz
                     if scenario.loop.sampled_controller else None)))
-        blocks["controller"] = controller
         if scenario.controller.feedback == "visual_inertial":
             builder.Connect(observer.GetOutputPort("pose"),
                             controller.GetInputPort("estimated_pose"))
@@ -307,13 +307,13 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         # (proprioceptive: the controller's pose is its model's forward
         # kinematics of the encoders; it engages at once, and the observer
         # runs beside it for the estimate's figures only)
-        builder.Connect(blocks["encoders"].GetOutputPort("joint_state"),
+        builder.Connect(encoders.GetOutputPort("joint_state"),
                         controller.GetInputPort("joint_state"))
         for port in ("desired_pose", "desired_twist", "desired_twist_rate"):
             builder.Connect(trajectory.GetOutputPort(port),
                             controller.GetInputPort(port))
     torque = controller.GetOutputPort("torque")
-    blocks["control_hold"] = None
+    hold = None
     demand = torque
     # The sampled form holds its own torque between samples.
     sampled = (scenario.loop.sampled_controller
@@ -323,11 +323,13 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
             1.0 / scenario.controller.rate_hz, plant.num_actuators()))
         builder.Connect(torque, hold.get_input_port())
         demand = hold.get_output_port()
-        blocks["control_hold"] = hold
     hydraulic_logs = {}
+    lift_cylinder = tilt_cylinder = actuator_controller = None
+    rotary_actuators = None
     if scenario.actuation.hydraulic:
-        hydraulic_logs = _add_hydraulic_actuation(
-            builder, scenario, plant, arm, state, demand, blocks)
+        (hydraulic_logs, (lift_cylinder, tilt_cylinder), actuator_controller,
+         rotary_actuators) = _add_hydraulic_actuation(
+            builder, scenario, plant, state, demand, encoders)
     else:
         builder.Connect(demand, plant.get_actuation_input_port())
 
@@ -353,8 +355,14 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     diagram = builder.Build()
     diagram.set_name("drake_vio_closed_loop")
     q0 = start_configuration(scenario, plant, arm, trajectory)
-    return dict(diagram=diagram, arm=arm, q0=q0, X_ST=X_ST, logs=logs,
-                visualizer=visualizer, jib=jib, **blocks)
+    return ClosedLoop(
+        diagram=diagram, plant=plant, arm=arm, q0=q0, X_ST=X_ST, logs=logs,
+        visualizer=visualizer, jib=jib, scene_graph=scene_graph,
+        friction=friction_block, imu=imu, stereo=stereo, encoders=encoders,
+        observer=observer, trajectory=trajectory, controller=controller,
+        control_hold=hold, lift_cylinder=lift_cylinder,
+        tilt_cylinder=tilt_cylinder, actuator_controller=actuator_controller,
+        rotary_actuators=rotary_actuators)
 
 
 def _split_state(builder, plant, arm, state):
@@ -370,14 +378,14 @@ def _split_state(builder, plant, arm, state):
     return tuple(ports)
 
 
-def plant_states(handles, data):
+def plant_states(loop: ClosedLoop, data):
     """The plant's [q; v] at each logged sample: ``state`` (the actuated
     joints) with, on a flexible arm, ``jib_deflection`` put back."""
     states = data["state"][1]
-    arm = handles["arm"]
+    arm = loop.arm
     if arm.flex_joint is None:
         return states
-    plant = handles["plant"]
+    plant = loop.plant
     flex = data["jib_deflection"][1]
     n = min(len(states), len(flex))
     nq = plant.num_positions()
@@ -402,8 +410,8 @@ def joint_friction(actuation):
     return friction
 
 
-def _add_hydraulic_actuation(builder, scenario, plant, arm, state, demand,
-                             blocks):
+def _add_hydraulic_actuation(builder, scenario, plant, state, demand,
+                             encoders):
     """Puts the valves, cylinders, rotary actuators and the force loop
     between the held torque ``demand`` and the plant (docs/hydraulics.md
     §6)::
@@ -414,7 +422,9 @@ def _add_hydraulic_actuation(builder, scenario, plant, arm, state, demand,
                                                                    │
                                                       plant actuation ◀┘
 
-    Returns the ports to log, by log name."""
+    Returns (the ports to log by log name, the cylinders in
+    ``CYLINDER_JOINTS`` order, the actuator controller, the rotary
+    actuators)."""
     actuation = scenario.actuation
     # ``state`` holds the six actuated joints' [q; v] (in JOINT_NAMES order,
     # also on a flexible arm).
@@ -426,7 +436,6 @@ def _add_hydraulic_actuation(builder, scenario, plant, arm, state, demand,
             f"{joint_name}_cylinder", HydraulicCylinder(
                 actuation, joint_name, index, nq))
         builder.Connect(state, cylinder.GetInputPort("state"))
-        blocks[f"{joint_name}_cylinder"] = cylinder
         cylinders.append(cylinder)
     pressures = builder.AddNamedSystem("chamber_pressures",
                                        Multiplexer([2, 2]))
@@ -449,9 +458,8 @@ def _add_hydraulic_actuation(builder, scenario, plant, arm, state, demand,
     control = builder.AddNamedSystem("actuator_controller",
                                      ActuatorController(
                                          actuation, indices, nq, period))
-    blocks["actuator_controller"] = control
     builder.Connect(demand, control.GetInputPort("torque_demand"))
-    builder.Connect(blocks["encoders"].GetOutputPort("joint_state"),
+    builder.Connect(encoders.GetOutputPort("joint_state"),
                     control.GetInputPort("joint_state"))
     builder.Connect(measured, control.GetInputPort("pressures"))
     spools = builder.AddNamedSystem("spool_commands", Demultiplexer(2, 1))
@@ -469,7 +477,6 @@ def _add_hydraulic_actuation(builder, scenario, plant, arm, state, demand,
     rotary = builder.AddNamedSystem(
         "rotary_actuators", FirstOrderLowPassFilter(
             1.0 / (2.0 * np.pi * np.asarray(actuation.rotary_bandwidth_hz))))
-    blocks["rotary_actuators"] = rotary
     builder.Connect(demand, rotary_demand.get_input_port())
     builder.Connect(rotary_demand.get_output_port(), rotary.get_input_port())
     rotary_out = builder.AddNamedSystem(
@@ -496,34 +503,34 @@ def _add_hydraulic_actuation(builder, scenario, plant, arm, state, demand,
         logs[name] = both.get_output_port()
     logs["chamber_pressure_pa"] = pressures.get_output_port()
     logs["force_demand_n"] = control.GetOutputPort("force_demand")
-    return logs
+    return logs, tuple(cylinders), control, rotary
 
 
-def set_actuation_state(scenario, handles, root_context, q0):
+def set_actuation_state(scenario, loop: ClosedLoop, root_context, q0):
     """Starts the actuators holding the arm still at ``q0``: the rotary
     actuators' torque and each cylinder's pressures (``hold_pressures``)
     give the gravity torque there, with the spools closed."""
     if not scenario.actuation.hydraulic:
         return
-    plant, arm = handles["plant"], handles["arm"]
+    plant, arm = loop.plant, loop.arm
     plant_context = plant.GetMyMutableContextFromRoot(root_context)
     plant.SetPositions(plant_context, q0)
     gravity = -plant.CalcGravityGeneralizedForces(plant_context)
     hold = gravity[[j.velocity_start() for j in arm.joints]]
     q0 = np.asarray(q0)[[j.position_start() for j in arm.joints]]
-    rotary = handles["rotary_actuators"]
+    rotary = loop.rotary_actuators
     rotary.set_initial_output_value(
         rotary.GetMyMutableContextFromRoot(root_context),
         hold[[JOINT_NAMES.index(j) for j in ROTARY_JOINTS]])
     forces = []
-    for joint_name in CYLINDER_JOINTS:
-        cylinder = handles[f"{joint_name}_cylinder"]
+    for joint_name, cylinder in zip(CYLINDER_JOINTS, loop.cylinders,
+                                    strict=True):
         i = JOINT_NAMES.index(joint_name)
         force = hold[i] / cylinder.model.lever(q0[i])
         cylinder.set_state(cylinder.GetMyMutableContextFromRoot(root_context),
                            0.0, cylinder.model.hold_pressures(force))
         forces.append(force)
-    control = handles["actuator_controller"]
+    control = loop.actuator_controller
     control.set_state(control.GetMyMutableContextFromRoot(root_context),
                       forces)
 

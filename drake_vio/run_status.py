@@ -131,7 +131,7 @@ class RunMonitor:
     """The simulator monitor of one closed-loop run.
 
     Args:
-        handles: ``build_closed_loop``'s handles.
+        handles: ``build_closed_loop``'s ClosedLoop.
         config: FailureConfig.
         progress: None, or a monitor to call first (progress lines).
         estimate_in_loop: the controller acts on the observer's estimate;
@@ -145,22 +145,20 @@ class RunMonitor:
         self._config = config
         self._estimate_in_loop = estimate_in_loop
         self._progress = progress
-        self._plant = handles["plant"]
-        self._arm = handles["arm"]
-        self._observer = handles["observer"]
-        self._controller = handles["controller"]
-        self._trajectory = handles["trajectory"]
-        self._torque = (handles["control_hold"].get_output_port()
-                        if handles.get("control_hold") is not None else
+        self._plant = handles.plant
+        self._arm = handles.arm
+        self._observer = handles.observer
+        self._controller = handles.controller
+        self._trajectory = handles.trajectory
+        self._torque = (handles.control_hold.get_output_port()
+                        if handles.control_hold is not None else
                         self._controller.GetOutputPort("torque"))
-        self._X_ST = handles["X_ST"]
+        self._X_ST = handles.X_ST
         self._effort = np.array([
             self._plant.get_joint_actuator(i).effort_limit()
             for i in self._plant.GetJointActuatorIndices(
                 self._arm.model_instance)])
-        self._cylinders = [handles[name] for name in ("lift_cylinder",
-                                                      "tilt_cylinder")
-                           if handles.get(name) is not None]
+        self._cylinders = list(handles.cylinders)
         self._fault_since = {}
         self._next_check = 0.0
         self._lost_since = None

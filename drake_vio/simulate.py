@@ -6,6 +6,7 @@ writes them, the figures and the replay all at once or not at all.
 
 import json
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common import RandomGenerator
@@ -15,6 +16,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from drake_vio.actuation.config import BAR, CYLINDER_JOINTS
 from drake_vio.actuation.geometry import mounts
 from drake_vio.arm import JOINT_NAMES
+from drake_vio.closed_loop import ClosedLoop
 from drake_vio.diagram import (
     build_closed_loop,
     plant_states,
@@ -59,15 +61,43 @@ class RunFailedError(RuntimeError):
         self.metrics = metrics
 
 
+@dataclass(frozen=True)
+class ClosedLoopRun:
+    """One run of a closed loop (``run_closed_loop``).
+
+    Attributes:
+        loop: The ClosedLoop that ran.
+        simulator: Its Simulator, at the end of the run.
+        data: Log name → (sample times, samples), copied out of the logs.
+        wall: Wall time of ``AdvanceTo`` alone, in seconds.
+        status: The run's ``run_status.RunStatus``.
+    """
+
+    loop: ClosedLoop
+    simulator: Simulator
+    data: dict
+    wall: float
+    status: RunStatus
+
+
 def simulate(scenario, meshcat=None, progress=True, geometry=None,
-             handles=None):
-    """Builds (unless ``handles`` of a built diagram are given) and runs
-    the closed loop; returns (handles, data, wall, status).
+             handles: ClosedLoop | None = None):
+    """Builds (unless ``handles``, a built ClosedLoop, is given) and runs
+    the closed loop; returns (handles, data, wall, status) (the simulator
+    too: ``run_closed_loop``).
 
     The run ends early, cleanly, when the ``RunMonitor`` finds a failure
     or the simulation raises; ``status`` (a ``run_status.RunStatus``)
     says which, and ``data`` holds the logs up to then.
     """
+    run = run_closed_loop(scenario, meshcat, progress, geometry, handles)
+    return run.loop, run.data, run.wall, run.status
+
+
+def run_closed_loop(scenario, meshcat=None, progress=True, geometry=None,
+                    handles: ClosedLoop | None = None) -> ClosedLoopRun:
+    """``simulate``, returning the whole ClosedLoopRun (the Simulator
+    with its end-of-run context included)."""
     if handles is None:
         visualize = None if meshcat is None else (
             lambda builder, scene_graph: replay.add_visualizer(
@@ -77,7 +107,7 @@ def simulate(scenario, meshcat=None, progress=True, geometry=None,
     context = simulator.get_mutable_context()
     # The initial estimate comes from the scenario, not from the diagram's
     # defaults, so that a diagram built for another sample can be reused.
-    o, observer = scenario.observer, handles["observer"]
+    o, observer = scenario.observer, handles.observer
     observer.set_estimate(
         observer.GetMyMutableContextFromRoot(context),
         RollPitchYaw(np.radians(o.initial_rpy_deg)).ToRotationMatrix()
@@ -88,8 +118,8 @@ def simulate(scenario, meshcat=None, progress=True, geometry=None,
         scenario.duration) if progress else None,
         estimate_in_loop=estimate_in_loop)
     simulator.set_monitor(monitor)
-    if handles["visualizer"] is not None:
-        handles["visualizer"].StartRecording()
+    if handles.visualizer is not None:
+        handles.visualizer.StartRecording()
     start = time.perf_counter()
     status = None
     seen = visible_landmarks(scenario, handles)
@@ -110,7 +140,7 @@ def simulate(scenario, meshcat=None, progress=True, geometry=None,
     if status is None:
         status = monitor.status
     data = {}
-    for name, log in handles["logs"].items():
+    for name, log in handles.logs.items():
         entry = log.FindLog(context)
         data[name] = (entry.sample_times().copy(), entry.data().T.copy())
     if status.status == "ok" and "controller_mode" in data:
@@ -118,33 +148,32 @@ def simulate(scenario, meshcat=None, progress=True, geometry=None,
         status = engagement_status(
             *data["controller_mode"], tr.start_s,
             tr.start_s + 4 * tr.seconds_per_side) or status
-    handles["simulator"] = simulator
-    return handles, data, wall, status
+    return ClosedLoopRun(handles, simulator, data, wall, status)
 
 
-def start_simulator(scenario, handles):
+def start_simulator(scenario, handles: ClosedLoop):
     """The Simulator of a built loop (``handles``) as every run starts it:
     the scenario's integrator (``ApplySimulatorConfig`` of its
     ``simulator`` section) and accuracy, the random context of its seed,
     the arm at ``q0`` and the actuators holding it there."""
-    diagram, plant = handles["diagram"], handles["plant"]
+    diagram, plant = handles.diagram, handles.plant
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
     context.SetAccuracy(scenario.simulator.accuracy)
     diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
     plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
-                       handles["q0"])
-    set_actuation_state(scenario, handles, context, handles["q0"])
+                       handles.q0)
+    set_actuation_state(scenario, handles, context, handles.q0)
     return simulator
 
 
 def visible_landmarks(scenario, handles):
     """Which landmarks the camera sees from the start pose q(0) (the
     stereo sensor's own visibility test on the exact geometry)."""
-    plant, arm = handles["plant"], handles["arm"]
+    plant, arm = handles.plant, handles.arm
     context = plant.CreateDefaultContext()
-    plant.SetPositions(context, handles["q0"])
+    plant.SetPositions(context, handles.q0)
     X_CW = plant.CalcRelativeTransform(context, arm.camera_frame,
                                        plant.world_frame())
     p_C = X_CW.multiply(np.asarray(scenario.landmarks, dtype=float).T).T
@@ -153,7 +182,7 @@ def visible_landmarks(scenario, handles):
 
 def series(scenario, handles, data):
     """Time series behind the metrics and figures."""
-    plant, arm = handles["plant"], handles["arm"]
+    plant, arm = handles.plant, handles.arm
     t, states = data["state"][0], plant_states(handles, data)
     n = min(len(t), len(states), len(data["estimate"][0]))  # (stopped early)
     t, states = t[:n], states[:n]
@@ -161,8 +190,8 @@ def series(scenario, handles, data):
     X_WT = frame_poses(plant, arm.tool_frame, states)
     estimate = data["estimate"][1][:n]
     X_WS_hat = estimated_poses(estimate)
-    X_WT_hat = [X.multiply(handles["X_ST"]) for X in X_WS_hat]
-    trajectory = handles["trajectory"]
+    X_WT_hat = [X.multiply(handles.X_ST) for X in X_WS_hat]
+    trajectory = handles.trajectory
     X_WT_desired = [trajectory.motion(ti)[0] for ti in t]
     est_att, est_pos = pose_errors(X_WS, X_WS_hat)
     v_true = frame_velocities(plant, arm.imu_frame, states)
@@ -184,9 +213,9 @@ def series(scenario, handles, data):
 def _initial_errors(scenario, handles):
     """(attitude [°], position [m]) of the initial estimate against the
     true IMU pose at q(0)."""
-    plant, arm = handles["plant"], handles["arm"]
+    plant, arm = handles.plant, handles.arm
     context = plant.CreateDefaultContext()
-    plant.SetPositions(context, handles["q0"])
+    plant.SetPositions(context, handles.q0)
     X_WS = plant.CalcRelativeTransform(context, plant.world_frame(),
                                        arm.imu_frame)
     o = scenario.observer
@@ -243,7 +272,7 @@ def metrics(scenario, handles, data, wall, s, status=None):
 
     lap = lap_of(t)
     torque_t, torque = data["torque"]
-    warnings, limits = limit_metrics(handles["plant"], handles["arm"],
+    warnings, limits = limit_metrics(handles.plant, handles.arm,
                                      data["state"][1], torque)
     effort = np.array(limits["torque"]["effort_limit_nm"])
     saturated = np.any(np.abs(torque) > effort, axis=1)
@@ -400,7 +429,7 @@ def jib_metrics(handles, data, s, lap):
     angle's peak; the compliant joint's numbers as built."""
     deflection = s["tool_deflection_m"]
     theta = data["jib_deflection"][1][:len(deflection), 0]
-    jib = handles["jib"]
+    jib = handles.jib
     any_lap = bool(lap.any())
     vibration = vibration_of(s["t"], deflection, VIBRATION_WINDOW_S)
     return {
@@ -457,7 +486,9 @@ def hydraulic_metrics(scenario, data, lap_of):
     }
 
 
-def _record_scene(meshcat, scenario, handles, s):
+def _record_scene(meshcat, scenario, handles, s, states):
+    """The replay's scene: ``states``, the plant's [q; v] at each logged
+    sample (``plant_states``)."""
     replay.add_landmarks(meshcat, scenario.landmarks)
     replay.add_frustum(meshcat, scenario.stereo, depth=1.2, path="camera")
     desired = np.array([X.translation() for X in s["X_WT_desired"]]).T
@@ -465,9 +496,9 @@ def _record_scene(meshcat, scenario, handles, s):
                         replay.DESIRED_COLOR)
     replay.add_triad(meshcat, "tool_true", length=0.3)
     replay.add_triad(meshcat, "tool_estimate", length=0.3, opacity=0.4)
-    plant, arm = handles["plant"], handles["arm"]
+    plant, arm = handles.plant, handles.arm
     t = s["t"]
-    cameras = frame_poses(plant, arm.camera_frame, handles["states"])
+    cameras = frame_poses(plant, arm.camera_frame, states)
     step = 3
     replay.animate(meshcat, "camera", t[::step], cameras[::step])
     replay.animate(meshcat, "tool_true", t[::step], s["X_WT"][::step])
@@ -475,12 +506,12 @@ def _record_scene(meshcat, scenario, handles, s):
                    s["X_WT_hat"][::step])
     if scenario.actuation.hydraulic:
         _record_cylinders(meshcat, scenario, handles, t[::step],
-                          handles["states"][::step])
+                          states[::step])
     # The view takes in the arm (its bodies along the run), the whole
     # square, the landmarks and the camera.
     tr = scenario.trajectory
     bodies = [frame_poses(plant, plant.get_body(index).body_frame(),
-                          handles["states"][::50])
+                          states[::50])
               for index in plant.GetBodyIndices(arm.model_instance)]
     replay.frame_workspace(meshcat, np.vstack([
         square_corners(tr.center, tr.side, tr.plane),
@@ -492,7 +523,7 @@ def _record_scene(meshcat, scenario, handles, s):
 def _record_cylinders(meshcat, scenario, handles, times, states):
     """The lift and tilt cylinders between their mounts, moving with the
     joints (``geometry.mounts``)."""
-    plant, arm = handles["plant"], handles["arm"]
+    plant, arm = handles.plant, handles.arm
     for name in CYLINDER_JOINTS:
         params = scenario.actuation.cylinder(name)
         joint = arm.joints[JOINT_NAMES.index(name)]
@@ -554,8 +585,8 @@ def write_results(scenario, out_dir, meshcat=None, progress=True,
         write_tum(stage / "estimate.tum", s["t"], s["X_WS_hat"])
         figures.closed_loop_figures(scenario, data, s, result, stage)
         if meshcat is not None and replay_file:
-            handles["states"] = plant_states(handles, data)
-            _record_scene(meshcat, scenario, handles, s)
+            _record_scene(meshcat, scenario, handles, s,
+                          plant_states(handles, data))
             replay.write_replay(meshcat, stage / "replay.html")
         (stage / "scenario.yaml").write_text(dump_scenario(scenario))
         with open(stage / "provenance.json", "w") as f:

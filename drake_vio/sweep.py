@@ -44,7 +44,7 @@ import sys
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -590,7 +590,7 @@ _LOADED = {}
 # --------------------------------------------------------------------------
 # one sample (runs in a worker)
 
-_DIAGRAMS = {}  # worker-local: diagram key -> handles
+_DIAGRAMS = {}  # worker-local: diagram key -> ClosedLoop
 _MAX_DIAGRAMS = 4
 
 
@@ -610,8 +610,10 @@ def _diagram_key(scenario):
 
 
 def _handles_for(scenario):
-    """Built handles for ``scenario``, reused across samples that differ
-    only in CONTEXT_FIELDS (``simulate`` sets those in the context)."""
+    """A built ClosedLoop for ``scenario``, its diagram reused across
+    samples that differ only in CONTEXT_FIELDS (``simulate`` sets those in
+    the context; ``q0``, which ``arm.initial_joint_offset_deg`` moves, is
+    the scenario's own: a copy of the cached loop with it)."""
     from drake_vio.diagram import build_closed_loop, start_configuration
     key = _diagram_key(scenario)
     handles = _DIAGRAMS.get(key)
@@ -619,10 +621,8 @@ def _handles_for(scenario):
         if len(_DIAGRAMS) >= _MAX_DIAGRAMS:
             _DIAGRAMS.pop(next(iter(_DIAGRAMS)))
         handles = _DIAGRAMS[key] = build_closed_loop(scenario)
-    handles["q0"] = start_configuration(scenario, handles["plant"],
-                                        handles["arm"],
-                                        handles["trajectory"])
-    return handles
+    return replace(handles, q0=start_configuration(
+        scenario, handles.plant, handles.arm, handles.trajectory))
 
 
 def flatten(tree, prefix=""):
