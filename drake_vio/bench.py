@@ -360,7 +360,7 @@ def run(duration=None, repeat=3):
     walls = {name: [] for name in LOOPS}
     yardsticks = {(name, friction): [] for name in YARDSTICKS
                   for friction in (True, False)}
-    yardstick_handles = {}
+    yardstick_loops = {}
     per_call = None
     for round_ in range(repeat):
         for name in LOOPS:
@@ -378,7 +378,7 @@ def run(duration=None, repeat=3):
             factor, handles, simulator = yardstick_realtime_factor(
                 name, duration, friction)
             yardsticks[name, friction].append(factor)
-            yardstick_handles[name, friction] = handles, simulator
+            yardstick_loops[name, friction] = handles, simulator
     results = {}
     for name, values in walls.items():
         simulated = _scenario(name, duration).duration
@@ -396,7 +396,7 @@ def run(duration=None, repeat=3):
         results[key] = {
             name: _yardstick_entry(name, duration, friction,
                                    yardsticks[name, friction],
-                                   *yardstick_handles[name, friction])
+                                   *yardstick_loops[name, friction])
             for name in YARDSTICKS}
     # The old key, kept for readers of earlier figures: it was a second
     # copy of the loop (no joint friction, error-controlled integrator)

@@ -60,20 +60,20 @@ def _subsystem_names(diagram):
 
 @pytest.mark.parametrize("name", ["paper", "realistic"])
 def test_yardstick_runs_the_scenarios_plant_and_step_grid(name):
-    scenario, handles = joint_space_yardstick(name, duration=1.0)
+    scenario, handles, simulator = joint_space_yardstick(name, duration=1.0)
     loaded = load_scenario(name=name)
-    diagram, simulator = handles["diagram"], handles["simulator"]
+    diagram = handles.diagram
     names = _subsystem_names(diagram)
     # The plant's joint friction, and the joint-space controller with its
     # compensation; no estimation beside it.
     assert {"plant", "friction", "encoders", "controller"} <= names
     assert not {"observer", "imu", "stereo"} & names
-    assert set(handles["logs"]) == {"state"}
-    assert isinstance(handles["controller"], JointSpaceIkController)
-    assert "friction_model" in _subsystem_names(handles["controller"])
+    assert set(handles.logs) == {"state"}
+    assert isinstance(handles.controller, JointSpaceIkController)
+    assert "friction_model" in _subsystem_names(handles.controller)
     assert diagram.AreConnected(
-        handles["friction"].GetOutputPort("generalized_force"),
-        handles["plant"].get_applied_generalized_force_input_port())
+        handles.friction.GetOutputPort("generalized_force"),
+        handles.plant.get_applied_generalized_force_input_port())
     # The scenario's integrator on its grid, its control hold.
     assert repr(scenario.simulator) == repr(loaded.simulator)
     used = ExtractSimulatorConfig(simulator)
@@ -81,7 +81,7 @@ def test_yardstick_runs_the_scenarios_plant_and_step_grid(name):
     assert not used.use_error_control
     assert used.max_step_size == loaded.simulator.max_step_size
     assert simulator.get_integrator().get_fixed_step_mode()
-    hold = handles["control_hold"]
+    hold = handles.control_hold
     if loaded.controller.rate_hz > 0:
         assert hold.period() == pytest.approx(1.0 / loaded.controller.rate_hz)
     else:
@@ -94,20 +94,21 @@ def test_yardstick_runs_the_scenarios_plant_and_step_grid(name):
 
 def test_hydraulic_yardstick_carries_the_scenarios_actuation():
     # The same plant: valves, cylinders and force loop behind the hold.
-    _, handles = joint_space_yardstick("hydraulic", duration=1.0)
-    names = _subsystem_names(handles["diagram"])
+    _, handles, simulator = joint_space_yardstick("hydraulic", duration=1.0)
+    names = _subsystem_names(handles.diagram)
     assert {"lift_cylinder", "tilt_cylinder", "actuator_controller",
             "rotary_actuators", "control_hold", "friction"} <= names
-    assert ExtractSimulatorConfig(handles["simulator"]).max_step_size == \
+    assert ExtractSimulatorConfig(simulator).max_step_size == \
         load_scenario(name="hydraulic").simulator.max_step_size
 
 
 def test_yardstick_without_friction_has_neither_friction_block():
-    _, handles = joint_space_yardstick("paper", duration=1.0, friction=False)
-    assert "friction" not in _subsystem_names(handles["diagram"])
-    assert "friction_model" not in _subsystem_names(handles["controller"])
+    _, handles, _ = joint_space_yardstick("paper", duration=1.0,
+                                          friction=False)
+    assert "friction" not in _subsystem_names(handles.diagram)
+    assert "friction_model" not in _subsystem_names(handles.controller)
     assert not any("friction" in path for path in
-                   python_leaf_systems(handles["diagram"]))
+                   python_leaf_systems(handles.diagram))
 
 
 def test_only_the_joint_space_law_runs_without_estimation():

@@ -65,11 +65,11 @@ def test_an_extrinsic_error_moves_the_measurements():
     frames = {}
     for key, scenario in (("exact", exact), ("wrong", wrong)):
         handles = build_closed_loop(scenario, log=False)
-        context = handles["diagram"].CreateDefaultContext()
-        plant, arm = handles["plant"], handles["arm"]
+        context = handles.diagram.CreateDefaultContext()
+        plant, arm = handles.plant, handles.arm
         plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
-                           handles["q0"])
-        stereo = handles["stereo"]
+                           handles.q0)
+        stereo = handles.stereo
         y = stereo.GetOutputPort("landmarks").Eval(
             stereo.GetMyContextFromRoot(context)).reshape(-1, 3)
         plant_context = plant.GetMyContextFromRoot(context)

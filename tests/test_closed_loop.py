@@ -23,17 +23,17 @@ def realistic_handles():
 
 
 def test_every_block_is_present_by_name(realistic_handles):
-    diagram = realistic_handles["diagram"]
+    diagram = realistic_handles.diagram
     names = {s.get_name() for s in diagram.GetSystems()}
     assert set(BLOCKS) <= names
     assert "control_hold" in names  # 1 kHz zero-order hold
     # Without geometry (no Meshcat): every block but SceneGraph.
     bare = build_closed_loop(load_scenario(name="realistic"))
-    names = {s.get_name() for s in bare["diagram"].GetSystems()}
+    names = {s.get_name() for s in bare.diagram.GetSystems()}
     assert "scene_graph" not in names
     assert set(BLOCKS) - {"scene_graph"} <= names
-    assert bare["scene_graph"] is None
-    assert bare["plant"].num_collision_geometries() == 0
+    assert bare.scene_graph is None
+    assert bare.plant.num_collision_geometries() == 0
 
 
 @pytest.mark.slow
@@ -46,14 +46,14 @@ def test_geometry_changes_nothing_along_the_run():
     for geometry in (False, True):
         handles, data, _, _ = simulate(scenario, progress=False,
                                     geometry=geometry)
-        assert (handles["plant"].num_collision_geometries() > 0) == geometry
+        assert (handles.plant.num_collision_geometries() > 0) == geometry
         runs.append(data["state"][1])
     np.testing.assert_allclose(runs[1], runs[0], rtol=0, atol=1e-12)
 
 
 def test_every_input_port_is_connected(realistic_handles):
-    diagram = realistic_handles["diagram"]
-    plant = realistic_handles["plant"]
+    diagram = realistic_handles.diagram
+    plant = realistic_handles.plant
     connected = {(system.get_name(), int(index))
                  for system, index in diagram.connection_map().keys()}
     required = {plant.get_actuation_input_port().get_name(),
@@ -76,18 +76,18 @@ def test_every_input_port_is_connected(realistic_handles):
 def test_the_diagram_has_no_algebraic_loop(realistic_handles):
     """Build() succeeded; evaluating the torque at t = 0 must not recurse
     into itself (Drake raises on a real algebraic loop)."""
-    diagram = realistic_handles["diagram"]
+    diagram = realistic_handles.diagram
     context = diagram.CreateDefaultContext()
-    realistic_handles["plant"].SetPositions(
-        realistic_handles["plant"].GetMyMutableContextFromRoot(context),
-        realistic_handles["q0"])
+    realistic_handles.plant.SetPositions(
+        realistic_handles.plant.GetMyMutableContextFromRoot(context),
+        realistic_handles.q0)
     diagram.ExecuteInitializationEvents(context)
-    controller = realistic_handles["controller"]
+    controller = realistic_handles.controller
     torque = controller.GetOutputPort("torque").Eval(
         controller.GetMyContextFromRoot(context))
     assert np.all(np.isfinite(torque))
     for output in ("pose", "estimate", "mode"):
-        observer = realistic_handles["observer"]
+        observer = realistic_handles.observer
         port = observer.GetOutputPort(output).get_index()
         assert not any(observer.HasDirectFeedthrough(i, port)
                        for i in range(observer.num_input_ports()))
@@ -193,9 +193,9 @@ def test_simulate_unreadable_file_and_missing_parent(tmp_path, capsys):
 
 
 def test_nan_encoders_are_a_clear_error(realistic_handles):
-    diagram = realistic_handles["diagram"]
+    diagram = realistic_handles.diagram
     context = diagram.CreateDefaultContext()  # encoders not yet sampled
-    controller = realistic_handles["controller"]
+    controller = realistic_handles.controller
     with pytest.raises(RuntimeError, match="joint_state input is not"):
         controller.GetOutputPort("torque").Eval(
             controller.GetMyContextFromRoot(context))
@@ -248,7 +248,7 @@ def test_friction_compensation_does_not_chatter_on_noisy_velocities():
                     1e-6):
         scenario.controller.friction_compensation_epsilon = epsilon
         handles = build_closed_loop(scenario, log=False)
-        controller, q0 = handles["controller"], handles["q0"]
+        controller, q0 = handles.controller, handles.q0
         context = controller.CreateDefaultContext()
         controller.GetInputPort("observer_residual").FixValue(context, [1.0])
         joint_state = controller.GetInputPort("joint_state")

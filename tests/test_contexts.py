@@ -12,14 +12,14 @@ from drake_vio.scenario import load_scenario
 
 
 def _simulator(scenario, handles, seed, rpy):
-    simulator = Simulator(handles["diagram"])
+    simulator = Simulator(handles.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
     context.SetAccuracy(scenario.simulator.accuracy)
-    handles["diagram"].SetRandomContext(context, RandomGenerator(seed))
-    plant, observer = handles["plant"], handles["observer"]
+    handles.diagram.SetRandomContext(context, RandomGenerator(seed))
+    plant, observer = handles.plant, handles.observer
     plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
-                       handles["q0"])
+                       handles.q0)
     observer.set_estimate(
         observer.GetMyMutableContextFromRoot(context),
         RollPitchYaw(np.radians(rpy)).ToRotationMatrix().matrix(),
@@ -31,7 +31,7 @@ def _simulator(scenario, handles, seed, rpy):
 def _logs(handles, simulator):
     context = simulator.get_context()
     return {name: log.FindLog(context).data().copy()
-            for name, log in handles["logs"].items()}
+            for name, log in handles.logs.items()}
 
 
 @pytest.mark.slow

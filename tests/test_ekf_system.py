@@ -155,14 +155,14 @@ def test_its_nees_on_the_arm_follows_chi_squared():
             "imu: {gyro_bias_random_walk: 0, accel_bias_random_walk: 0}}"
             % seed))
         handles = build_closed_loop(scenario, log=False)
-        simulator = Simulator(handles["diagram"])
+        simulator = Simulator(handles.diagram)
         ApplySimulatorConfig(scenario.simulator, simulator)
         context = simulator.get_mutable_context()
-        handles["diagram"].SetRandomContext(context, RandomGenerator(seed))
-        plant, arm, observer = (handles["plant"], handles["arm"],
-                                handles["observer"])
+        handles.diagram.SetRandomContext(context, RandomGenerator(seed))
+        plant, arm, observer = (handles.plant, handles.arm,
+                                handles.observer)
         plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
-                           handles["q0"])
+                           handles.q0)
         o = scenario.observer
         observer.set_estimate(
             observer.GetMyMutableContextFromRoot(context),

@@ -22,19 +22,23 @@ def _run(text, name="hydraulic"):
 
 def test_torque_actuation_builds_no_actuator_blocks():
     handles = build_closed_loop(load_scenario(name="realistic"), log=True)
-    assert not any(name in handles for name in CYLINDER_BLOCKS)
-    names = {handles["diagram"].GetSystems()[i].get_name()
-             for i in range(len(handles["diagram"].GetSystems()))}
+    assert all(getattr(handles, name) is None for name in CYLINDER_BLOCKS)
+    assert handles.cylinders == ()
+    names = {handles.diagram.GetSystems()[i].get_name()
+             for i in range(len(handles.diagram.GetSystems()))}
     assert not names & set(CYLINDER_BLOCKS)
-    assert handles["friction"]._coulomb == [500.0, 1300.0, 1300.0, 50.0,
+    assert handles.friction._coulomb == [500.0, 1300.0, 1300.0, 50.0,
                                             50.0, 20.0]
 
 
 def test_hydraulic_actuation_moves_lift_and_tilt_friction_to_the_cylinders():
     handles = build_closed_loop(load_scenario(name="hydraulic"), log=False)
-    assert all(handles[name] is not None for name in CYLINDER_BLOCKS)
-    assert handles["friction"]._coulomb[1:3] == [0.0, 0.0]
-    assert handles["friction"]._viscous[1:3] == [0.0, 0.0]
+    assert all(getattr(handles, name) is not None
+               for name in CYLINDER_BLOCKS)
+    assert handles.cylinders == (handles.lift_cylinder,
+                                 handles.tilt_cylinder)
+    assert handles.friction._coulomb[1:3] == [0.0, 0.0]
+    assert handles.friction._viscous[1:3] == [0.0, 0.0]
 
 
 @pytest.mark.slow

@@ -224,13 +224,13 @@ def test_the_flexible_loop_hides_the_joint_and_starts_at_rest():
         "{duration: 1.0, arm: {flexibility: {mode_hz: 4, damping_ratio: "
         "0.02}}}"))
     handles, data, wall, status = simulate(scenario, progress=False)
-    plant, arm = handles["plant"], handles["arm"]
+    plant, arm = handles.plant, handles.arm
     assert plant.num_positions() == 7
-    assert handles["encoders"].GetInputPort("state").size() == 12
-    controller_state = handles["controller"].GetInputPort("joint_state")
+    assert handles.encoders.GetInputPort("state").size() == 12
+    controller_state = handles.controller.GetInputPort("joint_state")
     assert controller_state.size() == 12
     assert data["state"][1].shape[1] == 12
-    sag = handles["q0"][arm.flex_joint.position_start()]
+    sag = handles.q0[arm.flex_joint.position_start()]
     theta = data["jib_deflection"][1][:, 0]
     # (what moves it: the hold's 5 % mass error and the encoder noise; a
     # start at θ = 0 would swing it by 2·|sag|)
@@ -257,10 +257,10 @@ def test_flexibility_off_changes_nothing():
     scenario = load_scenario(text="{duration: 3.5}")
     assert not scenario.arm.flexibility.enabled
     handles, data, wall, status = simulate(scenario, progress=False)
-    assert handles["plant"].num_positions() == 6
-    assert handles["jib"] is None and handles["arm"].flex_joint is None
+    assert handles.plant.num_positions() == 6
+    assert handles.jib is None and handles.arm.flex_joint is None
     assert "jib_deflection" not in data
-    np.testing.assert_allclose(handles["q0"], _PAPER_Q0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(handles.q0, _PAPER_Q0, rtol=0, atol=1e-15)
     m = metrics(scenario, handles, data, wall,
                 series(scenario, handles, data), status)
     assert "arm" not in m

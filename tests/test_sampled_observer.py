@@ -361,7 +361,7 @@ def test_sampled_and_continuous_closed_loops_agree():
     from drake_vio.scenario import load_scenario
     handles = build_closed_loop(load_scenario(
         name="realistic", text="loop: {observer_form: sampled}"), log=False)
-    assert isinstance(handles["observer"], SampledHybridObserver)
+    assert isinstance(handles.observer, SampledHybridObserver)
     sampled, continuous = _closed_loop("sampled"), _closed_loop("continuous")
     for m in (sampled, continuous):
         assert m["status"] == "ok", m["reason"]

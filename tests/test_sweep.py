@@ -337,7 +337,7 @@ def test_a_diagram_is_reused_across_seeds_unless_its_build_uses_the_seed():
     def observer_map(text):
         scenario = load_scenario(text=text)
         handles = _handles_for(scenario)
-        return handles["diagram"], handles["observer"]._p_W, scenario
+        return handles.diagram, handles.observer._p_W, scenario
 
     plain_1, _, _ = observer_map("{seed: 1}")
     plain_2, _, _ = observer_map("{seed: 2}")
