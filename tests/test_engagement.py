@@ -1,15 +1,23 @@
 """The transition to the path after engagement (controller/engagement.py):
-its twist and twist rate against finite differences of its pose."""
+its twist and twist rate against finite differences of its pose; and the
+start-up rule on plain values, without Drake."""
+
+import math
+from types import SimpleNamespace
 
 import numpy as np
 from pydrake.math import RigidTransform
 
 from drake_vio import lie
 from drake_vio.controller.engagement import (
+    ENGAGE,
+    FALL_BACK,
+    HOLD,
     Blend,
     blended_pose,
     blended_twists,
     start_blend,
+    start_up_rule,
 )
 
 # A desired motion with a constant body twist: X_d(t) = X_d0 exp(t z_d).
@@ -57,3 +65,70 @@ def test_the_transition_starts_at_the_estimate_and_ends_on_the_path():
     # T from the limits: the quintic's peak rate 15/8 of the mean, at 60 %.
     travel = np.max(np.abs(blend.xi) / [0.5, 0.6, 0.6, 1.0, 1.0, 1.5])
     assert blend.duration_s == max(0.5, 15 / 8 * travel / 0.6)
+
+
+# --------------------------------------------------------------------------
+# the rule on plain values (no Drake)
+
+
+def _mode(**fields):
+    base = dict(engaged=False, consistent_since=math.nan,
+                lost_since=math.nan, fallbacks=0)
+    return SimpleNamespace(**{**base, **fields})
+
+
+_RULE = SimpleNamespace(engage_dwell_s=0.5, fallback_lost_s=0.3)
+_Q = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
+
+
+def _walk(checks, mode=None):
+    """Applies the rule at each (t, health) of ``checks``, as the block
+    does (an engagement sets ``engaged``); returns the actions."""
+    mode = mode or _mode()
+    actions = []
+    for t, health in checks:
+        action, changes = start_up_rule(mode, t, _RULE, health, _Q)
+        if action == ENGAGE:
+            changes = {**changes, "engaged": True}
+        mode = SimpleNamespace(**{**vars(mode), **changes})
+        actions.append(action)
+    return actions, mode
+
+
+def test_the_rule_engages_after_a_dwell_of_consistent_checks():
+    good, bad = (True, False, True), (False, False, True)
+    checks = [(0.0, bad), (0.1, good), (0.3, good), (0.59, good),
+              (0.6, good)]
+    actions, mode = _walk(checks)
+    assert actions == [HOLD] * 4 + [ENGAGE]
+    assert mode.consistent_since == 0.1
+    # a dip restarts the dwell; too few landmarks counts as a dip
+    actions, mode = _walk([(0.0, good), (0.2, bad), (0.3, good),
+                           (0.7, (True, False, False)), (0.8, good),
+                           (1.29, good), (1.3, good)])
+    assert actions == [HOLD] * 6 + [ENGAGE]
+    assert mode.consistent_since == 0.8
+
+
+def test_the_rule_falls_back_on_an_inconsistent_or_lost_estimate():
+    engaged = _mode(engaged=True, fallbacks=2)
+    action, changes = start_up_rule(engaged, 5.0, _RULE,
+                                    (False, True, True), _Q)
+    assert action == FALL_BACK
+    assert changes == {"engaged": False, "q_hold": _Q, "fallbacks": 3,
+                       "consistent_since": changes["consistent_since"],
+                       "lost_since": changes["lost_since"], "blend": None,
+                       "j": 1}
+    assert math.isnan(changes["consistent_since"])
+    # inconsistent with too few landmarks: lost, not yet long enough
+    lost = (False, True, False)
+    actions, mode = _walk([(5.0, lost), (5.2, lost), (5.31, lost)],
+                          engaged)
+    assert actions == [HOLD, HOLD, FALL_BACK]
+    # landmarks back before fallback_lost_s: the count restarts
+    actions, mode = _walk([(5.0, lost), (5.2, (True, False, True)),
+                           (5.4, lost), (5.6, lost)], engaged)
+    assert actions == [HOLD] * 4 and mode.lost_since == 5.4
+    # no encoder sample yet: it cannot hold, so it waits
+    assert start_up_rule(engaged, 5.0, _RULE, (False, True, True),
+                         None) == (HOLD, {})

@@ -32,6 +32,7 @@ T = max(T_min, max_i 15/8 |Δq_i| / (f · q̇max_i)) with f the fraction of the
 limit the transition may use.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,6 +79,65 @@ def consistency(residual, normalized, config):
         inconsistent = inconsistent and not (
             normalized <= config.fallback_normalized_residual)
     return bool(consistent), bool(inconsistent)
+
+
+# What ``start_up_rule`` asks of the block.
+HOLD, ENGAGE, FALL_BACK = "hold", "engage", "fall_back"
+
+
+def start_up_rule(mode, t, config, health, q_now):
+    """The engagement and fallback rule on plain values (module docstring),
+    one check at time t of an observed estimate: ``(action, changes)``.
+    (Without an estimate to watch, ``startup: none`` or proprioceptive
+    feedback, the block engages at once and never falls back.)
+
+    Args:
+        mode: the controller's mode (``engaged``, ``consistent_since``,
+            ``lost_since``, ``fallbacks``; any object with those fields).
+        t: the check's time.
+        config: the controller's config (``engage_dwell_s``,
+            ``fallback_lost_s``).
+        health: (consistent, inconsistent, enough landmarks) of the
+            observer's outputs (``consistency``).
+        q_now: the encoders' joint angles as a tuple, or None before their
+            first sample.
+
+    Returns:
+        action: ``HOLD`` (no change of engagement), ``ENGAGE`` (engage now:
+            ``changes`` holds ``consistent_since``; the caller adds the
+            engagement time and the transition) or ``FALL_BACK``
+            (``changes`` is the whole fallback: the hold at ``q_now``).
+        changes: the mode's fields to change (a dict; empty = none).
+    """
+    consistent, inconsistent, enough = health
+    if not mode.engaged:
+        consistent = enough and consistent
+        since = mode.consistent_since
+        if not consistent:
+            return HOLD, ({} if math.isnan(since) else
+                          {"consistent_since": math.nan})
+        if math.isnan(since):
+            since = t
+        if t - since < config.engage_dwell_s:
+            return HOLD, {"consistent_since": since}
+        return ENGAGE, {"consistent_since": since}
+    lost_since = mode.lost_since
+    if enough:
+        lost_since = math.nan
+    elif math.isnan(lost_since):
+        lost_since = t
+    lost = not math.isnan(lost_since) and (
+        t - lost_since >= config.fallback_lost_s)
+    if lost or inconsistent and enough:
+        if q_now is None:
+            return HOLD, {}
+        return FALL_BACK, {
+            "engaged": False, "q_hold": q_now,
+            "fallbacks": mode.fallbacks + 1, "consistent_since": math.nan,
+            "lost_since": math.nan, "blend": None, "j": 1}
+    unchanged = lost_since == mode.lost_since or (
+        math.isnan(lost_since) and math.isnan(mode.lost_since))
+    return HOLD, ({} if unchanged else {"lost_since": lost_since})
 
 
 def start_blend(t, X_WTd, X_WT_hat, J_E, velocity_limits, fraction,

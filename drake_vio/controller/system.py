@@ -108,11 +108,13 @@ from pydrake.systems.framework import (
 
 from drake_vio.arm import Arm
 from drake_vio.controller.engagement import (
+    ENGAGE,
     Blend,
     blended_pose,
     blended_twists,
     consistency,
     start_blend,
+    start_up_rule,
 )
 from drake_vio.controller.gains import VARIANTS, ControllerGains
 from drake_vio.controller.kernel import make_law
@@ -866,34 +868,11 @@ class HybridTaskSpaceController(LeafSystem):
             if mode.engaged:
                 return {}
             return dict(engaged=True, engage_time=t)
-        consistent, inconsistent, enough = self._observer_health(context)
-        if not mode.engaged:
-            consistent = enough and consistent
-            since = mode.consistent_since
-            if not consistent:
-                return ({} if math.isnan(since) else
-                        dict(consistent_since=math.nan))
-            if math.isnan(since):
-                since = t
-            if t - since < config.engage_dwell_s:
-                return dict(consistent_since=since)
-            return self._engage(context, t, since)
-        lost_since = mode.lost_since
-        if enough:
-            lost_since = math.nan
-        elif math.isnan(lost_since):
-            lost_since = t
-        lost = not math.isnan(lost_since) and (
-            t - lost_since >= config.fallback_lost_s)
-        if lost or inconsistent and enough:
-            if q_now is None:
-                return {}
-            return dict(engaged=False, q_hold=q_now, fallbacks=mode.fallbacks
-                        + 1, consistent_since=math.nan, lost_since=math.nan,
-                        blend=None, j=1)
-        return ({} if lost_since == mode.lost_since
-                or (math.isnan(lost_since) and math.isnan(mode.lost_since))
-                else dict(lost_since=lost_since))
+        action, changes = start_up_rule(
+            mode, t, config, self._observer_health(context), q_now)
+        if action == ENGAGE:
+            return self._engage(context, t, changes["consistent_since"])
+        return changes
 
     def _engage(self, context, t, since):
         """The mode's changes at engagement: the transition from the pose
