@@ -61,7 +61,6 @@ from pydrake.systems.framework import (
     LeafSystem,
 )
 
-from drake_vio.landmarks import validate_landmarks
 from drake_vio.lie import project_to_so3
 from drake_vio.observer import kernel, reference
 from drake_vio.observer.invariant_ekf import carry_floats
@@ -72,7 +71,7 @@ from drake_vio.observer.system import (
     ObserverMode,
     scheduled_mode,
 )
-from drake_vio.validation import require_positive, require_shape
+from drake_vio.validation import require_positive
 
 # A sampled IMU's new reading is picked up this long after its sample
 # (as ``ekf_system``).
@@ -175,20 +174,9 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
         if not self._lag < self._dt:
             raise ValueError(f"SampledHybridObserver: pickup_s ({pickup_s}) "
                              f"must be below imu_period ({imu_period})")
-        self._p_W = validate_landmarks(landmarks_W)
-        n = self._p_W.shape[0]
-        self._n = n
-        self._g = require_shape("gravity", gravity, (3,))
-        self._g_floats = tuple(self._g.tolist())
-        self._gains = config
-        self._jumps = config.kind == "hybrid"
-        self._k_R = config.attitude_gain(self._g)
-        self._schedule = (config.schedule if config.schedule.k_R is not None
-                          else None)
-        self._predict = config.predict_held_measurements
+        self._set_constants(landmarks_W, gravity, config)
+        n = self._n
         self._floor = float(config.residual_floor_m)
-        self._geometries = {}
-        self._floats = {}
         self._check_stability(config)
 
         x0 = np.concatenate([

@@ -217,9 +217,25 @@ class HeldFrameMixin:
     the IMU: the landmark geometry of a validity mask, the frame's
     statistics (a cache entry on the landmark inputs), its capture time,
     the constants as floats, and the ``degraded`` and ``landmark_count``
-    outputs. The block sets ``_p_W``, ``_n``, ``_gains``, ``_geometries``,
-    ``_floats`` and the input ports, then calls ``_declare_frame_cache``.
+    outputs. The block calls ``_set_constants`` (``_p_W``, ``_n``,
+    ``_gains`` and the rest), declares the input ports, then calls
+    ``_declare_frame_cache``.
     """
+
+    def _set_constants(self, landmarks_W, gravity, config):
+        """The landmarks, gravity, gains and switches both forms keep."""
+        self._p_W = validate_landmarks(landmarks_W)
+        self._n = self._p_W.shape[0]
+        self._g = require_shape("gravity", gravity, (3,))
+        self._g_floats = tuple(self._g.tolist())
+        self._gains = config
+        self._jumps = config.kind == "hybrid"
+        self._k_R = config.attitude_gain(self._g)
+        self._schedule = (config.schedule if config.schedule.k_R is not None
+                          else None)
+        self._predict = config.predict_held_measurements
+        self._geometries = {}
+        self._floats = {}
 
     def _declare_frame_cache(self):
         # The frame's geometry and statistics change only with the inputs
@@ -360,19 +376,8 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
                              "the InvariantEkfObserver block (ekf_system)")
         if frame_rate_hz is not None:
             frame_rate_hz = require_positive("frame_rate_hz", frame_rate_hz)
-        self._p_W = validate_landmarks(landmarks_W)
-        n = self._p_W.shape[0]
-        self._n = n
-        self._g = require_shape("gravity", gravity, (3,))
-        self._gains = config
-        self._jumps = config.kind == "hybrid"
-        self._k_R = config.attitude_gain(self._g)
-        self._schedule = (config.schedule if config.schedule.k_R is not None
-                          else None)
-        self._predict = config.predict_held_measurements
-        self._geometries = {}
-        self._floats = {}
-        self._g_floats = tuple(self._g.tolist())
+        self._set_constants(landmarks_W, gravity, config)
+        n = self._n
         # Per context: the witness's last answer.
         self._scratch = declare_scratch(self, "observer scratch")
 
