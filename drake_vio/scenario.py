@@ -160,16 +160,24 @@ def _is_dataclass_type(kind):
         dataclasses.is_dataclass(kind) or hasattr(kind, "__fields__"))
 
 
+# A dataclass field with this metadata is set by the code, not read from
+# YAML: schema_fields (and so check_fields) leaves it out.
+RUNTIME = {"yaml": False}
+
+
 def schema_fields(kind):
-    """name → type of a dataclass or a Drake serializable class."""
+    """name → type of a dataclass (its YAML fields: not the RUNTIME ones)
+    or a Drake serializable class."""
     if dataclasses.is_dataclass(kind):
-        return {f.name: f.type for f in dataclasses.fields(kind)}
+        return {f.name: f.type for f in dataclasses.fields(kind)
+                if f.metadata.get("yaml", True)}
     return {f.name: f.type for f in kind.__fields__}
 
 
-def check_fields(data, kind=Scenario, path=""):
+def check_fields(data, kind=Scenario, path="", what="scenario field"):
     """Raises ValueError for the first unknown field or wrongly typed value
-    of the YAML mapping ``data`` against the schema ``kind``."""
+    of the YAML mapping ``data`` against the schema ``kind``; ``what``
+    names a field in the message (``unknown {what} 'a.b'``)."""
     if data is None:
         return
     if not isinstance(data, dict):
@@ -180,53 +188,63 @@ def check_fields(data, kind=Scenario, path=""):
         name = f"{path}{key}"
         if key not in fields:
             raise ValueError(
-                f"unknown scenario field '{name}'; known fields here: "
+                f"unknown {what} '{name}'; known fields here: "
                 f"{', '.join(sorted(fields))}")
-        _check_value(value, fields[key], name)
+        _check_value(value, fields[key], name, what)
 
 
-def _check_value(value, kind, name):
+def _check_value(value, kind, name, what="scenario field"):
     origin = typing.get_origin(kind)
     if kind is typing.Any:
         return
     if origin in (typing.Union, types.UnionType):  # Optional[...], X | None
         if value is None:
             return
-        kind = next(k for k in typing.get_args(kind) if k is not type(None))
+        kinds = [k for k in typing.get_args(kind) if k is not type(None)]
+        for other in kinds[1:]:  # str | list[str]: the first that fits
+            try:
+                return _check_value(value, other, name, what)
+            except ValueError:
+                pass
+        kind = kinds[0]
         origin = typing.get_origin(kind)
     elif value is None:
-        raise ValueError(f"scenario field '{name}' must not be null; give a "
+        raise ValueError(f"{what} '{name}' must not be null; give a "
                          f"value or leave the field out")
     if _is_dataclass_type(kind):
-        check_fields(value, kind, name + ".")
+        check_fields(value, kind, name + ".", what)
+    elif kind is dict or origin is dict:
+        if not isinstance(value, dict):
+            raise ValueError(f"{what} '{name}' must be a mapping (got "
+                             f"{value!r})")
     elif origin is list:
         if not isinstance(value, list):
-            raise ValueError(f"scenario field '{name}' must be a list (got "
+            raise ValueError(f"{what} '{name}' must be a list (got "
                              f"{value!r})")
         (item,) = typing.get_args(kind)
         for i, entry in enumerate(value):
-            _check_value(entry, item, f"{name}[{i}]")
+            _check_value(entry, item, f"{name}[{i}]", what)
     elif kind is bool:
         if not isinstance(value, bool):
-            raise ValueError(f"scenario field '{name}' must be true or false "
+            raise ValueError(f"{what} '{name}' must be true or false "
                              f"(got {value!r})")
     elif kind in (float, int):
         if isinstance(value, str):  # YAML 1.1 reads 1e-6 as text
             if kind is int:
-                raise ValueError(f"scenario field '{name}' must be a whole "
+                raise ValueError(f"{what} '{name}' must be a whole "
                                  f"number, digits only (got {value!r})")
             try:
                 value = float(value)
             except ValueError:
                 pass
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"scenario field '{name}' must be a number (got "
+            raise ValueError(f"{what} '{name}' must be a number (got "
                              f"{value!r})")
         if kind is int and not isinstance(value, int):
-            raise ValueError(f"scenario field '{name}' must be a whole "
+            raise ValueError(f"{what} '{name}' must be a whole "
                              f"number (got {value!r})")
     elif kind is str and not isinstance(value, str):
-        raise ValueError(f"scenario field '{name}' must be text (got "
+        raise ValueError(f"{what} '{name}' must be text (got "
                          f"{value!r})")
 
 

@@ -51,12 +51,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from drake_vio.scenario import dump_scenario
+from drake_vio.scenario import RUNTIME, dump_scenario, schema_fields
 
 DISTRIBUTIONS = ("uniform_so3", "uniform_box", "integers", "uniform",
                  "choice", "random_signs")
-SPEC_FIELDS = ("scenario", "overrides", "samples", "seed", "vary",
-               "success")
 BOUNDS = ("max", "min")
 # Fields a built diagram takes from the context: samples that differ only
 # here share one diagram in a worker.
@@ -149,23 +147,49 @@ def _sha(text):
 
 
 @dataclass
-class SweepSpec:
-    """A parsed, checked sweep spec (module docstring)."""
+class SpecCommon:
+    """The fields a sweep spec and an experiment share, as written in
+    their YAML (the schema ``check_fields`` reads; a null mapping is
+    its default)."""
 
     scenario: str = "paper"
-    overrides: dict = field(default_factory=dict)
-    samples: int = 100
+    overrides: dict | None = field(default_factory=dict)
     seed: int = 0
-    vary: dict = field(default_factory=dict)
-    success: dict = field(default_factory=dict)
-    source: str = ""
+    success: dict | None = field(default_factory=dict)
+
+
+def typed_fields(data, kind, source, what, field_word):
+    """The YAML mapping ``data`` (``what``: "a sweep spec") checked against
+    the schema ``kind`` (unknown fields and wrong types, ``check_fields``;
+    ``field_word`` names a field: "sweep field"), as keyword arguments of
+    ``kind``: a null value is left to the default."""
+    from drake_vio.scenario import check_fields
+    if not isinstance(data, dict):
+        raise SpecError(f"{source}: {what} must be a mapping of "
+                        f"{', '.join(schema_fields(kind))}")
+    try:
+        check_fields(data, kind, what=field_word)
+    except ValueError as e:
+        raise SpecError(f"{source}: {e}") from None
+    return {key: value for key, value in data.items() if value is not None}
+
+
+@dataclass
+class SweepSpec(SpecCommon):
+    """A parsed, checked sweep spec (module docstring)."""
+
+    samples: int = 100
+    vary: dict | None = field(default_factory=dict)
+    source: str = field(default="", metadata=RUNTIME)
     # The scenario file (a built-in one's too) and a hash of its content,
     # read once when the spec is checked; every sample checks that the
     # file still holds that content.
-    scenario_file: str = ""
-    scenario_sha: str = ""
-    allow_long: bool = False  # --long: durations over 1 h
-    code: str = ""  # code_version() of the process that checked the spec
+    scenario_file: str = field(default="", metadata=RUNTIME)
+    scenario_sha: str = field(default="", metadata=RUNTIME)
+    # --long: durations over 1 h
+    allow_long: bool = field(default=False, metadata=RUNTIME)
+    # code_version() of the process that checked the spec
+    code: str = field(default="", metadata=RUNTIME)
 
     def state(self):
         """What decides a row, part by part: ``spec`` (the draws in their
@@ -184,6 +208,9 @@ class SweepSpec:
         """Identifies the spec's samples (for resuming): a hash of
         ``state``."""
         return _sha(json.dumps(self.state(), sort_keys=True))
+
+
+SPEC_FIELDS = tuple(schema_fields(SweepSpec))
 
 
 # --------------------------------------------------------------------------
@@ -283,37 +310,19 @@ def parse_spec(data, source="spec", samples=None, base=None,
                allow_many=False, allow_long=False):
     """The SweepSpec of a YAML mapping (see ``load_spec``); every field is
     checked before any run."""
-    if not isinstance(data, dict):
-        raise SpecError(f"{source}: a sweep spec must be a mapping of "
-                        f"{', '.join(SPEC_FIELDS)}")
-    for key in data:
-        if key not in SPEC_FIELDS:
-            raise SpecError(f"{source}: unknown sweep field '{key}'; known "
-                            f"fields: {', '.join(SPEC_FIELDS)}")
-    spec = SweepSpec(source=source, allow_long=allow_long,
+    spec = SweepSpec(**typed_fields(data, SweepSpec, source, "a sweep spec",
+                                  "sweep field"),
+                     source=source, allow_long=allow_long,
                      code=code_version())
     spec.scenario, spec.scenario_file, spec.scenario_sha = resolve_scenario(
-        data.get("scenario", "paper"), base, source)
-    overrides = data.get("overrides") or {}
-    if not isinstance(overrides, dict):
-        raise SpecError(f"{source}: overrides must be a mapping of "
-                        f"scenario fields, got {overrides!r}")
-    spec.overrides = overrides
-    if samples is not None:
-        spec.samples = _count(samples, "--samples", allow_many,
-                              "--many-samples")
-    else:
-        spec.samples = _count(data.get("samples", 100), f"{source}: samples",
-                              allow_many, "--many-samples")
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        spec.scenario, base, source)
+    spec.samples = _count(spec.samples if samples is None else samples,
+                          f"{source}: samples" if samples is None
+                          else "--samples", allow_many, "--many-samples")
+    if spec.seed < 0:
         raise SpecError(f"{source}: seed must be a whole number >= 0, got "
-                        f"{seed!r}")
-    spec.seed = seed
-    vary = data.get("vary") or {}
-    if not isinstance(vary, dict):
-        raise SpecError(f"{source}: vary must map dotted scenario fields "
-                        f"to distributions")
+                        f"{spec.seed!r}")
+    vary = spec.vary
     spec.vary = {}
     for name, distribution in vary.items():
         if not isinstance(name, str) or not name:
@@ -321,7 +330,7 @@ def parse_spec(data, source="spec", samples=None, base=None,
                             f"got {name!r}")
         spec.vary[name] = _check_distribution(f"{source}: vary.{name}",
                                               distribution)
-    spec.success = _check_success(data.get("success"), source)
+    spec.success = _check_success(spec.success, source)
     # Every varied field must be a scenario field that takes the values:
     # the first sample is loaded now, then every choice and the ends of
     # every range, so that a typo fails before any run.
@@ -336,9 +345,6 @@ def parse_spec(data, source="spec", samples=None, base=None,
 def _check_success(success, source):
     """``success``: metric → {max, min}, each metric a numeric column of
     the metrics; the bounds as floats."""
-    success = success or {}
-    if not isinstance(success, dict):
-        raise SpecError(f"{source}: success must map metrics to bounds")
     numeric = numeric_metrics()
     out = {}
     for name, bound in success.items():
