@@ -32,9 +32,11 @@ import numpy as np
 import yaml
 
 from drake_vio.arm import MODELS_DIR
+from drake_vio.scenario import RUNTIME, schema_fields
 from drake_vio.sweep import (
     MAX_SAMPLES,
     FolderLock,
+    SpecCommon,
     SpecError,
     kept_rows,
     merged,
@@ -43,13 +45,10 @@ from drake_vio.sweep import (
     read_yaml_file,
     run_sweep,
     sample_scenario,
+    typed_fields,
     worker_count,
 )
 
-EXPERIMENT_FIELDS = ("scenario", "overrides", "seeds", "seed", "methods",
-                     "conditions", "success")
-CONDITION_FIELDS = ("group", "level", "scenario", "overrides", "vary",
-                    "methods")
 # What the table reports per cell: (column, metric, scale, unit).
 MEASURES = (
     ("tracking_position", "tracking.rms_position_error_m", 1e3, "mm"),
@@ -70,12 +69,14 @@ NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}")
 
 @dataclass
 class Condition:
-    groups: list
-    level: float
-    overrides: dict = field(default_factory=dict)
-    vary: dict = field(default_factory=dict)
+    """One condition as written in the experiment (its schema)."""
+
+    group: str | list[str] | None = None  # parsed: a list (its name)
+    level: float = 0.0
+    overrides: dict | None = field(default_factory=dict)
+    vary: dict | None = field(default_factory=dict)
     scenario: str | None = None  # None = the experiment's
-    methods: list | None = None  # None = every method
+    methods: list[str] | None = None  # None = every method
 
     def enters(self, method):
         """Whether this condition has a cell for ``method``."""
@@ -88,22 +89,21 @@ class Cell(NamedTuple):
 
 
 @dataclass
-class Experiment:
-    scenario: str = "paper"
-    overrides: dict = field(default_factory=dict)
+class Experiment(SpecCommon):
     seeds: int = 20
-    seed: int = 0
-    methods: dict = field(default_factory=dict)
-    conditions: dict = field(default_factory=dict)
-    success: dict = field(default_factory=dict)
-    source: str = ""
-    text: str = ""
+    methods: dict[str, dict | None] | None = field(default_factory=dict)
+    conditions: dict | None = field(default_factory=dict)  # of Condition
+    source: str = field(default="", metadata=RUNTIME)
+    text: str = field(default="", metadata=RUNTIME)
     # Relative scenario files are resolved beside the experiment file
     # (None: the working directory), when checked and when run alike.
-    base: str | None = None
-    allow_many: bool = False  # --many-samples: seeds over MAX_SAMPLES
-    allow_long: bool = False  # --long: durations over 1 h
-    max_duration: float | None = None  # --quick: runs of at most this
+    base: str | None = field(default=None, metadata=RUNTIME)
+    # --many-samples: seeds over MAX_SAMPLES
+    allow_many: bool = field(default=False, metadata=RUNTIME)
+    # --long: durations over 1 h
+    allow_long: bool = field(default=False, metadata=RUNTIME)
+    # --quick: runs of at most this
+    max_duration: float | None = field(default=None, metadata=RUNTIME)
 
     def cells(self):
         """The (method, condition) cells that run, method by method."""
@@ -118,13 +118,7 @@ class Experiment:
                 if not condition.enters(m)]
 
 
-def _mapping(value, name, source):
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise SpecError(f"{source}: {name} must be a mapping, got "
-                        f"{value!r}")
-    return value
+EXPERIMENT_FIELDS = tuple(schema_fields(Experiment))
 
 
 # --quick: the longest run (engagement, then the first side of the square).
@@ -186,89 +180,61 @@ def _check_name(name, kind, source, seen):
 
 def parse_experiment(data, source="experiment", base=None, allow_many=False,
                      allow_long=False, max_duration=None):
-    if not isinstance(data, dict):
-        raise SpecError(f"{source}: an experiment must be a mapping of "
-                        f"{', '.join(EXPERIMENT_FIELDS)}")
-    for key in data:
-        if key not in EXPERIMENT_FIELDS:
-            raise SpecError(f"{source}: unknown experiment field '{key}'; "
-                            f"known fields: {', '.join(EXPERIMENT_FIELDS)}")
-    seeds = data.get("seeds", 20)
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds <= 0:
+    experiment = Experiment(
+        **typed_fields(data, Experiment, source, "experiment field",
+                       whole="an experiment"),
+        source=source, text=yaml.safe_dump(data, sort_keys=False),
+        base=None if base is None else str(base), allow_many=allow_many,
+        allow_long=allow_long, max_duration=max_duration)
+    seeds = experiment.seeds
+    if seeds <= 0:
         raise SpecError(f"{source}: seeds must be a whole number > 0, got "
                         f"{seeds!r}")
     if seeds > MAX_SAMPLES and not allow_many:
         raise SpecError(f"{source}: seeds: {seeds} is more than "
                         f"{MAX_SAMPLES}; pass --many-samples to allow it")
-    experiment = Experiment(
-        scenario=data.get("scenario", "paper"),
-        overrides=_mapping(data.get("overrides"), "overrides", source),
-        seeds=seeds, seed=data.get("seed", 0),
-        success=_mapping(data.get("success"), "success", source),
-        source=source, text=yaml.safe_dump(data, sort_keys=False),
-        base=None if base is None else str(base), allow_many=allow_many,
-        allow_long=allow_long, max_duration=max_duration)
-    methods = _mapping(data.get("methods"), "methods", source)
-    conditions = _mapping(data.get("conditions"), "conditions", source)
+    methods, conditions = experiment.methods, experiment.conditions
     if not methods or not conditions:
         raise SpecError(f"{source}: methods, conditions: give at least "
                         f"one method and one condition")
     seen = {}
     for name, fields in methods.items():
         _check_name(name, "method", source, seen)
-        experiment.methods[name] = _mapping(fields, f"methods.{name}",
-                                            source)
-    seen = {}
+        methods[name] = fields or {}
+    seen, experiment.conditions = {}, {}
     for name, fields in conditions.items():
         _check_name(name, "condition", source, seen)
-        fields = _mapping(fields, f"conditions.{name}", source)
-        for key in fields:
-            if key not in CONDITION_FIELDS:
-                raise SpecError(
-                    f"{source}: unknown field 'conditions.{name}.{key}'; "
-                    f"known fields: {', '.join(CONDITION_FIELDS)}")
-        level = fields.get("level", 0.0)
-        if isinstance(level, bool) or not isinstance(level, (int, float)) \
-                or not math.isfinite(level):
+        c = Condition(**typed_fields(fields, Condition, source, "field",
+                                     path=f"conditions.{name}."))
+        c.level = float(c.level)
+        if not math.isfinite(c.level):
             raise SpecError(f"{source}: conditions.{name}.level must be a "
-                            f"finite number, got {level!r}")
-        groups = fields.get("group", str(name))
-        groups = [groups] if isinstance(groups, str) else groups
-        if not isinstance(groups, list) or not groups or not all(
-                isinstance(g, str) for g in groups):
+                            f"finite number, got {c.level!r}")
+        if not isinstance(c.group, list):
+            c.group = [str(name) if c.group is None else c.group]
+        if not c.group:
             raise SpecError(f"{source}: conditions.{name}.group must be a "
-                            f"name or a list of names, got {groups!r}")
-        experiment.conditions[name] = Condition(
-            groups=groups, level=float(level),
-            overrides=_mapping(fields.get("overrides"),
-                               f"conditions.{name}.overrides", source),
-            vary=_mapping(fields.get("vary"), f"conditions.{name}.vary",
-                          source),
-            scenario=fields.get("scenario"),
-            methods=_condition_methods(fields, name, experiment.methods,
-                                       source))
+                            f"name or a list of names, got []")
+        _condition_methods(c, name, methods, source)
+        experiment.conditions[name] = c
     # Every cell is a valid sweep: checked (its draws loaded) now.
     for cell in experiment.cells():
         cell_spec(experiment, cell.method, cell.condition)
     return experiment
 
 
-def _condition_methods(fields, name, methods, source):
+def _condition_methods(condition, name, methods, source):
     """A condition's ``methods``: None (all), or a non-empty list of
     known method names."""
-    chosen = fields.get("methods")
-    if chosen is None:
-        return None
-    if (not isinstance(chosen, list) or not chosen
-            or not all(isinstance(m, str) for m in chosen)):
+    chosen = condition.methods
+    if chosen is not None and not chosen:
         raise SpecError(f"{source}: conditions.{name}.methods must be a "
-                        f"non-empty list of method names, got {chosen!r}")
-    for method in chosen:
+                        f"non-empty list of method names, got []")
+    for method in chosen or ():
         if method not in methods:
             raise SpecError(f"{source}: conditions.{name}.methods names "
                             f"'{method}', which is not a method; known "
                             f"methods: {', '.join(methods)}")
-    return list(chosen)
 
 
 def cell_spec(experiment, method, condition, base=None):
@@ -314,7 +280,7 @@ def cell_rows(summary_rows, method, condition, experiment):
     """One table row of a cell from its sweep rows."""
     c = experiment.conditions[condition]
     row = {"method": method, "condition": condition,
-           "group": "; ".join(c.groups), "groups": c.groups,
+           "group": "; ".join(c.group), "groups": c.group,
            "level": c.level, "samples": len(summary_rows),
            "success_rate": sum(bool(r["success"]) for r in summary_rows)
            / len(summary_rows)}

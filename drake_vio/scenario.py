@@ -217,6 +217,9 @@ def _check_value(value, kind, name, what="scenario field"):
         if not isinstance(value, dict):
             raise ValueError(f"{what} '{name}' must be a mapping (got "
                              f"{value!r})")
+        entry_kind = (typing.get_args(kind) or (str, typing.Any))[1]
+        for key, entry in value.items():  # dict[str, X]: each X
+            _check_value(entry, entry_kind, f"{name}.{key}", what)
     elif origin is list:
         if not isinstance(value, list):
             raise ValueError(f"{what} '{name}' must be a list (got "

@@ -158,20 +158,22 @@ class SpecCommon:
     success: dict | None = field(default_factory=dict)
 
 
-def typed_fields(data, kind, source, what, field_word):
-    """The YAML mapping ``data`` (``what``: "a sweep spec") checked against
-    the schema ``kind`` (unknown fields and wrong types, ``check_fields``;
-    ``field_word`` names a field: "sweep field"), as keyword arguments of
-    ``kind``: a null value is left to the default."""
+def typed_fields(data, kind, source, what, path="", whole=None):
+    """The YAML mapping ``data`` checked against the schema ``kind``
+    (unknown fields and wrong types, ``check_fields``; ``what`` names a
+    field: "sweep field"), as keyword arguments of ``kind``: a null value
+    is left to the default. ``whole`` ("a sweep spec"): ``data`` must be
+    a mapping (else null reads as no fields)."""
     from drake_vio.scenario import check_fields
-    if not isinstance(data, dict):
-        raise SpecError(f"{source}: {what} must be a mapping of "
+    if whole and not isinstance(data, dict):
+        raise SpecError(f"{source}: {whole} must be a mapping of "
                         f"{', '.join(schema_fields(kind))}")
     try:
-        check_fields(data, kind, what=field_word)
+        check_fields(data, kind, path, what)
     except ValueError as e:
         raise SpecError(f"{source}: {e}") from None
-    return {key: value for key, value in data.items() if value is not None}
+    return {key: value for key, value in (data or {}).items()
+            if value is not None}
 
 
 @dataclass
@@ -310,8 +312,8 @@ def parse_spec(data, source="spec", samples=None, base=None,
                allow_many=False, allow_long=False):
     """The SweepSpec of a YAML mapping (see ``load_spec``); every field is
     checked before any run."""
-    spec = SweepSpec(**typed_fields(data, SweepSpec, source, "a sweep spec",
-                                  "sweep field"),
+    spec = SweepSpec(**typed_fields(data, SweepSpec, source, "sweep field",
+                                  whole="a sweep spec"),
                      source=source, allow_long=allow_long,
                      code=code_version())
     spec.scenario, spec.scenario_file, spec.scenario_sha = resolve_scenario(
