@@ -24,6 +24,7 @@ import io
 import json
 import math
 import re
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -76,7 +77,9 @@ class Condition:
     overrides: dict | None = field(default_factory=dict)
     vary: dict | None = field(default_factory=dict)
     scenario: str | None = None  # None = the experiment's
-    methods: list[str] | None = None  # None = every method
+    # A non-empty list of method names; None = every method (checked by
+    # _condition_methods, which names it as "conditions.<name>.methods").
+    methods: typing.Any = None
 
     def enters(self, method):
         """Whether this condition has a cell for ``method``."""
@@ -227,10 +230,13 @@ def _condition_methods(condition, name, methods, source):
     """A condition's ``methods``: None (all), or a non-empty list of
     known method names."""
     chosen = condition.methods
-    if chosen is not None and not chosen:
+    if chosen is None:
+        return
+    if (not isinstance(chosen, list) or not chosen
+            or not all(isinstance(m, str) for m in chosen)):
         raise SpecError(f"{source}: conditions.{name}.methods must be a "
-                        f"non-empty list of method names, got []")
-    for method in chosen or ():
+                        f"non-empty list of method names, got {chosen!r}")
+    for method in chosen:
         if method not in methods:
             raise SpecError(f"{source}: conditions.{name}.methods names "
                             f"'{method}', which is not a method; known "
