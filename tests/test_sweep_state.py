@@ -21,7 +21,12 @@ from pathlib import Path
 import pytest
 
 from drake_vio import cli, sweep
-from drake_vio.compare import cell_spec, parse_experiment, run_compare
+from drake_vio.compare import (
+    cell_spec,
+    load_experiment,
+    parse_experiment,
+    run_compare,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = {
@@ -595,3 +600,16 @@ def test_ctrl_c_with_dask_is_one_line(tmp_path):
     time.sleep(1.0)
     assert not [pid for pid in group if _alive(pid)]
     assert not (tmp_path / "out").exists()
+
+
+def test_the_shipped_specs_keep_their_state():
+    """The spec and scenario parts of a shipped sweep's (and an experiment
+    cell's) state, recorded before the specs were typed: folders swept
+    then still resume (the code part changes with any edit)."""
+    state = sweep.load_spec("models/sweeps/realistic_convergence.yaml").state()
+    assert (state["spec"], state["scenario"]) == ("0a7c21e9feebcbbb",
+                                                  "5dcba53fa13dd243")
+    hydraulic = load_experiment("models/experiments/hydraulic.yaml")
+    state = cell_spec(hydraulic, "vi_hybrid", "torque_rigid").state()
+    assert (state["spec"], state["scenario"]) == ("9c4ef7089fd23490",
+                                                  "5dcba53fa13dd243")
