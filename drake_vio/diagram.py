@@ -276,6 +276,10 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         link_scales=errors.link_scales())
     X_ST = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
         arm.pose_in_gripper(plant, arm.tool_frame))
+    # The task-space law's sampled form holds its own torque between
+    # samples (the joint-space baseline has no sampled form).
+    sampled = (scenario.loop.sampled_controller
+               and scenario.controller.law != "joint_space_ik")
     if scenario.controller.law == "joint_space_ik":
         config = controller_config(scenario)
         if not friction:
@@ -291,8 +295,8 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
             "controller", HybridTaskSpaceController(
                 controller_plant, controller_arm, X_ST.multiply(X_err),
                 controller_config(scenario), sampled_period=(
-                    1.0 / scenario.controller.rate_hz
-                    if scenario.loop.sampled_controller else None)))
+                    1.0 / scenario.controller.rate_hz if sampled
+                    else None)))
         if scenario.controller.feedback == "visual_inertial":
             builder.Connect(observer.GetOutputPort("pose"),
                             controller.GetInputPort("estimated_pose"))
@@ -315,9 +319,6 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     torque = controller.GetOutputPort("torque")
     hold = None
     demand = torque
-    # The sampled form holds its own torque between samples.
-    sampled = (scenario.loop.sampled_controller
-               and scenario.controller.law != "joint_space_ik")
     if scenario.controller.rate_hz > 0 and not sampled:
         hold = builder.AddNamedSystem("control_hold", ZeroOrderHold(
             1.0 / scenario.controller.rate_hz, plant.num_actuators()))

@@ -771,17 +771,21 @@ class HybridTaskSpaceController(LeafSystem):
                 if ratio < 1.0 else 0.0)
 
     def _calc_command(self, context, value):
-        """(ż_cmd, θ̇) of docs/math.md §3.4 (or the paper's eq. 37)."""
-        R_e, p_e = self._error(context)
+        """(ż_cmd, θ̇) at the context's own (θ, mode)."""
+        value.set_value(self._command_for(context, *self._state(context)))
+
+    def _command_for(self, context, theta, mode):
+        """(ż_cmd, θ̇) of docs/math.md §3.4 (or the paper's eq. 37) for
+        (θ, ``mode``) at the context's inputs; θ̇ = 0 where θ does not
+        flow (the smooth law, the paper's)."""
         z = self._kinematics_cache.Eval(context)[1]
-        theta, mode = self._state(context)
         z_d, zdot_d = blended_twists(
             mode.blend, context.get_time(),
             self._vector(self._desired_twist, context),
             self._vector(self._desired_twist_rate, context))
-        zdot, thetadot, _ = self._law.flow(R_e, p_e, z, theta, mode.j, z_d,
-                                           zdot_d)
-        value.set_value((np.array(zdot), thetadot))
+        zdot, thetadot, _ = self._law.flow(
+            *self._error_at(context, mode), z, theta, mode.j, z_d, zdot_d)
+        return np.array(zdot), thetadot
 
     # ---------------------------------------------------------- callbacks
 
@@ -929,16 +933,8 @@ class HybridTaskSpaceController(LeafSystem):
         the hold's."""
         if not mode.engaged:
             return self._hold_torque(context, x, mode), 0.0
-        z = self._kinematics_cache.Eval(context)[1]
-        z_d, zdot_d = blended_twists(
-            mode.blend, context.get_time(),
-            self._vector(self._desired_twist, context),
-            self._vector(self._desired_twist_rate, context))
-        zdot, thetadot, _ = self._law.flow(
-            *self._error_at(context, mode), z, theta, mode.j, z_d, zdot_d)
-        if not (self._hybrid and not self._paper):
-            thetadot = 0.0
-        return self._inverse_dynamics(context, x, np.array(zdot)), thetadot
+        zdot, thetadot = self._command_for(context, theta, mode)
+        return self._inverse_dynamics(context, x, zdot), thetadot
 
     def _decide(self, context):
         """(θ⁺, the mode before, the mode after) of the housekeeping: q_hold,
