@@ -28,12 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import (
     BasicVector,
     EventStatus,
     LeafSystem,
-    ValueProducer,
 )
 
 from drake_vio.landmarks import validate_landmarks
@@ -41,7 +39,7 @@ from drake_vio.lie import project_to_so3
 from drake_vio.observer import invariant_ekf as ekf
 from drake_vio.observer import reference
 from drake_vio.observer.gains import landmark_geometry
-from drake_vio.observer.ports import declare_inputs
+from drake_vio.observer.ports import declare_carried_estimate, declare_inputs
 from drake_vio.observer.system import ObserverConfig
 from drake_vio.validation import require_positive, require_shape
 
@@ -150,19 +148,8 @@ class InvariantEkfObserver(LeafSystem):
         state = {self.discrete_state_ticket(self._x)}
         mode = {self.abstract_state_ticket(self._mode)}
         # The estimate carried to the present (module docstring).
-        self._now_cache = self.DeclareCacheEntry(
-            "estimate now", ValueProducer(
-                allocate=lambda: AbstractValue.Make((None,) * 3),
-                calc=lambda c, value: value.set_value(self._estimate_now(c))),
-            prerequisites_of_calc={
-                self.discrete_state_ticket(self._x),
-                self.abstract_state_ticket(self._mode), self.time_ticket()})
-        now = {self._now_cache.ticket()}
-        self.DeclareAbstractOutputPort(
-            "pose", lambda: AbstractValue.Make(RigidTransform()),
-            self._calc_pose, prerequisites_of_calc=now)
-        self.DeclareVectorOutputPort(
-            "estimate", 15, self._calc_estimate, prerequisites_of_calc=now)
+        self._now_cache = declare_carried_estimate(
+            self, self._estimate_now, state | mode | {self.time_ticket()})
         self.DeclareVectorOutputPort(
             "mode", 3, lambda c, out: out.SetFromVector([0.0, 0.0, 0.0]),
             prerequisites_of_calc={self.nothing_ticket()})
@@ -352,14 +339,6 @@ class InvariantEkfObserver(LeafSystem):
         return EventStatus.Succeeded()
 
     # ------------------------------------------------------------ outputs
-
-    def _calc_pose(self, context, output):
-        R, _, p = self.get_estimate(context)
-        output.set_value(RigidTransform(RotationMatrix(R), p))
-
-    def _calc_estimate(self, context, output):
-        R, v, p = self.get_estimate(context)
-        output.SetFromVector(np.concatenate([R.ravel(), v, p]))
 
     def _calc_covariance(self, context, output):
         P = self.get_filter_state(context)[4]

@@ -54,7 +54,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RotationMatrix
 from pydrake.systems.framework import (
     BasicVector,
     EventStatus,
@@ -64,7 +64,7 @@ from pydrake.systems.framework import (
 from drake_vio.lie import project_to_so3
 from drake_vio.observer import kernel, reference
 from drake_vio.observer.invariant_ekf import carry_floats
-from drake_vio.observer.ports import declare_inputs
+from drake_vio.observer.ports import declare_carried_estimate, declare_inputs
 from drake_vio.observer.system import (
     HeldFrameMixin,
     ObserverConfig,
@@ -194,16 +194,12 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             "landmark_covariance", 9 * n)
         self._declare_frame_cache()
 
-        # The estimate carried to the present (module docstring); each
-        # output is cached on these.
-        now = {self.discrete_state_ticket(self._x),
-               self.abstract_state_ticket(self._mode), self.time_ticket()}
+        # The estimate carried to the present (module docstring), once per
+        # context for both outputs.
         mode = {self.abstract_state_ticket(self._mode)}
-        self.DeclareAbstractOutputPort(
-            "pose", lambda: AbstractValue.Make(RigidTransform()),
-            self._calc_pose, prerequisites_of_calc=now)
-        self.DeclareVectorOutputPort(
-            "estimate", 15, self._calc_estimate, prerequisites_of_calc=now)
+        self._now_cache = declare_carried_estimate(
+            self, self._estimate_now,
+            {self.discrete_state_ticket(self._x), self.time_ticket()} | mode)
         self.DeclareVectorOutputPort(
             "mode", 3, self._calc_mode, prerequisites_of_calc=mode)
         self.DeclareVectorOutputPort(
@@ -261,7 +257,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
     def get_estimate(self, context):
         """(R̂, v̂, p̂) at the context's time: the last tick's estimate
         carried to it on that tick's IMU reading."""
-        R, v, p = self._estimate_now(context)
+        R, v, p = self._now_cache.Eval(context)
         return np.reshape(R, (3, 3)), np.array(v), np.array(p)
 
     def get_sampled_state(self, context):
@@ -444,15 +440,6 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
         return EventStatus.Succeeded()
 
     # ------------------------------------------------------------ outputs
-
-    def _calc_pose(self, context, output):
-        R, _, p = self._estimate_now(context)
-        output.set_value(RigidTransform(
-            RotationMatrix(np.array(R).reshape(3, 3)), np.array(p)))
-
-    def _calc_estimate(self, context, output):
-        R, v, p = self._estimate_now(context)
-        output.SetFromVector(list(R) + list(v) + list(p))
 
     def _calc_mode(self, context, output):
         mode = context.get_abstract_state(self._mode).get_value()
