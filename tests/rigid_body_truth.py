@@ -9,6 +9,8 @@ specific force a = Rᵀ(p̈ − g) and y_i = Rᵀ(p_i − p) are exact.
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
+from drake_vio.lie import rotation_angle
+
 GRAVITY = np.array([0.0, 0.0, -9.81])
 # docs/math.md §6.1's landmarks (k_i = 1/4 ⇒ λ(M3) = 0.2667, 1.4856, 1.9396 m²).
 LANDMARKS_6_1 = np.array([(2, 0, 0.2), (0, 2, 0.5), (-1.5, -1, 0),
@@ -114,3 +116,19 @@ def build(observer, landmarks, frame_rate_hz=None):
     builder.AddNamedSystem("observer", observer)
     connect(builder, truth, observer)
     return builder.Build(), truth, observer
+
+
+def error_log(simulator, observer, times):
+    """Advances ``simulator`` (a diagram of ``build``) to each of ``times``
+    and logs (t, the estimate's attitude error [°], its position error
+    [m]) against ``pose(t)``; returns them as an array."""
+    context = simulator.get_context()
+    log = []
+    for t in times:
+        simulator.AdvanceTo(t)
+        R_hat, _, p_hat = observer.get_estimate(
+            observer.GetMyContextFromRoot(context))
+        R, p, _, _ = pose(t)
+        log.append((t, np.degrees(rotation_angle(R @ R_hat.T)),
+                    np.linalg.norm(p - p_hat)))
+    return np.array(log)

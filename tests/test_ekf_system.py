@@ -10,7 +10,7 @@ from pydrake.math import RollPitchYaw
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_vio.diagram import build_closed_loop
-from drake_vio.lie import rodrigues, rotation_angle
+from drake_vio.lie import rodrigues
 from drake_vio.observer import invariant_ekf as ekf
 from drake_vio.observer.ekf_system import InvariantEkfObserver
 from drake_vio.observer.system import HybridObserver, ObserverConfig
@@ -56,15 +56,9 @@ def _run(observer, R_err, p_err, duration, frame_rate_hz=30.0):
     R0, p0, v0, _ = rb.pose(0.0)
     observer.set_estimate(observer.GetMyMutableContextFromRoot(context),
                           R_err.T @ R0, v0, p0 + p_err)
-    log = []
-    for t in np.arange(0.0, duration + 1e-9, 0.05):
-        simulator.AdvanceTo(t)
-        R_hat, _, p_hat = observer.get_estimate(
-            observer.GetMyContextFromRoot(context))
-        R, p, _, _ = rb.pose(t)
-        log.append((t, np.degrees(rotation_angle(R @ R_hat.T)),
-                    np.linalg.norm(p - p_hat)))
-    return np.array(log), observer, context
+    log = rb.error_log(simulator, observer,
+                       np.arange(0.0, duration + 1e-9, 0.05))
+    return log, observer, context
 
 
 def test_it_converges_from_a_small_error():

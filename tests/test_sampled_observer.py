@@ -239,17 +239,11 @@ def _run(R_err, duration=3.0, v_hat=(0.0, 0.0, 0.0), **kwargs):
     R0, _, _, _ = rb.pose(0.0)
     observer.set_estimate(observer.GetMyMutableContextFromRoot(context),
                           R_err.T @ R0, np.array(v_hat), np.zeros(3))
-    log = []
-    for t in np.arange(0.01, duration + 1e-9, 0.01):
-        simulator.AdvanceTo(t)
-        R_hat, _, p_hat = observer.get_estimate(
-            observer.GetMyContextFromRoot(context))
-        R, p, _, _ = rb.pose(t)
-        log.append((t, np.degrees(rotation_angle(R @ R_hat.T)),
-                    np.linalg.norm(p - p_hat)))
+    log = rb.error_log(simulator, observer,
+                       np.arange(0.01, duration + 1e-9, 0.01))
     mode = observer.GetOutputPort("mode").Eval(
         observer.GetMyContextFromRoot(context))
-    return np.array(log), mode
+    return log, mode
 
 
 AXES = [("u1", GEOMETRY.eigenvectors[:, 0]),
