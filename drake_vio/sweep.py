@@ -51,7 +51,15 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from drake_vio.scenario import RUNTIME, dump_scenario, schema_fields
+from drake_vio.scenario import (
+    RUNTIME,
+    SCENARIO_DIR,
+    check_fields,
+    dump_scenario,
+    load_scenario,
+    load_yaml,
+    schema_fields,
+)
 
 DISTRIBUTIONS = ("uniform_so3", "uniform_box", "integers", "uniform",
                  "choice", "random_signs")
@@ -164,7 +172,6 @@ def typed_fields(data, kind, source, what, path="", whole=None):
     field: "sweep field"), as keyword arguments of ``kind``: a null value
     is left to the default. ``whole`` ("a sweep spec"): ``data`` must be
     a mapping (else null reads as no fields)."""
-    from drake_vio.scenario import check_fields
     if whole and not isinstance(data, dict):
         raise SpecError(f"{source}: {whole} must be a mapping of "
                         f"{', '.join(schema_fields(kind))}")
@@ -228,7 +235,6 @@ def read_yaml_file(path, what):
     except (OSError, UnicodeDecodeError) as e:
         raise SpecError(f"{path}: cannot read the {what}: "
                         f"{getattr(e, 'strerror', None) or e}") from None
-    from drake_vio.scenario import load_yaml
     try:
         return text, load_yaml(text, str(path))
     except ValueError as e:
@@ -283,7 +289,6 @@ def resolve_scenario(scenario, base, source, field_name="scenario"):
     """(scenario as the spec runs it, the file it reads, its content's
     hash): a built-in name stays a name; a file is resolved once, beside
     the spec (``base``) or, without one, against the working directory."""
-    from drake_vio.scenario import SCENARIO_DIR
     if not isinstance(scenario, str) or not scenario:
         raise SpecError(f"{source}: {field_name} must be a scenario name or "
                         f"a file, got {scenario!r}")
@@ -559,7 +564,6 @@ def sample_scenario(spec, index):
 
 def _load_values(spec, values):
     """The scenario with the varied ``values`` set over the overrides."""
-    from drake_vio.scenario import load_scenario
     if spec.scenario_file:
         try:
             content = Path(spec.scenario_file).read_bytes()
