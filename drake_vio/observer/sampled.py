@@ -13,7 +13,9 @@ Drake shows the new reading, and moves the estimate from the previous
 sample time t_{k−1} to this one t_k. The pickup is 1 µs by default (the
 EKF's); the diagram uses one control period, a step boundary the
 simulator takes anyway, so that the tick adds no step of its own
-(``diagram.sampled_observer_pickup``). Each tick:
+(``diagram.sampled_observer_pickup``). Each tick (the housekeeping's
+jobs, shared with the continuous form, around the step: docs/observer.md,
+"Housekeeping"):
 
 1. a frame whose ``capture_time`` moved on since the last tick is picked
    up: the IMU increments Γ = (ΔR, Δv, Δp) restart at its capture time
@@ -63,13 +65,19 @@ from pydrake.systems.framework import (
 
 from drake_vio.lie import project_to_so3
 from drake_vio.observer import kernel, reference
+from drake_vio.observer.housekeeping import (
+    is_new_frame,
+    jump_while_in_jump_set,
+    kabsch_start,
+    restarted_increments,
+    scheduled_mode,
+)
 from drake_vio.observer.invariant_ekf import carry_floats
 from drake_vio.observer.ports import declare_carried_estimate, declare_inputs
 from drake_vio.observer.system import (
     HeldFrameMixin,
     ObserverConfig,
     ObserverMode,
-    scheduled_mode,
 )
 from drake_vio.validation import require_positive
 
@@ -296,13 +304,14 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
                                          self._g_floats,
                                          geometry.total_weight)
 
-    def _residual(self, context, geometry, rows, R, v, p, increments,
-                  tau):
+    def _residual(self, context, frame, X, increments, tau):
         """(the residual, the ``held_map`` of ``SampledObserverMode``) of
-        the held frame moved by τ at the estimate (R̂, v̂, p̂) (∞ and None
-        with too few valid landmarks)."""
+        the held ``frame`` moved by τ at the estimate X = (R̂, v̂, p̂) (∞
+        and None with too few valid landmarks)."""
+        geometry, _, _, rows = frame
         if geometry is None:
             return math.inf, None
+        R, v, p = X
         moved = None if increments is None or tau == 0.0 else (
             (tau,) + tuple(increments))
         A, b = kernel.held_frame_map(R, p, moved, v, self._g_floats)
@@ -330,7 +339,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             np.reshape(A, (3, 3)), b, self._p_W[geometry.index], rows,
             Sigma, self._floor))
 
-    def _jump(self, R, v, p, q, geometry):
+    def _jump_map(self, R, v, p, q, geometry):
         """``reference.jump`` on the float tuples of the state."""
         R, v, p = reference.jump(np.reshape(R, (3, 3)), np.array(v),
                                  np.array(p), q, geometry)
@@ -340,104 +349,148 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
     # ----------------------------------------------------------- the tick
 
     def _tick(self, context, state):
-        """Frame pickup, jumps, the exact step, the residual and the
-        schedule (module docstring, steps 1–4), on floats (``kernel``;
-        tests/test_sampled_observer.py checks it against ``reference``).
+        """One tick (module docstring, steps 1–4), on floats
+        (``kernel``; tests/test_sampled_observer.py checks it against
+        ``reference``): the housekeeping's jobs in the order of
+        ``housekeeping`` (docs/observer.md, "Housekeeping") around the
+        step, one method or shared function each:
+
+        1. ``housekeeping.restarted_increments``: a new frame restarts
+           the increments at its capture, moved to the interval's start;
+        2. ``_kabsch_start``: the first usable frame sets (R̂, p̂);
+        3. ``_jump``: the held frame moved to the interval's start; the
+           jumps while X̂ is in the jump set;
+        4. ``_step``: the exact step to the sample time;
+        5. ``_residual`` at the sample time and ``_schedule_gain``.
+
+        The estimate X = (R̂, v̂, p̂) and the increments are float tuples
+        throughout.
         """
-        mode = context.get_abstract_state(self._mode).get_value()
-        start = mode.last_time
+        before = context.get_abstract_state(self._mode).get_value()
+        start = before.last_time
         now = max(context.get_time() - self._lag, start)
-        dt = now - start
         x = context.get_discrete_state(self._x).value().tolist()
-        R, v, p = tuple(x[_R]), tuple(x[_V]), tuple(x[_P])
+        X = (tuple(x[_R]), tuple(x[_V]), tuple(x[_P]))
         increments = (tuple(x[_DR]), tuple(x[_DV]), tuple(x[_DP]))
         gyro, accel = self._imu(context)
-        geometry, _, floats, rows = self._frame(context)
+        frame = self._frame(context)
         t_c = self._capture(context)
-        frame_time, initialized = mode.frame_time, mode.initialized
-        # 1. A new frame: the increments restart at its capture, moved to
-        # the start of the interval (τ ≤ 0).
+        # τ ≤ 0: the frame was taken within the interval this tick covers.
         tau = 0.0 if t_c is None else start - t_c
-        picked_up = t_c is not None and t_c != frame_time
+        mode = before
+        picked_up = is_new_frame(t_c, before.frame_time)
         if picked_up:
-            D, dv, dp = reference.extrapolated_increments(gyro, accel, tau)
-            increments = (tuple(D.ravel().tolist()), tuple(dv.tolist()),
-                          tuple(dp.tolist()))
-            frame_time = t_c
-        if not initialized and geometry is not None:
-            R0, p0 = reference.kabsch(geometry.centroid + geometry.offsets,
-                                      rows, geometry.weights)
-            R, v, p = carry_floats(
-                tuple(R0.ravel().tolist()), v, tuple(p0.tolist()), gyro,
-                accel, self._g_floats, tau)
-            initialized = True
-        predicted = (increments if self._predict and t_c is not None
-                     else None)
-        # 2. The held frame at the start of the interval; the jumps.
-        jumps, last_q = mode.jumps, mode.last_q
-        C = s = None
-        if geometry is not None:
-            C, s = self._statistics(geometry, floats, tau, R, v, predicted)
-            candidates = self._geometry_floats(geometry)[2]
-            # Each jump lowers Φ by ≥ δ; the bound is a guard, not a limit.
-            for _ in range(100 if self._jumps else 0):
-                margin, q = kernel.jump_margin(R, C, candidates)
-                if margin < geometry.delta:
-                    break
-                R, v, p = self._jump(R, v, p, q, geometry)
-                jumps, last_q = jumps + 1, q + 1
-                # The held frame's prediction uses R̂ and v̂.
-                C, s = self._statistics(geometry, floats, tau, R, v,
-                                        predicted)
-        jumped = jumps != mode.jumps
+            increments = restarted_increments(gyro, accel, tau)
+            mode = replace(mode, frame_time=t_c)
+        X, mode = self._kabsch_start(frame, X, gyro, accel, tau, mode)
+        predicted = self._predict and t_c is not None
+        X, statistics, mode = self._jump(
+            frame, X, tau, increments if predicted else None, mode)
+        jumped = mode.jumps != before.jumps
         # The schedule's residual: at a frame's pickup, the new frame
         # against the estimate before the step uses it (as the continuous
         # form's housekeeping at the pickup sees it).
         scheduled_residual = None
         if self._schedule is not None and picked_up:
             scheduled_residual = self._residual(
-                context, geometry, rows, R, v, p, predicted, tau)[0]
-        # 3. The step.
+                context, frame, X, increments if predicted else None,
+                tau)[0]
         k_R = self._k_R
-        if self._schedule is not None and mode.settled and not jumped:
+        if self._schedule is not None and before.settled and not jumped:
             k_R = self._schedule.k_R
-        if dt > 0.0:
-            if geometry is None:
-                delta = (_ZERO3, _ZERO3, _ZERO3)
-            else:
-                k_c, p_c = self._geometry_floats(geometry)[:2]
-                delta = kernel.innovation(R, p, C, s, k_c, p_c, k_R,
-                                          self._gains.k_v2, self._gains.k_p)
-            factor = kernel.imu_factor(gyro, accel, dt)
-            R, v, p = kernel.exact_step(R, v, p, factor, delta,
-                                        self._g_floats, dt)
-            increments = kernel.increment_step(*increments, factor, dt)
-            if predicted is not None:
-                predicted = increments
-        if not math.isfinite(sum(R) + sum(v) + sum(p)):
+        X, increments = self._step(frame, X, statistics, increments, gyro,
+                                   accel, now - start, k_R)
+        if not math.isfinite(sum(X[0]) + sum(X[1]) + sum(X[2])):
             raise RuntimeError(
                 f"SampledHybridObserver: the estimate became non-finite at "
                 f"t = {now:.6g} s")
-        # 4. The residual at the sample time; the schedule.
         residual, held_map = self._residual(
-            context, geometry, rows, R, v, p, predicted,
+            context, frame, X, increments if predicted else None,
             0.0 if t_c is None else now - t_c)
-        new_mode = replace(
-            mode, jumps=jumps, last_q=last_q, frame_time=frame_time,
-            initialized=initialized, last_time=now,
-            reading=(tuple(gyro), tuple(accel)), residual=residual,
-            held_map=held_map)
+        mode = replace(mode, last_time=now,
+                       reading=(tuple(gyro), tuple(accel)),
+                       residual=residual, held_map=held_map)
         if self._schedule is not None and t_c is None:
             scheduled_residual = residual  # no pickups to wait for
-        if scheduled_residual is not None or jumped:
-            new_mode = scheduled_mode(
-                self._schedule, new_mode, now, math.inf
-                if scheduled_residual is None else scheduled_residual,
-                jumped)
+        mode = self._schedule_gain(mode, now, scheduled_residual, jumped)
         state.get_mutable_discrete_state(self._x).SetFromVector(
-            R + v + p + increments[0] + increments[1] + increments[2])
-        state.get_mutable_abstract_state(self._mode).set_value(new_mode)
+            X[0] + X[1] + X[2] + increments[0] + increments[1]
+            + increments[2])
+        state.get_mutable_abstract_state(self._mode).set_value(mode)
         return EventStatus.Succeeded()
+
+    def _kabsch_start(self, frame, X, gyro, accel, tau, mode):
+        """Job 2: with ``initialization: kabsch``, (R̂, p̂) of the first
+        frame with ≥ 3 valid, non-collinear landmarks (``housekeeping.
+        kabsch_start``), carried from its capture by τ on this tick's
+        reading; v̂ stays. Returns (X, mode)."""
+        if mode.initialized:
+            return X, mode
+        pose = kabsch_start(frame)
+        if pose is None:
+            return X, mode
+        R0, p0 = pose
+        X = carry_floats(tuple(R0.ravel().tolist()), X[1],
+                         tuple(p0.tolist()), gyro, accel, self._g_floats,
+                         tau)
+        return X, replace(mode, initialized=True)
+
+    def _jump(self, frame, X, tau, increments, mode):
+        """Job 3: the held frame's statistics moved by τ with the
+        ``increments`` (None = as captured), and the jumps while X̂ is in
+        the jump set (``housekeeping.jump_while_in_jump_set``). Returns
+        (X, the statistics (C, s) at it or None without a usable frame,
+        the mode with the jumps counted)."""
+        geometry, _, floats, _ = frame
+        if geometry is None:
+            return X, None, mode
+
+        def predict(X):
+            return self._statistics(geometry, floats, tau, X[0], X[1],
+                                    increments)
+
+        statistics = predict(X)
+        if not self._jumps:
+            return X, statistics, mode
+        X, statistics, jumps, last_q = jump_while_in_jump_set(
+            X, statistics, geometry, self._geometry_floats(geometry)[2],
+            lambda X: X[0],
+            lambda X, q: self._jump_map(*X, q, geometry), predict)
+        if not jumps:
+            return X, statistics, mode
+        return X, statistics, replace(mode, jumps=mode.jumps + jumps,
+                                      last_q=last_q)
+
+    def _step(self, frame, X, statistics, increments, gyro, accel, dt,
+              k_R):
+        """Job 4: X ← expm(dt (G + Δ)) X expm(dt U) and the increments
+        Γ ← Γ expm(dt U) (``kernel.exact_step``, ``kernel.
+        increment_step``), Δ the innovation of ``statistics`` at the
+        attitude gain k_R (none without a usable frame); nothing for
+        dt = 0. Returns (X, increments)."""
+        if not dt > 0.0:
+            return X, increments
+        geometry = frame[0]
+        if geometry is None:
+            delta = (_ZERO3, _ZERO3, _ZERO3)
+        else:
+            k_c, p_c = self._geometry_floats(geometry)[:2]
+            C, s = statistics
+            delta = kernel.innovation(X[0], X[2], C, s, k_c, p_c, k_R,
+                                      self._gains.k_v2, self._gains.k_p)
+        factor = kernel.imu_factor(gyro, accel, dt)
+        X = kernel.exact_step(*X, factor, delta, self._g_floats, dt)
+        return X, kernel.increment_step(*increments, factor, dt)
+
+    def _schedule_gain(self, mode, t, residual, jumped):
+        """Job 5: ``mode`` with the gain schedule's rule (``housekeeping.
+        scheduled_mode``) applied to ``residual`` (None = no new residual
+        to judge: the rule runs only at a jump, which leaves the settled
+        gain)."""
+        if residual is None and not jumped:
+            return mode
+        return scheduled_mode(self._schedule, mode, t, math.inf
+                              if residual is None else residual, jumped)
 
     # ------------------------------------------------------------ outputs
 

@@ -25,9 +25,11 @@ integrator does within a step (docs/observer.md, "The estimate lives on
 SO(3)").
 
 Every unrestricted update (initialization, each step, the periodic one,
-the witness) runs the same idempotent housekeeping: track a new frame,
-rescale the quaternions to unit norm, and jump while X̂ is in the jump set
-(each jump lowers Φ by ≥ δ, so this ends).
+the witness) runs the same idempotent housekeeping, one method per job in
+the order of ``housekeeping`` (docs/observer.md, "Housekeeping"): track a
+new frame, the Kabsch start, rescale the quaternions to unit norm, jump
+while X̂ is in the jump set (each jump lowers Φ by ≥ δ, so this ends),
+and the gain schedule's rule.
 Drake dispatches simultaneous events on the same pre-event context, so
 identical handlers cannot overwrite each other's work.
 """
@@ -57,6 +59,13 @@ from drake_vio.lie import (
 )
 from drake_vio.observer import kernel, reference
 from drake_vio.observer.gains import ObserverGains, landmark_geometry
+from drake_vio.observer.housekeeping import (
+    is_new_frame,
+    jump_while_in_jump_set,
+    kabsch_start,
+    restarted_increments,
+    scheduled_mode,
+)
 from drake_vio.observer.invariant_ekf import InvariantEkfConfig
 from drake_vio.observer.ports import declare_inputs
 from drake_vio.scratch import declare_scratch
@@ -187,28 +196,6 @@ class ObserverConfig(ObserverGains):
 
     def initial_rotation(self):
         return RollPitchYaw(np.radians(self.initial_rpy_deg)).ToRotationMatrix()
-
-
-def scheduled_mode(schedule, mode, t, residual, jumped):
-    """``mode`` (an ``ObserverMode``) with the gain schedule's rule applied
-    at time t and landmark residual ``residual`` (``gains.
-    AttitudeGainSchedule``): settle once the residual has stayed below
-    ``residual_m`` for ``dwell_s``; leave at a jump, above
-    ``exit_residual_m`` or with too few landmarks (residual ∞). Both forms
-    of the observer apply it."""
-    settled, below_since = mode.settled, mode.below_since
-    if jumped or not mode.initialized:
-        settled, below_since = False, math.nan
-    elif settled:
-        if not residual <= schedule.exit_residual_m:
-            settled, below_since = False, math.nan
-    elif residual < schedule.residual_m:
-        if math.isnan(below_since):
-            below_since = t
-        settled = t - below_since >= schedule.dwell_s
-    else:
-        below_since = math.nan
-    return replace(mode, settled=settled, below_since=below_since)
 
 
 class HeldFrameMixin:
@@ -483,11 +470,9 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
         tau = context.get_time() - t_c
         if tau == 0.0:  # a continuous sensor, or a frame taken just now
             return None
-        if t_c != mode.frame_time:  # a new frame the increments do not know
+        if is_new_frame(t_c, mode.frame_time):  # not tracked yet
             gyro, accel = self._imu(context)
-            dR, dv, dp = reference.extrapolated_increments(gyro, accel, tau)
-            return (tau, tuple(dR.ravel().tolist()), tuple(dv.tolist()),
-                    tuple(dp.tolist()))
+            return (tau,) + restarted_increments(gyro, accel, tau)
         return (tau, kernel.rotation(x[10:14]), tuple(x[14:17]),
                 tuple(x[17:20]))
 
@@ -557,26 +542,60 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
         return value
 
     def _housekeeping(self, context, state):
+        """The one unrestricted update (module docstring): its jobs, one
+        method each, in the order of ``housekeeping`` (docs/observer.md,
+        "Housekeeping"):
+
+        1. ``_track_frame``: a new frame restarts the IMU increments;
+        2. ``_kabsch_start``: the first usable frame sets (R̂, p̂);
+        3. ``_renormalize``: q̂ and Δq to unit norm;
+        4. ``_jump``: the jumps while X̂ is in the jump set;
+        5. ``_schedule_gain``: the gain schedule's rule.
+
+        Each job takes the state x (a numpy copy it may change in place)
+        and the mode as the jobs before it left them.
+        """
         x = context.get_continuous_state_vector().CopyToVector()
-        mode = context.get_abstract_state(self._mode).get_value()
-        jumps, last_q, frame_time = mode.jumps, mode.last_q, mode.frame_time
-        initialized = mode.initialized
-        if not initialized:
-            geometry, _, _, rows = self._frame(context)
-            if geometry is not None:
-                R0, p0 = reference.kabsch(
-                    geometry.centroid + geometry.offsets, rows,
-                    geometry.weights)
-                x[_Q], x[_P] = quaternion_from_rotation(R0), p0
-                initialized = True
+        before = context.get_abstract_state(self._mode).get_value()
+        mode = self._track_frame(context, x, before)
+        mode = self._kabsch_start(context, x, mode)
+        self._renormalize(context, x)
+        mode = self._jump(context, x, mode)
+        mode = self._schedule_gain(context, x, mode,
+                                   jumped=mode.jumps != before.jumps)
+        state.get_mutable_continuous_state().SetFromVector(x)
+        state.get_mutable_abstract_state(self._mode).set_value(mode)
+        return EventStatus.Succeeded()
+
+    def _track_frame(self, context, x, mode):
+        """Job 1: with held-frame prediction, a new frame restarts Δq, Δv,
+        Δp at its capture time t_c, extrapolated over τ = t − t_c at
+        constant ω, a; returns the mode with the frame's time."""
         t_c = self._capture(context)
-        if self._predict and t_c is not None and t_c != frame_time:
-            gyro, accel = self._imu(context)
-            tau = context.get_time() - t_c
-            _, dv, dp = reference.extrapolated_increments(gyro, accel, tau)
-            x[_DQ] = quaternion_exp(np.asarray(gyro) * tau)
-            x[_DV], x[_DP] = dv, dp
-            frame_time = t_c
+        if not self._predict or not is_new_frame(t_c, mode.frame_time):
+            return mode
+        gyro, accel = self._imu(context)
+        tau = context.get_time() - t_c
+        _, dv, dp = reference.extrapolated_increments(gyro, accel, tau)
+        x[_DQ] = quaternion_exp(np.asarray(gyro) * tau)
+        x[_DV], x[_DP] = dv, dp
+        return replace(mode, frame_time=t_c)
+
+    def _kabsch_start(self, context, x, mode):
+        """Job 2: with ``initialization: kabsch``, (q̂, p̂) of the first
+        frame with ≥ 3 valid, non-collinear landmarks (``housekeeping.
+        kabsch_start``); v̂ stays."""
+        if mode.initialized:
+            return mode
+        pose = kabsch_start(self._frame(context))
+        if pose is None:
+            return mode
+        x[_Q], x[_P] = quaternion_from_rotation(pose[0]), pose[1]
+        return replace(mode, initialized=True)
+
+    def _renormalize(self, context, x):
+        """Job 3: q̂ and Δq rescaled to unit norm (R̂ and ΔR do not
+        change); raises when one is zero or not finite."""
         for part in (_Q, _DQ):
             norm = np.linalg.norm(x[part])
             if not norm > 0.0 or not math.isfinite(norm):
@@ -585,43 +604,41 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
                     f"{'zero' if norm == 0.0 else 'non-finite'} at t = "
                     f"{context.get_time():.6g} s")
             x[part] /= norm
-        # The frame bookkeeping the prediction and the schedule read.
-        new_mode = replace(mode, frame_time=frame_time,
-                           initialized=initialized)
-        if self._jumps:
-            geometry, C, _, _ = self._statistics_now(
-                context, x.tolist(), new_mode)
-            # Each jump lowers Φ by ≥ δ; the bound is a guard, not a limit.
-            for _ in range(100):
-                if geometry is None:
-                    break
-                R_hat = quaternion_to_rotation(x[_Q])
-                margin, q = kernel.jump_margin(
-                    tuple(R_hat.ravel().tolist()), C,
-                    self._geometry_floats(geometry)[2])
-                if margin < geometry.delta:
-                    break
-                R_new, v_new, p_new = reference.jump(R_hat, x[_V], x[_P], q,
-                                               geometry)
-                x[_Q], x[_V], x[_P] = (quaternion_from_rotation(R_new),
-                                       v_new, p_new)
-                jumps, last_q = jumps + 1, q + 1
-                # The held frame's prediction uses R̂ and v̂.
-                geometry, C, _, _ = self._statistics_now(
-                    context, x.tolist(), new_mode)
-        new_mode = replace(new_mode, jumps=jumps, last_q=last_q)
-        if self._schedule is not None:
-            new_mode = self._scheduled(context, x.tolist(), new_mode,
-                                       jumped=jumps != mode.jumps)
-        state.get_mutable_continuous_state().SetFromVector(x)
-        state.get_mutable_abstract_state(self._mode).set_value(new_mode)
-        return EventStatus.Succeeded()
 
-    def _scheduled(self, context, x, mode, jumped):
-        """``mode`` with the gain schedule's rule (``scheduled_mode``)
-        applied at the state list ``x``."""
-        return scheduled_mode(self._schedule, mode, context.get_time(),
-                              self._residual_at(context, x, mode), jumped)
+    def _jump(self, context, x, mode):
+        """Job 4: the jumps while X̂ is in the jump set (``housekeeping.
+        jump_while_in_jump_set``), the held frame moved to the present
+        after each; returns the mode with them counted."""
+        if not self._jumps:
+            return mode
+        geometry, C, s, _ = self._statistics_now(context, x.tolist(), mode)
+        if geometry is None:
+            return mode
+
+        def jump(x, q):
+            R_new, v_new, p_new = reference.jump(
+                quaternion_to_rotation(x[_Q]), x[_V], x[_P], q, geometry)
+            x[_Q], x[_V], x[_P] = (quaternion_from_rotation(R_new), v_new,
+                                   p_new)
+            return x
+
+        _, _, jumps, last_q = jump_while_in_jump_set(
+            x, (C, s), geometry, self._geometry_floats(geometry)[2],
+            lambda x: tuple(quaternion_to_rotation(x[_Q]).ravel().tolist()),
+            jump,
+            lambda x: self._statistics_now(context, x.tolist(), mode)[1:3])
+        if not jumps:
+            return mode
+        return replace(mode, jumps=mode.jumps + jumps, last_q=last_q)
+
+    def _schedule_gain(self, context, x, mode, jumped):
+        """Job 5: ``mode`` with the gain schedule's rule
+        (``housekeeping.scheduled_mode``) applied at the state x."""
+        if self._schedule is None:
+            return mode
+        return scheduled_mode(
+            self._schedule, mode, context.get_time(),
+            self._residual_at(context, x.tolist(), mode), jumped)
 
     # ------------------------------------------------------------ outputs
 
