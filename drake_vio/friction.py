@@ -1,9 +1,9 @@
 """Joint friction of the arm: its parameters, its formula and its block.
 
 F(q̇) = F_C·tanh(q̇/ε) + b·q̇ per joint, applied to the plant as −F(q̇)
-(``Friction``) and compensated by the controller (docs/controller.md).
-``friction_torque`` is the numpy reference, ``friction_torque_floats`` the
-float kernel both blocks run.
+(``Friction``) and compensated by the controller (docs/controller.md;
+``FrictionCompensation``). ``friction_torque`` is the numpy reference,
+``friction_torque_floats`` the float kernel both run.
 """
 
 import math
@@ -95,6 +95,32 @@ def friction_torque_floats(v, coulomb, viscous, epsilon):
     the reference): v, coulomb, viscous sequences of floats."""
     return [c * math.tanh(x / epsilon) + b * x
             for x, c, b in zip(v, coulomb, viscous, strict=True)]
+
+
+class FrictionCompensation:
+    """F̂(q̇) = F_C tanh(q̇/ε_c) + b q̇ on floats
+    (``friction_torque_floats``), what the task-space controller adds to
+    the law's torque and to the joint hold's (docs/controller.md,
+    "Friction compensation").
+
+    Args:
+        params: a ``friction.FrictionParams`` (the controller's
+            ``compensated_friction()``), or None for no compensation.
+    """
+
+    def __init__(self, params):
+        self._floats = None
+        if params is not None:
+            self._floats = ([float(c) for c in params.coulomb],
+                            [float(b) for b in params.viscous],
+                            float(params.epsilon))
+
+    def __call__(self, v):
+        """F̂ at the joint velocities v (an array), or 0.0 without
+        compensation."""
+        if self._floats is None:
+            return 0.0
+        return np.array(friction_torque_floats(v.tolist(), *self._floats))
 
 
 class Friction(LeafSystem):

@@ -39,8 +39,9 @@ active only while engaged and with ``hybrid``.
 
 Start-up (``engagement``; docs/controller.md, "Start-up"). Until engaged
 the torque is a joint-space hold at q_hold (the encoder q at t = 0, or at
-the fallback): τ = −τ_g(q) + K_p (q_hold − q) − K_d q̇ (+ F̂(q̇)), θ does
-not flow and no jumps happen. The controller engages once the estimate has
+the fallback): τ = −τ_g(q) + K_p (q_hold − q) − K_d q̇ (+ F̂(q̇))
+(``hold.JointHold``; docs/controller.md, "The joint hold"), θ does not
+flow and no jumps happen. The controller engages once the estimate has
 been consistent for ``engage_dwell_s`` (``observer_residual`` <
 ``engage_residual_m`` with ≥ ``engage_min_landmarks`` landmarks), then
 tracks a transition from the estimated tool pose to the path
@@ -117,12 +118,13 @@ from drake_vio.controller.engagement import (
     start_up_rule,
 )
 from drake_vio.controller.gains import VARIANTS, ControllerGains
+from drake_vio.controller.hold import HOLD_KD, HOLD_KP, JointHold
 from drake_vio.controller.kernel import make_law
 from drake_vio.controller.model import ModelErrors
 from drake_vio.friction import (
+    FrictionCompensation,
     FrictionParams,
     default_friction,
-    friction_torque_floats,
 )
 from drake_vio.lie import rotation_angle
 from drake_vio.scratch import declare_scratch
@@ -142,10 +144,6 @@ FEEDBACKS = ("visual_inertial", "proprioceptive")
 # InverseDynamicsController on the encoders).
 LAWS = ("hybrid_task_space", "joint_space_ik")
 
-# Joint-space hold gains [N·m/rad, N·m·s/rad], slew … tool_roll: ω_n ≈ 5-9
-# rad/s, ζ ≈ 0.6-0.9 with the arm's mass matrix near the square.
-_HOLD_KP = (4.0e4, 4.0e4, 2.0e4, 500.0, 500.0, 50.0)
-_HOLD_KD = (1.0e4, 1.0e4, 5.0e3, 100.0, 100.0, 10.0)
 _ZERO6 = (0.0,) * 6
 _MAX_JUMPS_PER_UPDATE = 100  # a guard: each jump lowers Φ by ≥ δ
 
@@ -222,7 +220,8 @@ class ControllerConfig(ControllerGains):
             measurement noise.
         startup_check_hz: rate at which the start-up rule (engage, fall
             back) is evaluated [Hz].
-        hold_kp, hold_kd: per-joint hold gains [N·m/rad], [N·m·s/rad].
+        hold_kp, hold_kd: per-joint hold gains [N·m/rad], [N·m·s/rad]
+            (``hold.JointHold``).
     """
 
     hybrid: bool = True
@@ -248,8 +247,8 @@ class ControllerConfig(ControllerGains):
     engage_normalized_residual: float | None = 9.0
     fallback_normalized_residual: float = 100.0
     startup_check_hz: float = 100.0
-    hold_kp: list[float] = field(default_factory=lambda: list(_HOLD_KP))
-    hold_kd: list[float] = field(default_factory=lambda: list(_HOLD_KD))
+    hold_kp: list[float] = field(default_factory=lambda: list(HOLD_KP))
+    hold_kd: list[float] = field(default_factory=lambda: list(HOLD_KD))
 
     def validate(self, prefix="controller", num_joints=6):
         """Checks every field; returns ``self``.
@@ -453,15 +452,9 @@ class HybridTaskSpaceController(LeafSystem):
         self._threshold_sq = self._threshold**2
         self._origin = np.zeros(3)
         self._max_damping_sq = float(config.max_damping) ** 2
-        self._hold_kp = np.array(config.hold_kp, dtype=float)
-        self._hold_kd = np.array(config.hold_kd, dtype=float)
-        self._friction = None
-        compensation = config.compensated_friction()
-        if compensation is not None:
-            # F̂(q̇) on floats: (F_C, b, ε_c).
-            self._friction = ([float(c) for c in compensation.coulomb],
-                              [float(b) for b in compensation.viscous],
-                              float(compensation.epsilon))
+        self._friction = FrictionCompensation(config.compensated_friction())
+        self._hold = JointHold(plant, config.hold_kp, config.hold_kd,
+                               self._friction)
         # The law on floats (``kernel``); it holds constants only.
         self._law = make_law(config, config.variant, config.hybrid)
         self._velocity_limits = [float(joint.velocity_upper_limits()[0])
@@ -667,11 +660,6 @@ class HybridTaskSpaceController(LeafSystem):
         if not port.HasValue(context):
             return _ZERO6
         return tuple(port.Eval(context).tolist())
-
-    def _friction_compensation(self, v):
-        if self._friction is None:
-            return 0.0
-        return np.array(friction_torque_floats(v.tolist(), *self._friction))
 
     def _state(self, context):
         """(θ, the mode) of ``context``."""
@@ -1004,16 +992,13 @@ class HybridTaskSpaceController(LeafSystem):
         forces = self._scratch.Eval(context)["forces"]
         self._plant.CalcForceElementsContribution(plant_context, forces)
         tau = self._plant.CalcInverseDynamics(plant_context, vdot, forces)
-        return tau + self._friction_compensation(v)
+        return tau + self._friction(v)
 
     def _hold_torque(self, context, x, mode):
-        """τ = −τ_g(q) + K_p (q_hold − q) − K_d q̇ (+ F̂(q̇))."""
-        q, v = x[:self._nq], x[self._nq:]
-        tau = -self._plant.CalcGravityGeneralizedForces(
-            self._sync_plant(context, x))
-        if mode.q_hold is not None:
-            tau += self._hold_kp * (np.asarray(mode.q_hold) - q)
-        return tau - self._hold_kd * v + self._friction_compensation(v)
+        """The joint hold's torque at ``mode``'s q_hold (``hold.
+        JointHold``), τ_g at the model's reading of the encoders."""
+        return self._hold.torque(self._sync_plant(context, x),
+                                 x[:self._nq], x[self._nq:], mode.q_hold)
 
     def _calc_mode(self, context, output):
         theta, mode = self._state(context)
