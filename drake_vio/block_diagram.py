@@ -57,10 +57,6 @@ def svg_digest(svg_text):
     return match.group(1) if match else None
 
 
-# The committed diagrams, by scenario: diagrams/<file>.svg and .dot.
-DIAGRAMS = {"realistic": "closed_loop", "hydraulic": "hydraulic_loop"}
-
-
 def write_block_diagram(out, scenario_name="realistic"):
     """Renders the closed loop of the built-in scenario ``scenario_name``
     to ``out`` (SVG) with Graphviz's ``dot`` and writes the normalized DOT

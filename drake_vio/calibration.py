@@ -7,8 +7,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform
 
+from drake_vio.lie import rotation_from_rpy_deg
 from drake_vio.validation import require_nonnegative, require_shape
 
 # Tags the landmark-map error's random stream apart from the run's others.
@@ -32,7 +33,7 @@ class ExtrinsicError:
 
     def transform(self):
         """X_err as a RigidTransform."""
-        return RigidTransform(RollPitchYaw(np.radians(self.rpy_deg)),
+        return RigidTransform(rotation_from_rpy_deg(self.rpy_deg),
                               np.asarray(self.position_m, dtype=float))
 
     def is_zero(self):

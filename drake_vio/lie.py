@@ -1,7 +1,9 @@
 """Lie-group helpers for SO(3), SE(3) and SE_2(3) in the paper's notation.
 
-Pure numpy. Section numbers refer to docs/math.md;
-equation numbers are the paper's (Hashemi & Mattila 2023).
+numpy, and pydrake's RollPitchYaw for ``rotation_from_rpy_deg`` (the
+one conversion of the configs' roll-pitch-yaw angles in degrees). Section
+numbers refer to docs/math.md; equation numbers are the paper's (Hashemi
+& Mattila 2023).
 
 Conventions (docs/math.md section 1):
 
@@ -18,6 +20,7 @@ float for scalars).
 import math
 
 import numpy as np
+from pydrake.math import RollPitchYaw
 
 # Below this angle the trigonometric coefficients are evaluated by their
 # Taylor series (8 terms: truncation error below 1e-19 there).
@@ -391,11 +394,23 @@ def quaternion_exp(w):
     return np.concatenate([[math.cos(half)], k * w])
 
 
+def rotation_from_rpy_deg(rpy_deg):
+    """The RotationMatrix of roll-pitch-yaw angles in degrees (Drake's
+    ``RollPitchYaw``: R = Rz(yaw) Ry(pitch) Rx(roll)), as the configs
+    state attitudes (``observer.initial_rpy_deg``, ``trajectory.rpy_deg``,
+    the extrinsic error's ``rpy_deg``)."""
+    return RollPitchYaw(np.radians(rpy_deg)).ToRotationMatrix()
+
+
 def orthonormality_error(R):
-    """max |RᵀR − I|, the distance from O(3) (metrics.json's
-    ``observer.max_orthonormality_error``)."""
-    R = _matrix(R, 3, "R")
-    return float(np.abs(R.T @ R - np.eye(3)).max())
+    """max |RᵀR − I|, the distance from O(3), of a 3×3 matrix or the
+    largest over a stack of them (n×3×3, n ≥ 1): metrics.json's
+    ``observer.max_orthonormality_error`` over the logged estimate."""
+    R = np.asarray(R, dtype=float)
+    if R.ndim not in (2, 3) or R.shape[-2:] != (3, 3) or R.size == 0:
+        raise ValueError(f"R must have shape (3, 3) or (n, 3, 3) with "
+                         f"n >= 1 (got {R.shape})")
+    return float(np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max())
 
 
 def rotation_angle(R):

@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common import RandomGenerator
-from pydrake.math import RollPitchYaw
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_vio.actuation.config import BAR, CYLINDER_JOINTS
@@ -23,7 +22,7 @@ from drake_vio.diagram import (
     set_actuation_state,
 )
 from drake_vio.jib import deflection_positions
-from drake_vio.lie import rotation_angle
+from drake_vio.lie import orthonormality_error, rotation_angle
 from drake_vio.report import figures, replay
 from drake_vio.report.measures import (
     estimated_poses,
@@ -110,8 +109,8 @@ def run_closed_loop(scenario, meshcat=None, progress=True, geometry=None,
     o, observer = scenario.observer, handles.observer
     observer.set_estimate(
         observer.GetMyMutableContextFromRoot(context),
-        RollPitchYaw(np.radians(o.initial_rpy_deg)).ToRotationMatrix()
-        .matrix(), o.initial_velocity, o.initial_position)
+        o.initial_rotation().matrix(), o.initial_velocity,
+        o.initial_position)
     estimate_in_loop = (scenario.controller.law == "hybrid_task_space"
                         and scenario.controller.feedback == "visual_inertial")
     monitor = RunMonitor(handles, scenario.failure, progress_monitor(
@@ -219,7 +218,7 @@ def _initial_errors(scenario, handles):
     X_WS = plant.CalcRelativeTransform(context, plant.world_frame(),
                                        arm.imu_frame)
     o = scenario.observer
-    R_hat = RollPitchYaw(np.radians(o.initial_rpy_deg)).ToRotationMatrix()
+    R_hat = o.initial_rotation()
     angle = rotation_angle(X_WS.rotation().matrix().T @ R_hat.matrix())
     return (float(np.degrees(angle)),
             float(np.linalg.norm(X_WS.translation()
@@ -341,9 +340,8 @@ def metrics(scenario, handles, data, wall, s, status=None):
         t, att, pos, mode_t[:len(t)], engaged_column[:len(t)])
     R_rows = estimate[:, :9].reshape(-1, 3, 3)
     finite = np.all(np.isfinite(R_rows), axis=(1, 2))
-    orthonormality = (float(np.abs(np.einsum(
-        "nji,njk->nik", R_rows[finite], R_rows[finite])
-        - np.eye(3)).max()) if finite.any() else None)
+    orthonormality = (orthonormality_error(R_rows[finite])
+                      if finite.any() else None)
     initial_att, initial_pos = _initial_errors(scenario, handles)
 
     def rms(x, mask=lap):

@@ -614,10 +614,11 @@ def _diagram_key(scenario):
     neutral = copy.deepcopy(scenario)
     if not scenario.observer.landmark_map_error_m:
         neutral.seed = 0
-    neutral.observer.initial_rpy_deg = [0.0] * 3
-    neutral.observer.initial_position = [0.0] * 3
-    neutral.observer.initial_velocity = [0.0] * 3
-    neutral.arm.initial_joint_offset_deg = [0.0] * 6
+    for name in CONTEXT_FIELDS:
+        if name != "seed":
+            section, field = name.split(".")
+            part = getattr(neutral, section)
+            setattr(part, field, [0.0] * len(getattr(part, field)))
     return yaml_dump_typed(neutral)
 
 

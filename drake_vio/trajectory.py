@@ -4,11 +4,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem, ValueProducer
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_vio.arm import solve_tool_pose_ik
+from drake_vio.lie import rotation_from_rpy_deg
 from drake_vio.scratch import declare_scratch
 from drake_vio.validation import (
     require_nonnegative,
@@ -18,18 +19,15 @@ from drake_vio.validation import (
 
 _PLANES = {"xz": (0, 2), "xy": (0, 1), "yz": (1, 2)}
 
-# The tool x-axis points to world −z (R_d = R_y(π/2), docs/arm.md §3).
-R_W_TOOL_DOWN = RotationMatrix.MakeYRotation(np.pi / 2)
 
-
-def square_corners(center=(3.25, 0.0, 1.0), side=0.5, plane="xz"):
-    """The paper's square in a plane through ``center`` (default the
-    vertical x–z plane).
+def square_corners(center, side, plane):
+    """A square of side ``side`` centred on ``center`` in ``plane`` ("xz",
+    "xy" or "yz"; ``SquareConfig``'s fields).
 
     Returns:
         4×3 array starting at (−h, −h) in the plane's two axes, then
         (+h, −h), (+h, +h), (−h, +h): (3.0, 0.75), (3.5, 0.75), (3.5, 1.25),
-        (3.0, 1.25) m in x–z for the defaults.
+        (3.0, 1.25) m in x–z for the paper's square (``SquareConfig()``).
     """
     if plane not in _PLANES:
         raise ValueError(
@@ -56,10 +54,11 @@ def rest_to_rest(tau):
     return s, ds, dds
 
 
-def square_position(t, center=(3.25, 0.0, 1.0), side=0.5,
-                    seconds_per_side=5.0, plane="xz"):
+def square_position(t, center, side, seconds_per_side, plane):
     """Tool position on the square lap at time t ≥ 0 (rest-to-rest on each
-    side, starting and ending at the first corner; held after one lap).
+    side, starting and ending at the first corner; held after one lap;
+    ``SquareConfig``'s fields): the reference ``SquareTrajectory.motion``
+    is tested against.
 
     Returns:
         (p, v, a): position, velocity and acceleration in world.
@@ -130,8 +129,7 @@ class SquareTrajectory(LeafSystem):
         config = (SquareConfig() if config is None else config).validate()
         self._T = float(config.seconds_per_side)
         self._start = float(config.start_s)
-        self._R = RollPitchYaw(np.radians(
-            config.rpy_deg)).ToRotationMatrix()
+        self._R = rotation_from_rpy_deg(config.rpy_deg)
         corners = square_corners(config.center, config.side, config.plane)
         deltas = np.roll(corners, -1, axis=0) - corners
         # v_d = R_dᵀ ṗ_d: each side's direction in T_d.

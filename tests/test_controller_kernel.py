@@ -1,12 +1,13 @@
 """The controller's runtime kernel (``controller.kernel``) against its
 numpy reference (``controller.reference``, ``controller.paper_literal``)
 over random errors, twists and hybrid states, the jump sets included, and
-a closed loop of each (``rigid_body.simulate_rigid_body``)."""
+a closed loop of each (``rigid_body_closed_loop.simulate_rigid_body``)."""
 
 import math
 
 import numpy as np
 import pytest
+from rigid_body_closed_loop import simulate_rigid_body
 
 from drake_vio import lie
 from drake_vio.controller import reference
@@ -22,7 +23,6 @@ from drake_vio.controller.paper_literal import (
     paper_literal_potential,
     paper_literal_twist_rate,
 )
-from drake_vio.controller.rigid_body import simulate_rigid_body
 
 GAIN_SETS = (ControllerGains.paper(), ControllerGains.damped(),
              ControllerGains(k_c=[300.0, 500.0, 700.0, 200.0], gamma=50.0),

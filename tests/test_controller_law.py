@@ -1,5 +1,5 @@
 """Tests of the controller's reference law (``reference``, ``paper_literal``,
-``gains``, ``rigid_body``) against docs/math.md §3 (and errata
+``gains``, ``rigid_body_closed_loop``) against docs/math.md §3 (and errata
 E8-E17), each checked against an independent reference: finite
 differences, the matrix form of the potential, sampled critical points,
 Lyapunov monotonicity along simulations, and section 6.2's numbers."""
@@ -11,6 +11,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from rigid_body_closed_loop import simulate_rigid_body
 
 from drake_vio import lie
 from drake_vio.controller import reference
@@ -23,7 +24,6 @@ from drake_vio.controller.paper_literal import (
     paper_literal_twist_rate,
     paper_literal_weight,
 )
-from drake_vio.controller.rigid_body import simulate_rigid_body
 
 SETTINGS = settings(max_examples=60, deadline=None)
 
@@ -723,3 +723,11 @@ def test_good_gains_validate():
                   ControllerGains(delta=4.85)):
         assert gains.validate() is gains
     assert ControllerGains(k_d=0.0).validate().k_d == 0.0
+
+
+def test_the_paper_set_is_the_defaults_of_section_3_5():
+    paper = ControllerGains.paper()
+    assert (paper.k_c, paper.k_d, paper.gamma, paper.k_theta) == (
+        [300.0] * 4, 5.0, 100.0, 0.1)
+    assert paper.theta_bar == pytest.approx(np.pi / 10)
+    assert paper.delta is None

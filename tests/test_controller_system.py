@@ -23,6 +23,7 @@ from pydrake.systems.framework import (
     LeafSystem,
 )
 from pydrake.systems.primitives import ConstantVectorSource
+from rigid_body_closed_loop import simulate_rigid_body
 
 from drake_vio.arm import add_hydraulic_arm
 from drake_vio.controller import reference
@@ -35,7 +36,6 @@ from drake_vio.controller.model import (
 from drake_vio.controller.paper_literal import (
     paper_literal_twist_rate,
 )
-from drake_vio.controller.rigid_body import simulate_rigid_body
 from drake_vio.controller.system import (
     ControllerConfig,
     HybridTaskSpaceController,

@@ -5,14 +5,15 @@ measurements, whatever the attitude."""
 import numpy as np
 import pytest
 
+from drake_vio.landmarks import DEFAULT_LANDMARKS_W
 from drake_vio.lie import rodrigues, rotation_angle
 from drake_vio.observer.reference import kabsch
 from drake_vio.observer.system import ObserverConfig
 from drake_vio.scenario import load_scenario
 from drake_vio.simulate import metrics, series, simulate
 
-LANDMARKS = np.array([[3.2, -0.5, 0.0], [3.54, -0.45, 0.0], [3.2, 0.55, 0.0],
-                      [3.54, 0.5, 0.0], [3.37, 0.25, 0.3]])
+# Five of the default layout's six points.
+LANDMARKS = DEFAULT_LANDMARKS_W[:5]
 
 
 @pytest.mark.parametrize("angle", [0.0, 1.0, 2.5, np.pi])

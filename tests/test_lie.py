@@ -394,3 +394,30 @@ def test_quaternions_round_trip_and_match_drake():
         np.testing.assert_allclose(
             lie.quaternion_to_rotation(lie.quaternion_from_rotation(R)), R,
             atol=1e-14)
+
+
+def test_roll_pitch_yaw_in_degrees_is_z_y_x():
+    roll, pitch, yaw = 30.0, -45.0, 120.0
+    expected = (lie.rodrigues(np.radians(yaw), [0, 0, 1])
+                @ lie.rodrigues(np.radians(pitch), [0, 1, 0])
+                @ lie.rodrigues(np.radians(roll), [1, 0, 0]))
+    np.testing.assert_allclose(
+        lie.rotation_from_rpy_deg([roll, pitch, yaw]).matrix(), expected,
+        atol=1e-15)
+    np.testing.assert_allclose(
+        lie.rotation_from_rpy_deg([0.0, 90.0, 0.0]).matrix(),
+        [[0, 0, 1], [0, 1, 0], [-1, 0, 0]], atol=1e-15)
+
+
+def test_the_orthonormality_error_of_a_stack_is_its_largest():
+    R = lie.rodrigues(0.7, [0.2, -0.5, 0.84])
+    # (DR)ᵀ(DR) − I = Rᵀ(D² − I)R = ε r₃ r₃ᵀ, r₃ the third row of R.
+    stretched = np.diag([1.0, 1.0, 1.0 + 1e-6]) @ R
+    error = lie.orthonormality_error(stretched)
+    assert error == pytest.approx(
+        (2e-6 + 1e-12) * np.abs(np.outer(R[2], R[2])).max(), rel=1e-8)
+    assert lie.orthonormality_error(np.stack([R, stretched, R])) == error
+    assert lie.orthonormality_error(R[None]) < 1e-15
+    for bad in (np.eye(4), np.zeros((0, 3, 3)), np.zeros((2, 2, 3, 3))):
+        with pytest.raises(ValueError, match="R must have shape"):
+            lie.orthonormality_error(bad)

@@ -3,6 +3,7 @@
 import pytest
 
 from drake_vio.controller.system import ControllerConfig
+from drake_vio.landmarks import DEFAULT_LANDMARKS_W
 from drake_vio.observer.system import ObserverConfig
 from drake_vio.scenario import SCENARIO_DIR, Scenario, load_scenario
 from drake_vio.trajectory import SquareConfig
@@ -92,6 +93,15 @@ def test_the_blocks_defaults_are_the_paper_scenario():
     assert paper.trajectory == SquareConfig()
     assert Scenario().observer == paper.observer
     assert Scenario().controller == paper.controller
+
+
+@pytest.mark.parametrize("name", ["paper", "realistic", "hydraulic"])
+def test_the_scenario_files_state_the_default_landmarks(name):
+    """The built-in scenarios list their landmarks in full (their files'
+    content is part of a shipped sweep's state, test_sweep_state.py); the
+    layout is ``landmarks.DEFAULT_LANDMARKS_W``, the scenario default."""
+    scenario = load_scenario(name=name)
+    assert scenario.landmarks == DEFAULT_LANDMARKS_W.tolist()
 
 
 @pytest.mark.parametrize("text, path, value", [

@@ -13,8 +13,12 @@ from drake_vio.trajectory import (
 )
 
 
+def _corners(config):
+    return square_corners(config.center, config.side, config.plane)
+
+
 def test_corners_are_the_papers():
-    np.testing.assert_allclose(square_corners(), [
+    np.testing.assert_allclose(_corners(SquareConfig()), [
         [3.0, 0, 0.75], [3.5, 0, 0.75], [3.5, 0, 1.25], [3.0, 0, 1.25]])
     np.testing.assert_allclose(square_corners((0, 0, 0), 2.0, "xy")[2],
                                [1, 1, 0])
@@ -22,7 +26,7 @@ def test_corners_are_the_papers():
 
 def test_timing_rest_lap_rest():
     traj = SquareTrajectory(SquareConfig(seconds_per_side=5.0, start_s=2.0))
-    corners = square_corners()
+    corners = _corners(SquareConfig())
     for t, k in ((0.0, 0), (2.0, 0), (7.0, 1), (12.0, 2), (17.0, 3),
                  (22.0, 0), (30.0, 0)):
         X, z, _ = traj.motion(t)

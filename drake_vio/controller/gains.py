@@ -49,9 +49,9 @@ class ControllerGains:
 
     @classmethod
     def paper(cls) -> "ControllerGains":
-        """The K_d = 5 set of §3.5/§3.6: γ = 100, k_θ = 0.1
+        """The K_d = 5 set of §3.5/§3.6, the defaults: γ = 100, k_θ = 0.1
         (δ = gap*/2 = 2.43)."""
-        return cls(k_d=5.0, gamma=100.0, k_theta=0.1)
+        return cls()
 
     @classmethod
     def damped(cls) -> "ControllerGains":
@@ -147,7 +147,6 @@ def gap_star(gains: ControllerGains) -> float:
     if k2 == k3:
         return min(2.0 * k2, k1) * c - s
     return (k1 + k2) * c - s
-
 
 
 def candidates(gains: ControllerGains) -> list[tuple[float, int]]:

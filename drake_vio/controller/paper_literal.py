@@ -21,7 +21,7 @@ How the paper is read where it is ambiguous:
   |theta_h| <= pi/10 times the 3 coordinate axes; the minimum over Xi is
   exact (U is a + b cos(theta_h) + c sin(theta_h) on each axis). delta
   is not given in the paper; gains.delta_value is used.
-* the initial h is not given; rigid_body.simulate_rigid_body uses theta_h = 0,
+* the initial h is not given; the tests' rigid-body loop uses theta_h = 0,
   j_h = 1 by default (docs/math.md §3.5's initialisation), which
   gives K_c = 0.
 * the Lyapunov function is eq. 32 without V_o:

@@ -127,6 +127,7 @@ from drake_vio.friction import (
     default_friction,
 )
 from drake_vio.lie import rotation_angle
+from drake_vio.lie_floats import ZERO6
 from drake_vio.scratch import declare_scratch
 from drake_vio.validation import (
     require_nonnegative,
@@ -144,7 +145,6 @@ FEEDBACKS = ("visual_inertial", "proprioceptive")
 # InverseDynamicsController on the encoders).
 LAWS = ("hybrid_task_space", "joint_space_ik")
 
-_ZERO6 = (0.0,) * 6
 _MAX_JUMPS_PER_UPDATE = 100  # a guard: each jump lowers Φ by ≥ δ
 
 
@@ -658,7 +658,7 @@ class HybridTaskSpaceController(LeafSystem):
     def _vector(port, context):
         """A 6-vector input as a tuple; unconnected = zero."""
         if not port.HasValue(context):
-            return _ZERO6
+            return ZERO6
         return tuple(port.Eval(context).tolist())
 
     def _state(self, context):
@@ -1020,7 +1020,7 @@ class HybridTaskSpaceController(LeafSystem):
         R_e, p_e = self._error(context)
         z = self._kinematics_cache.Eval(context)[1]
         z_d = blended_twists(mode.blend, context.get_time(), self._vector(
-            self._desired_twist, context), _ZERO6)[0]
+            self._desired_twist, context), ZERO6)[0]
         phi, V = self._law.lyapunov(R_e, p_e, z, z_d, theta, mode.j)
         output.SetFromVector([phi, V])
 

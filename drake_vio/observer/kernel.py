@@ -17,7 +17,7 @@ the witness, the residual and the outputs see is a rotation
 import math
 from operator import mul
 
-from drake_vio.lie_floats import cross, mat_mul, mat_vec, transpose
+from drake_vio.lie_floats import ZERO3, cross, mat_mul, mat_vec, transpose
 
 STATE_SIZE = 20
 Q_HAT, V_HAT, P_HAT = slice(0, 4), slice(4, 7), slice(7, 10)
@@ -61,9 +61,6 @@ def _quaternion_rate(q, w, d):
     return [a0 + b0, a1 + b1, a2 + b2, a3 + b3]
 
 
-_ZERO3 = (0.0, 0.0, 0.0)
-
-
 def _attitude_innovation(R, C, h):
     """(x01, x02, x12) of Δ_R = ½k_R((R̂C)ᵀ − R̂C) = [[0, x01, x02],
     [−x01, 0, x12], [−x02, −x12, 0]], h = ½k_R (row-major R and C)."""
@@ -98,7 +95,7 @@ def flow(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
              r3 * a0 + r4 * a1 + r5 * a2 + gravity[1],
              r6 * a0 + r7 * a1 + r8 * a2 + gravity[2]]
     out_p = [v0, v1, v2]
-    delta = _ZERO3
+    delta = ZERO3
     if C is not None:
         x01, x02, x12 = _attitude_innovation(R, C, 0.5 * k_R)
         s0, s1, s2 = s
@@ -115,7 +112,7 @@ def flow(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
         delta = (-x12, x02, -x01)
     d0, d1, d2, d3, d4, d5, d6, d7, d8 = D
     return (_quaternion_rate(x[0:4], gyro, delta) + out_v + out_p
-            + _quaternion_rate(x[10:14], gyro, _ZERO3)
+            + _quaternion_rate(x[10:14], gyro, ZERO3)
             + [d0 * a0 + d1 * a1 + d2 * a2, d3 * a0 + d4 * a1 + d5 * a2,
                d6 * a0 + d7 * a1 + d8 * a2]
             + list(dv))
@@ -281,7 +278,7 @@ def imu_factor(gyro, accel, dt):
     """expm(dt U) (docs/math.md §2.1) as (R_E, v_E, p_E) =
     (exp(hat(ω dt)), J a dt, N a dt²): the IMU increments of one step."""
     return expm_se23(tuple(w * dt for w in gyro),
-                     tuple(x * dt for x in accel), _ZERO3, dt)
+                     tuple(x * dt for x in accel), ZERO3, dt)
 
 
 def exact_step(R, v, p, factor, delta, gravity, dt):

@@ -64,6 +64,7 @@ from pydrake.systems.framework import (
 )
 
 from drake_vio.lie import project_to_so3
+from drake_vio.lie_floats import ZERO3
 from drake_vio.observer import kernel, reference
 from drake_vio.observer.housekeeping import (
     is_new_frame,
@@ -87,7 +88,6 @@ _PICKUP_S = 1e-6
 _R, _V, _P = slice(0, 9), slice(9, 12), slice(12, 15)
 _DR, _DV, _DP = slice(15, 24), slice(24, 27), slice(27, 30)
 STATE_SIZE = 30
-_ZERO3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -472,7 +472,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             return X, increments
         geometry = frame[0]
         if geometry is None:
-            delta = (_ZERO3, _ZERO3, _ZERO3)
+            delta = (ZERO3, ZERO3, ZERO3)
         else:
             k_c, p_c = self._geometry_floats(geometry)[:2]
             C, s = statistics

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import (
     BasicVector,
     EventStatus,
@@ -56,6 +56,7 @@ from drake_vio.lie import (
     quaternion_exp,
     quaternion_from_rotation,
     quaternion_to_rotation,
+    rotation_from_rpy_deg,
 )
 from drake_vio.observer import kernel, reference
 from drake_vio.observer.gains import ObserverGains, landmark_geometry
@@ -195,7 +196,8 @@ class ObserverConfig(ObserverGains):
         return self
 
     def initial_rotation(self):
-        return RollPitchYaw(np.radians(self.initial_rpy_deg)).ToRotationMatrix()
+        """R̂(0), the RotationMatrix of ``initial_rpy_deg``."""
+        return rotation_from_rpy_deg(self.initial_rpy_deg)
 
 
 class HeldFrameMixin:

@@ -1,4 +1,6 @@
-"""A fully actuated rigid body under the hybrid law (docs/math.md §6.2).
+"""A fully actuated rigid body under the hybrid law (docs/math.md §6.2):
+the closed loop the controller's tests run the law in (beside
+rigid_body_truth.py, the observer's prescribed motion).
 
 The closed loop ż = ż_cmd depends on X_e only: dX_e/dt = X_e ŷ holds for
 any z_d(t) (§3.1). X_e is advanced by Runge-Kutta-Munthe-Kaas of order 4:
