@@ -410,7 +410,10 @@ def orthonormality_error(R):
     if R.ndim not in (2, 3) or R.shape[-2:] != (3, 3) or R.size == 0:
         raise ValueError(f"R must have shape (3, 3) or (n, 3, 3) with "
                          f"n >= 1 (got {R.shape})")
-    return float(np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max())
+    # einsum, as metrics.json's value has been computed: a stacked R.T @ R
+    # differs from it in the last bit on some matrices.
+    return float(np.abs(np.einsum("...ji,...jk->...ik", R, R)
+                        - np.eye(3)).max())
 
 
 def rotation_angle(R):
