@@ -13,7 +13,7 @@ same machine:
    the joint-space loop a Drake user would write instead, Drake's
    ``InverseDynamicsController`` tracking the square through an IK joint
    spline, built by diagram.py from the scenario itself with
-   ``controller.law: joint_space_ik`` (``JointSpaceIkController``) and
+   ``loop.controller_law: joint_space_ik`` (``JointSpaceIkController``) and
    without the IMU, the camera and the observer, which that controller does
    not read: the same plant with its joint friction, the same encoders,
    control hold, actuation and integrator (``start_simulator``) as the
@@ -57,21 +57,22 @@ from drake_vio.simulate import run_closed_loop, start_simulator
 # The scenarios the yardstick is built for, and the text that makes each
 # one's loop the joint-space baseline.
 YARDSTICKS = ("paper", "realistic", "hydraulic")
-_JOINT_SPACE = "controller: {law: joint_space_ik}"
+_JOINT_SPACE = "loop: {controller_law: joint_space_ik}"
 
 
 def joint_space_yardstick(name, duration=None, friction=True):
     """The yardstick of scenario ``name``, ready to run: (scenario, its
     ClosedLoop, its started Simulator).
 
-    The scenario's own closed loop with ``controller.law: joint_space_ik``
-    (IK spline + ``InverseDynamicsController`` + friction compensation:
-    ``JointSpaceIkController``), built by ``build_closed_loop`` without the
-    estimation (IMU, camera, observer: the joint-space controller reads the
-    encoders alone, so they would only run beside it) and logging the
-    state only, and started by ``start_simulator`` as every run is: the
-    scenario's SimulatorConfig, hence the same integrator and step grid as
-    the loop it is compared with, and its control-rate hold if it has one.
+    The scenario's own closed loop with ``loop.controller_law:
+    joint_space_ik`` (IK spline + ``InverseDynamicsController`` + friction
+    compensation: ``JointSpaceIkController``), built by
+    ``build_closed_loop`` without the estimation (IMU, camera, observer:
+    the joint-space controller reads the encoders alone, so they would
+    only run beside it) and logging the state only, and started by
+    ``start_simulator`` as every run is: the scenario's SimulatorConfig,
+    hence the same integrator and step grid as the loop it is compared
+    with, and its control-rate hold if it has one.
     ``friction`` False: the plant without its joint friction and the
     controller without its compensation (not a physical arm; what the two
     Python blocks cost). On ``hydraulic`` the valves, cylinders and force

@@ -1,7 +1,8 @@
 """Calibration errors of the visual-inertial scheme (docs/controller.md,
-"Model errors and feedback"): what the observer and the controller
-believe about the sensors' placement and the landmark map, against the
-truth the plant and the sensors use."""
+"Model errors and feedback"; the scenario's ``loop.calibration``,
+drake_vio/loop.py): what the observer and the controller believe about
+the sensors' placement and the landmark map, against the truth the plant
+and the sensors use."""
 
 import math
 from dataclasses import dataclass, field
@@ -38,7 +39,7 @@ class ExtrinsicError:
     def is_zero(self):
         return not (np.any(self.position_m) or np.any(self.rpy_deg))
 
-    def validate(self, prefix="observer.extrinsic_error"):
+    def validate(self, prefix="loop.calibration.extrinsic_error"):
         require_shape(f"{prefix}.position_m", self.position_m, (3,))
         require_shape(f"{prefix}.rpy_deg", self.rpy_deg, (3,))
         return self
@@ -49,10 +50,8 @@ def perturbed_landmarks(landmarks_W, rms_m, seed):
     landmark's position (3-D Gaussian, σ = rms/√3 per axis), drawn from
     its own stream of ``seed``; the map itself for rms 0."""
     landmarks = np.asarray(landmarks_W, dtype=float)
-    rms = float(require_nonnegative("observer.landmark_map_error_m",
-                                    require_shape(
-                                        "observer.landmark_map_error_m",
-                                        rms_m, ())))
+    name = "loop.calibration.landmark_map_error_m"
+    rms = float(require_nonnegative(name, require_shape(name, rms_m, ())))
     if rms == 0.0:
         return landmarks
     rng = np.random.default_rng([int(seed), _MAP_ERROR_STREAM])

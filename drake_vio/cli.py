@@ -56,7 +56,7 @@ def _observer_demo(args):
         config.stereo.ideal = True
         config.stereo.rate_hz = 1000.0
     if args.flow_only:
-        config.observer.kind = "flow_only"
+        config.flow_only = True
     config.imu.validate()
     config.stereo.validate()
     config.observer.validate()

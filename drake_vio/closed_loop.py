@@ -18,6 +18,7 @@ from pydrake.systems.primitives import (
 from drake_vio.actuation.cylinder import HydraulicCylinder
 from drake_vio.actuation.force_control import ActuatorController
 from drake_vio.arm import Arm
+from drake_vio.controller.encoder_pose import EncoderPose
 from drake_vio.controller.joint_space import JointSpaceIkController
 from drake_vio.controller.system import HybridTaskSpaceController
 from drake_vio.friction import Friction
@@ -69,6 +70,13 @@ class ClosedLoop:
         control_hold: The zero-order hold of the torque at the control
             rate, or None (continuous control, or the sampled controller,
             which holds its own torque).
+        encoder_pose: The controller's pose from the encoders (``loop.
+            feedback: proprioceptive``), or None (the observer's estimate,
+            or the joint-space law).
+        estimate_in_loop: Whether the controller acts on the observer's
+            estimate (the task-space law on visual-inertial feedback), as
+            ``build_closed_loop`` decided it from the scenario's ``loop``
+            section; False: the observer, if any, runs beside the loop.
         lift_cylinder, tilt_cylinder: The hydraulic cylinders, or None with
             torque actuation.
         actuator_controller: The cylinders' force loop, or None with torque
@@ -95,6 +103,8 @@ class ClosedLoop:
     trajectory: SquareTrajectory
     controller: HybridTaskSpaceController | JointSpaceIkController
     control_hold: ZeroOrderHold | None
+    encoder_pose: EncoderPose | None
+    estimate_in_loop: bool
     lift_cylinder: HydraulicCylinder | None
     tilt_cylinder: HydraulicCylinder | None
     actuator_controller: ActuatorController | None

@@ -1,6 +1,9 @@
 """The closed loop of the paper's Fig. 1, built from a scenario.
 
-This is the only module that knows how the blocks connect::
+This is the only module that knows how the blocks connect, and the only
+reader of the scenario's ``loop`` section (drake_vio/loop.py: which
+estimator and controller, the feedback, the forms, the calibration
+errors; README, "How the loop is put together")::
 
     plant ──poses──▶ stereo ──y_i──┐
       │   ──accels─▶ imu ──ω, a────┼─▶ observer ──X̂_WS──▶ controller ──τ──┐
@@ -8,6 +11,10 @@ This is the only module that knows how the blocks connect::
       │                                      trajectory ──X_d, z_d, ż_d    │
       ▲                                                                   │
       └── friction ◀── q̇          (zero-order hold at the control rate) ◀─┘
+
+With ``loop.feedback: proprioceptive`` the controller's X̂_WS comes from
+``encoder_pose`` (the encoders through the controller's model) instead of
+the observer, which then runs beside the loop.
 """
 
 from dataclasses import replace
@@ -46,6 +53,7 @@ from drake_vio.arm import (
 )
 from drake_vio.calibration import perturbed_landmarks
 from drake_vio.closed_loop import ClosedLoop
+from drake_vio.controller.encoder_pose import EncoderPose
 from drake_vio.controller.joint_space import JointSpaceIkController
 from drake_vio.controller.model import make_controller_plant
 from drake_vio.controller.system import (
@@ -105,8 +113,8 @@ def sampled_observer_pickup(scenario):
 
 
 def make_observer(scenario, landmarks_W, gravity):
-    """The estimator of ``observer.kind``: for hybrid and flow_only the
-    HybridObserver, or with ``loop.observer_form: sampled`` the
+    """The estimator of ``loop.estimator``: for hybrid and flow_only (no
+    jumps) the HybridObserver, or with ``loop.observer_form: sampled`` the
     SampledHybridObserver stepping at the IMU's rate (docs/observer.md,
     "The sampled form"); for invariant_ekf the InvariantEkfObserver,
     which assumes the IMU's datasheet noise (``imu.*``; an ideal IMU's
@@ -114,14 +122,16 @@ def make_observer(scenario, landmarks_W, gravity):
     either form (``loop.observer_form`` does not change it)."""
     config = observer_config(scenario)
     frame_rate_hz = scenario.stereo.rate_hz or None
-    if config.kind != "invariant_ekf":
+    estimator = scenario.loop.estimator
+    if estimator != "invariant_ekf":
+        jumps = estimator == "hybrid"
         if scenario.loop.sampled_observer:
             return SampledHybridObserver(
                 landmarks_W, gravity, config, frame_rate_hz=frame_rate_hz,
                 imu_period=1.0 / scenario.imu.rate_hz,
-                pickup_s=sampled_observer_pickup(scenario))
+                pickup_s=sampled_observer_pickup(scenario), jumps=jumps)
         return HybridObserver(landmarks_W, gravity, config,
-                              frame_rate_hz=frame_rate_hz)
+                              frame_rate_hz=frame_rate_hz, jumps=jumps)
     imu = scenario.imu
     densities = None if imu.ideal else {
         name: getattr(imu, source) for name, source in zip(
@@ -136,9 +146,9 @@ def make_observer(scenario, landmarks_W, gravity):
 
 def controller_config(scenario):
     """The scenario's controller section, compensating its friction model
-    scaled by 1 + ``model_errors.friction_error``."""
+    scaled by 1 + ``loop.calibration.model_errors.friction_error``."""
     config = scenario.controller
-    scale = 1.0 + config.model_errors.friction_error
+    scale = 1.0 + scenario.loop.calibration.model_errors.friction_error
     friction = config.friction
     return replace(config, friction=FrictionParams(
         coulomb=[scale * f for f in friction.coulomb],
@@ -182,7 +192,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     keep (``logs`` below; e.g. ``("state",)``).
 
     ``estimation`` False leaves out the IMU, the stereo camera and the
-    observer (their blocks are None): only for ``controller.law:
+    observer (their blocks are None): only for ``loop.controller_law:
     joint_space_ik``, whose controller reads the encoders alone, so that
     the loop left is the joint-space one a Drake user would write (the
     bench's yardstick, drake_vio/bench.py). ``friction`` False leaves out
@@ -196,9 +206,20 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         geometry; the hydraulic blocks None with torque actuation), ``q0``
         (the arm's start: the trajectory's first pose by inverse
         kinematics), ``X_ST`` (the tool in the IMU frame), ``logs`` (name →
-        VectorLogSink), ``visualizer`` (or None) and ``jib`` (or None).
+        VectorLogSink), ``visualizer`` (or None), ``jib`` (or None),
+        ``encoder_pose`` (proprioceptive feedback, else None) and
+        ``estimate_in_loop`` (whether the controller acts on the
+        observer's estimate).
     """
     scenario.validate()
+    wiring = scenario.loop
+    calibration = wiring.calibration
+    joint_space = wiring.controller_law == "joint_space_ik"
+    # The controller acts on the observer's estimate: the task-space law
+    # on visual-inertial feedback (else the observer, if there is one,
+    # runs beside the loop for the estimate's figures only).
+    estimate_in_loop = (not joint_space
+                        and wiring.feedback == "visual_inertial")
     builder = DiagramBuilder()
     if geometry is None:
         geometry = visualize is not None
@@ -231,8 +252,8 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         state, jib_logs["jib_deflection"] = _split_state(builder, plant,
                                                          arm, state)
 
-    if not estimation and scenario.controller.law != "joint_space_ik":
-        raise ValueError("build_closed_loop: only controller.law: "
+    if not estimation and not joint_space:
+        raise ValueError("build_closed_loop: only loop.controller_law: "
                          "joint_space_ik runs without the estimation")
     friction_block = None
     if friction:
@@ -243,7 +264,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         builder.Connect(state, friction_block.GetInputPort("state"))
         builder.Connect(friction_block.GetOutputPort("generalized_force"),
                         plant.get_applied_generalized_force_input_port())
-    X_err = scenario.observer.extrinsic_error.transform()
+    X_err = calibration.extrinsic_error.transform()
     observer = imu = stereo = None
     if estimation:
         imu = add_imu(builder, plant, arm.imu_frame, scenario.imu)
@@ -252,7 +273,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         stereo = add_stereo_landmark_sensor(
             builder, plant, arm.camera_frame, arm.imu_frame,
             scenario.landmarks, scenario.stereo, miscalibration=None
-            if scenario.observer.extrinsic_error.is_zero()
+            if calibration.extrinsic_error.is_zero()
             else X_SC.multiply(X_err).multiply(X_SC.inverse()))
     encoders = add_encoders(builder, plant, arm.model_instance,
                             scenario.encoders,
@@ -260,7 +281,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     if estimation:
         observer = builder.AddNamedSystem("observer", make_observer(
             scenario, perturbed_landmarks(
-                scenario.landmarks, scenario.observer.landmark_map_error_m,
+                scenario.landmarks, calibration.landmark_map_error_m,
                 scenario.seed), gravity))
         for source, ports in ((imu, _IMU_OUTPUTS),
                               (stereo, _STEREO_OUTPUTS)):
@@ -270,34 +291,37 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
 
     builder.AddNamedSystem("trajectory", trajectory)
 
-    errors = scenario.controller.model_errors
+    errors = calibration.model_errors
     controller_plant, controller_arm = make_controller_plant(
         mass_scale=1.0 + errors.mass_error,
         link_scales=errors.link_scales())
+    joint_offsets = np.radians(errors.joint_offset_deg)
     X_ST = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
         arm.pose_in_gripper(plant, arm.tool_frame))
     # The task-space law's sampled form holds its own torque between
     # samples (the joint-space baseline has no sampled form).
-    sampled = (scenario.loop.sampled_controller
-               and scenario.controller.law != "joint_space_ik")
-    if scenario.controller.law == "joint_space_ik":
+    sampled = wiring.sampled_controller and not joint_space
+    encoder_pose = None
+    if joint_space:
         config = controller_config(scenario)
         if not friction:
             config = replace(config, compensate_friction=False)
         controller = builder.AddNamedSystem(
             "controller", JointSpaceIkController(
                 controller_plant, controller_arm, scenario.trajectory,
-                config, _IK_GUESS))
+                config, _IK_GUESS, joint_offsets=joint_offsets))
         builder.Connect(encoders.GetOutputPort("joint_state"),
                         controller.GetInputPort("joint_state"))
     else:
+        X_ST_model = X_ST.multiply(X_err)
         controller = builder.AddNamedSystem(
             "controller", HybridTaskSpaceController(
-                controller_plant, controller_arm, X_ST.multiply(X_err),
+                controller_plant, controller_arm, X_ST_model,
                 controller_config(scenario), sampled_period=(
                     1.0 / scenario.controller.rate_hz if sampled
-                    else None)))
-        if scenario.controller.feedback == "visual_inertial":
+                    else None), joint_offsets=joint_offsets,
+                estimate_in_loop=estimate_in_loop))
+        if estimate_in_loop:
             builder.Connect(observer.GetOutputPort("pose"),
                             controller.GetInputPort("estimated_pose"))
             builder.Connect(observer.GetOutputPort("residual"),
@@ -308,9 +332,18 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
             builder.Connect(
                 observer.GetOutputPort("normalized_residual"),
                 controller.GetInputPort("observer_normalized_residual"))
-        # (proprioceptive: the controller's pose is its model's forward
-        # kinematics of the encoders; it engages at once, and the observer
-        # runs beside it for the estimate's figures only)
+        else:
+            # Proprioceptive: the pose is the controller's model's forward
+            # kinematics of the encoders; the controller engages at their
+            # first sample, and the observer runs beside the loop.
+            encoder_pose = builder.AddNamedSystem(
+                "encoder_pose", EncoderPose(
+                    controller_plant, controller_arm, X_ST_model,
+                    joint_offsets=joint_offsets))
+            builder.Connect(encoders.GetOutputPort("joint_state"),
+                            encoder_pose.GetInputPort("joint_state"))
+            builder.Connect(encoder_pose.GetOutputPort("pose"),
+                            controller.GetInputPort("estimated_pose"))
         builder.Connect(encoders.GetOutputPort("joint_state"),
                         controller.GetInputPort("joint_state"))
         for port in ("desired_pose", "desired_twist", "desired_twist_rate"):
@@ -361,7 +394,8 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         visualizer=visualizer, jib=jib, scene_graph=scene_graph,
         friction=friction_block, imu=imu, stereo=stereo, encoders=encoders,
         observer=observer, trajectory=trajectory, controller=controller,
-        control_hold=hold, lift_cylinder=lift_cylinder,
+        control_hold=hold, encoder_pose=encoder_pose,
+        estimate_in_loop=estimate_in_loop, lift_cylinder=lift_cylinder,
         tilt_cylinder=tilt_cylinder, actuator_controller=actuator_controller,
         rotary_actuators=rotary_actuators)
 

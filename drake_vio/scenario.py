@@ -82,7 +82,8 @@ class Scenario:
     # ideal torque (the default) or valves and cylinders.
     actuation: ActuationConfig = field(default_factory=ActuationConfig)
     failure: FailureConfig = field(default_factory=FailureConfig)
-    # Which form of each hybrid block sits in the loop (drake_vio.loop).
+    # The loop's wiring: which estimator and controller, the feedback, the
+    # forms of the hybrid blocks, the calibration errors (drake_vio.loop).
     loop: LoopConfig = field(default_factory=LoopConfig)
     simulator: SimulatorConfig = field(
         default_factory=lambda: SimulatorConfig(
@@ -281,64 +282,137 @@ def load_yaml(text, source):
                          f"{getattr(e, 'problem', e)}") from None
 
 
-# Fields that moved, by their old spelling: they are still read.
+# Fields that moved, by their old spelling (a path in the YAML) → their
+# place now, in the order they are moved. They are still read wherever a
+# scenario's YAML is (a scenario file, --scenario-text, and the overrides,
+# methods and draws of sweep specs and experiments, which reach the loader
+# as YAML text); giving a field in both spellings is an error. The wiring
+# switches and the calibration errors moved from the blocks' sections to
+# ``loop`` (drake_vio/loop.py); ``observer.hybrid`` (older than
+# ``observer.kind``) is read by ``_translate_observer_hybrid``.
 MOVED_FIELDS = {
-    ("controller", "mass_error"): ("controller", "model_errors",
+    ("controller", "model_errors"): ("loop", "calibration", "model_errors"),
+    ("controller", "mass_error"): ("loop", "calibration", "model_errors",
                                    "mass_error"),
-    ("controller", "friction_error"): ("controller", "model_errors",
-                                       "friction_error"),
+    ("controller", "friction_error"): ("loop", "calibration",
+                                       "model_errors", "friction_error"),
+    ("controller", "law"): ("loop", "controller_law"),
+    ("controller", "feedback"): ("loop", "feedback"),
+    ("observer", "kind"): ("loop", "estimator"),
+    ("observer", "extrinsic_error"): ("loop", "calibration",
+                                      "extrinsic_error"),
+    ("observer", "landmark_map_error_m"): ("loop", "calibration",
+                                           "landmark_map_error_m"),
 }
 
 
-def _move_old_fields(data, source):
-    """Rewrites the old spellings of ``MOVED_FIELDS`` in the parsed YAML
-    ``data`` to their new place; returns whether anything moved."""
-    moved = False
-    for (section, key), path in MOVED_FIELDS.items():
-        node = data.get(section) if isinstance(data, dict) else None
-        if not isinstance(node, dict) or key not in node:
+def field_type(path, kind=None):
+    """The schema type of the field at ``path`` (names from the scenario
+    down: ``("loop", "calibration")``)."""
+    kind = Scenario if kind is None else kind
+    for name in path:
+        kind = schema_fields(kind)[name]
+    return kind
+
+
+def _spelling(written, path):
+    """How the field at ``path`` was written: its old spelling when it (or
+    a mapping around it) moved (``written``: new dotted name → old)."""
+    for i in range(len(path), 0, -1):
+        name = ".".join(path[:i])
+        if name in written:
+            return ".".join([written[name], *path[i:]])
+    return ".".join(path)
+
+
+def _put(node, path, depth, value, old, written, source):
+    """Puts ``value`` (written at the dotted ``old``) at ``path[depth:]``
+    below ``node``: into a mapping given there in the new spelling, field
+    by field; a field given in both spellings is an error."""
+    key = path[depth]
+    name = ".".join(path[:depth + 1])
+    if depth < len(path) - 1:
+        child = node.setdefault(key, {})
+        if child is None:
+            child = node[key] = {}
+        if not isinstance(child, dict):
+            raise ValueError(f"{source}: {_spelling(written, path[:depth + 1])}"
+                             f" must be a mapping of fields")
+        return _put(child, path, depth + 1, value, old, written, source)
+    if key not in node:
+        node[key] = value
+        written[name] = old
+        return
+    if isinstance(node[key], dict) and isinstance(value, dict):
+        for sub, entry in value.items():
+            _put(node[key], (*path, sub), depth + 1, entry, f"{old}.{sub}",
+                 written, source)
+        return
+    raise ValueError(f"{source}: give {_spelling(written, path)} or its old "
+                     f"spelling {old}, not both")
+
+
+def _move_old_fields(data, source, written):
+    """Moves the old spellings of ``MOVED_FIELDS`` in the parsed YAML
+    ``data`` to their new place, each checked against its new field's
+    type under the name it was written as; records in ``written`` (new
+    dotted name → old) what moved."""
+    if not isinstance(data, dict):
+        return
+    for old, new in MOVED_FIELDS.items():
+        node = data.get(old[0])
+        if not isinstance(node, dict) or old[1] not in node:
             continue
-        target = data
-        for name in path[:-1]:
-            target = target.setdefault(name, {})
-            if not isinstance(target, dict):
-                raise ValueError(f"{source}: {'.'.join(path[:-1])} must be "
-                                 f"a mapping of fields")
-        if path[-1] in target:
-            raise ValueError(
-                f"{source}: give {'.'.join(path)} or its old spelling "
-                f"{section}.{key}, not both")
-        target[path[-1]] = node.pop(key)
-        moved = True
-    return moved
+        value = node.pop(old[1])
+        name = ".".join(old)
+        _check_value(value, field_type(new), name)
+        _put(data, new, 0, value, name, written, source)
 
 
-def _translate_observer_hybrid(data, source):
-    """The old ``observer.hybrid: true | false`` reads as ``observer.kind:
-    hybrid | flow_only``; returns whether it was there."""
+def _translate_observer_hybrid(data, source, written):
+    """The old ``observer.hybrid: true | false`` reads as ``loop.estimator:
+    hybrid | flow_only`` (it was ``observer.kind`` in between)."""
     node = data.get("observer") if isinstance(data, dict) else None
     if not isinstance(node, dict) or "hybrid" not in node:
-        return False
+        return
     if "kind" in node:
         raise ValueError(f"{source}: give observer.kind or its old spelling "
                          f"observer.hybrid, not both")
     value = node.pop("hybrid")
     if not isinstance(value, bool):
         raise ValueError(f"{source}: 'observer.hybrid' must be true or false "
-                         f"(got {value!r}); it is now observer.kind: hybrid "
+                         f"(got {value!r}); it is now loop.estimator: hybrid "
                          f"| flow_only | invariant_ekf")
-    node["kind"] = "hybrid" if value else "flow_only"
-    return True
+    _put(data, ("loop", "estimator"), 0, "hybrid" if value else "flow_only",
+         "observer.hybrid", written, source)
+
+
+def _check_moved(data, written):
+    """The values that moved, checked by the loop section's own rules
+    (``LoopConfig.validate``, whose messages start with the field's name)
+    under the names they were written as."""
+    loop = yaml_load_typed(schema=LoopConfig, data=yaml.safe_dump(
+        data["loop"]), defaults=LoopConfig())
+    try:
+        loop.validate()
+    except ValueError as e:
+        name, _, rest = str(e).partition(" ")
+        raise ValueError(f"{_spelling(written, tuple(name.split('.')))} "
+                         f"{rest}") from None
 
 
 def _parse(text, source):
     """(the YAML text for Drake's loader, the parsed data): checked field by
     field, with old spellings moved to their new place."""
     data = load_yaml(text, source)
-    if _move_old_fields(data, source) | _translate_observer_hybrid(
-            data, source):
+    written = {}
+    _translate_observer_hybrid(data, source, written)
+    _move_old_fields(data, source, written)
+    if written:
         text = yaml.safe_dump(data, sort_keys=False)
     check_fields(data)
+    if written:
+        _check_moved(data, written)
     return text, data
 
 

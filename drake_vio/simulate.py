@@ -112,8 +112,7 @@ def run_closed_loop(scenario, meshcat=None, progress=True, geometry=None,
         observer.GetMyMutableContextFromRoot(context),
         RollPitchYaw(np.radians(o.initial_rpy_deg)).ToRotationMatrix()
         .matrix(), o.initial_velocity, o.initial_position)
-    estimate_in_loop = (scenario.controller.law == "hybrid_task_space"
-                        and scenario.controller.feedback == "visual_inertial")
+    estimate_in_loop = handles.estimate_in_loop
     monitor = RunMonitor(handles, scenario.failure, progress_monitor(
         scenario.duration) if progress else None,
         estimate_in_loop=estimate_in_loop)

@@ -30,6 +30,26 @@ def _field_tree(kind, prefix=""):
 
 
 FIELDS = _field_tree(Scenario)
+# The old spellings the loader still reads (docs/reliability.md), with the
+# type of the field each now is: the fuzz mixes them with the new ones.
+OLD_SPELLINGS = {
+    "controller.law": "loop.controller_law",
+    "controller.feedback": "loop.feedback",
+    "controller.model_errors": "loop.calibration.model_errors",
+    "controller.model_errors.joint_offset_deg":
+        "loop.calibration.model_errors.joint_offset_deg",
+    "controller.mass_error": "loop.calibration.model_errors.mass_error",
+    "controller.friction_error":
+        "loop.calibration.model_errors.friction_error",
+    "observer.kind": "loop.estimator",
+    "observer.hybrid": None,  # true | false
+    "observer.extrinsic_error": "loop.calibration.extrinsic_error",
+    "observer.extrinsic_error.rpy_deg":
+        "loop.calibration.extrinsic_error.rpy_deg",
+    "observer.landmark_map_error_m": "loop.calibration.landmark_map_error_m",
+}
+FIELDS.update({old: bool if new is None else FIELDS[new]
+               for old, new in OLD_SPELLINGS.items()})
 NAMES = sorted(FIELDS)
 EXTREME = [0, -1, 1, 0.5, -0.5, 1e-12, 1e300, -1e300, float("nan"),
            float("inf"), -float("inf"), 2**40, 2**32, True, False, None, "",
@@ -53,7 +73,10 @@ def _plausible(kind):
     if kind is str:
         return st.sampled_from(["xz", "xy", "corrected", "paper_literal",
                                 "none", "runge_kutta2", "continuous",
-                                "sampled", "bogus", ""])
+                                "sampled", "hybrid", "flow_only",
+                                "invariant_ekf", "hybrid_task_space",
+                                "joint_space_ik", "visual_inertial",
+                                "proprioceptive", "bogus", ""])
     if origin is list:
         (item,) = typing.get_args(kind)
         if typing.get_origin(item) is list:  # landmarks
@@ -108,6 +131,23 @@ def test_scenarios_load_or_fail_in_one_line(text):
         message = str(e)
         assert "\n" not in message.strip(), message
         assert _names_a_field(message), message
+
+
+def test_the_fuzz_walks_the_loop_section_and_the_old_spellings():
+    """The loop's wiring switches and calibration errors are drawn, in
+    their new and their old spellings."""
+    for name in ("loop.estimator", "loop.observer_form",
+                 "loop.controller_law", "loop.feedback",
+                 "loop.controller_form", "loop.calibration.model_errors",
+                 "loop.calibration.model_errors.joint_offset_deg",
+                 "loop.calibration.extrinsic_error.position_m",
+                 "loop.calibration.landmark_map_error_m",
+                 "controller.feedback", "observer.kind"):
+        assert name in NAMES, name
+    for gone in ("controller.law", "controller.feedback",
+                 "controller.model_errors", "observer.kind",
+                 "observer.extrinsic_error", "observer.landmark_map_error_m"):
+        assert gone not in _field_tree(Scenario), gone
 
 
 def test_the_paper_defaults_form_a_scenario():

@@ -2,13 +2,15 @@
 "Joint-space baseline"): inverse kinematics of the desired square on the
 controller's own model, at build time, onto a joint spline, tracked by
 Drake's ``InverseDynamicsController`` on the encoders, with the same
-friction compensation. The scenario's ``controller.law: joint_space_ik``.
+friction compensation. The scenario's ``loop.controller_law:
+joint_space_ik`` (drake_vio/loop.py).
 
 It has the task-space controller's ports that the closed loop uses
 (``joint_state`` in; ``torque``, ``mode``, ``sigma_min`` out), so it drops
 into the same diagram. Its model errors act as they would on hardware: the
 spline is what the erroneous model believes follows the square, and the
-model reads the encoders plus ``joint_offset_deg``.
+model reads the encoders plus its joint offsets
+(``loop.calibration.model_errors.joint_offset_deg``).
 
 Gains. Near the path, the task-space law's translational error obeys
 ë = −k4 e − K_d ė (docs/math.md §3.4, unit mass per coordinate after the
@@ -37,6 +39,7 @@ from pydrake.systems.primitives import (
 from drake_vio.friction import Friction
 from drake_vio.scratch import declare_scratch
 from drake_vio.trajectory import square_joint_path
+from drake_vio.validation import require_shape
 
 # The mode output of a law with no hybrid state, engaged from the start:
 # [θ, j, jumps, engaged, fallbacks] as HybridTaskSpaceController's.
@@ -78,18 +81,21 @@ class JointSpaceIkController(Diagram):
             make_controller_plant``, possibly with errors) and its handles.
         trajectory: the desired square (``SquareConfig``).
         config: ControllerConfig: ``k_c[3]`` and ``k_d`` set the gains
-            (module docstring), ``model_errors.joint_offset_deg`` the
-            model's reading of the encoders, ``friction`` (already scaled
-            by the model's friction error) and
-            ``friction_compensation_epsilon`` the compensation.
+            (module docstring), ``friction`` (already scaled by the model's
+            friction error) and ``friction_compensation_epsilon`` the
+            compensation.
         q_guess: the start of the IK search (the arm's start).
+        joint_offsets: the model's zero-position errors [rad] (nq), added
+            to the encoder angles as the model reads them; None = none.
     """
 
-    def __init__(self, controller_plant, arm, trajectory, config, q_guess):
+    def __init__(self, controller_plant, arm, trajectory, config, q_guess,
+                 joint_offsets=None):
         super().__init__()
         plant = controller_plant
         nq, nv = plant.num_positions(), plant.num_velocities()
-        offsets = np.radians(config.model_errors.joint_offset_deg)
+        offsets = (np.zeros(nq) if joint_offsets is None else require_shape(
+            "JointSpaceIkController joint_offsets", joint_offsets, (nq,)))
         path = square_joint_path(plant, arm, trajectory, samples_per_side=20,
                                  q_guess=np.asarray(q_guess) + offsets)
         builder = DiagramBuilder()

@@ -47,7 +47,7 @@ LINK_OFFSET_JOINTS = ("lift", "tilt", "wrist_roll", "wrist_pitch",
 @dataclass
 class ModelErrors:
     """Calibration errors of the controller's model of the arm (the
-    scenario's ``controller.model_errors``; zeros = an exact model).
+    scenario's ``loop.calibration.model_errors``; zeros = an exact model).
 
     Attributes:
         link_length_fraction: one number for every offset, or one per
@@ -72,7 +72,7 @@ class ModelErrors:
             fractions *= len(LINK_OFFSET_JOINTS)
         return [1.0 + float(f) for f in fractions]
 
-    def validate(self, prefix="controller.model_errors"):
+    def validate(self, prefix="loop.calibration.model_errors"):
         """Raises ValueError naming the first bad field; returns ``self``."""
         fractions = require_finite(f"{prefix}.link_length_fraction",
                                    self.link_length_fraction)

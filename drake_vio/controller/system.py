@@ -118,7 +118,6 @@ from drake_vio.controller.engagement import (
 )
 from drake_vio.controller.gains import VARIANTS, ControllerGains
 from drake_vio.controller.kernel import make_law
-from drake_vio.controller.model import ModelErrors
 from drake_vio.friction import (
     FrictionParams,
     default_friction,
@@ -133,14 +132,6 @@ from drake_vio.validation import (
 )
 
 STARTUPS = ("hold_until_observer_converged", "none")
-# Where the pose X_WT the law acts on comes from: the observer's estimate
-# (the paper's scheme), or the encoders through the controller's own
-# (possibly erroneous) model's forward kinematics.
-FEEDBACKS = ("visual_inertial", "proprioceptive")
-# The control law the diagram builds: this system, or the joint-space
-# baseline (``joint_space.JointSpaceIkController``: IK spline + Drake's
-# InverseDynamicsController on the encoders).
-LAWS = ("hybrid_task_space", "joint_space_ik")
 
 # Joint-space hold gains [N·m/rad, N·m·s/rad], slew … tool_roll: ω_n ≈ 5-9
 # rad/s, ζ ≈ 0.6-0.9 with the arm's mass matrix near the square.
@@ -155,29 +146,22 @@ class ControllerConfig(ControllerGains):
     """Everything the controller needs besides its model and X_ST: its gains
     (``ControllerGains``, docs/math.md §3.2-3.6, whose fields it has) and
     the following. The defaults are the paper scenario's. It is the
-    scenario's ``controller`` section as it is.
+    scenario's ``controller`` section as it is: the controller's own
+    parameters. Which controller sits in the loop, where its pose comes
+    from and its model's errors are the loop's (``loop.controller_law``,
+    ``loop.feedback``, ``loop.calibration.model_errors``:
+    drake_vio/loop.py); the diagram passes what they decide to the
+    constructor.
 
     Attributes:
         hybrid: False = the smooth law: θ ≡ 0, no jumps.
         variant: one of ``gains.VARIANTS``: "corrected" (docs/math.md §3) or
             "paper_literal" (paper eqs. 26-29, 37; kept to reproduce
             erratum E8: it does not converge).
-        law: one of ``LAWS``: "hybrid_task_space" (this system) or
-            "joint_space_ik" (the joint-space baseline the diagram builds
-            instead, ``joint_space``; it uses k_c4, K_d, the friction
-            fields and the model errors, and no observer).
-        feedback: one of ``FEEDBACKS``: "visual_inertial" = X_WT from the
-            ``estimated_pose`` input (the observer); "proprioceptive" = X_WT
-            from the ``joint_state`` input through the controller plant's
-            forward kinematics (its model errors included); the observer's
-            inputs are then not used, and the controller engages at once.
-        rate_hz: 0 = continuous; otherwise the diagram holds the torque by
-            a zero-order hold at this rate [Hz].
-        model_errors: the controller's model's calibration errors
-            (``model.ModelErrors``): the diagram builds the controller's
-            plant with them and compensates ``friction`` × (1 +
-            friction_error); this system adds ``joint_offset_deg`` to the
-            encoder angles it reads.
+        rate_hz: the control rate [Hz]: 0 = continuous; otherwise the
+            diagram samples the torque at this rate, by a zero-order hold
+            or, with ``loop.controller_form: sampled``, by this system's
+            own update (``sampled_period``).
         compensate_friction: add F̂(q̇) to the torque.
         friction: the friction model used for compensation (default: the
             plant's).
@@ -227,10 +211,7 @@ class ControllerConfig(ControllerGains):
 
     hybrid: bool = True
     variant: str = "corrected"
-    law: str = "hybrid_task_space"
-    feedback: str = "visual_inertial"
     rate_hz: float = 0.0
-    model_errors: ModelErrors = field(default_factory=ModelErrors)
     compensate_friction: bool = True
     friction: FrictionParams = field(default_factory=default_friction)
     friction_compensation_epsilon: float | None = None
@@ -263,8 +244,7 @@ class ControllerConfig(ControllerGains):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{prefix}.{name} must be true or false, "
                                  f"got {getattr(self, name)!r}")
-        for name, known in (("variant", VARIANTS), ("startup", STARTUPS),
-                            ("feedback", FEEDBACKS), ("law", LAWS)):
+        for name, known in (("variant", VARIANTS), ("startup", STARTUPS)):
             if getattr(self, name) not in known:
                 raise ValueError(f"{prefix}.{name} must be one of "
                                  f"{', '.join(known)} (got "
@@ -272,10 +252,6 @@ class ControllerConfig(ControllerGains):
         require_nonnegative(f"{prefix}.rate_hz",
                             require_shape(f"{prefix}.rate_hz", self.rate_hz,
                                           ()))
-        if not isinstance(self.model_errors, ModelErrors):
-            raise ValueError(f"{prefix}.model_errors must be a ModelErrors, "
-                             f"got {type(self.model_errors).__name__}")
-        self.model_errors.validate(f"{prefix}.model_errors")
         if not isinstance(self.friction, FrictionParams):
             raise ValueError(f"{prefix}.friction must be a FrictionParams, "
                              f"got {type(self.friction).__name__}")
@@ -374,7 +350,10 @@ class HybridTaskSpaceController(LeafSystem):
     """Hybrid task-space controller of the tool frame T (docs/math.md §3, §4).
 
     Input ports:
-        ``estimated_pose``: RigidTransform X̂_WS (the observer's ``pose``).
+        ``estimated_pose``: RigidTransform X̂_WS the law acts on: the
+            observer's ``pose`` (visual-inertial feedback), or the
+            encoders' through the controller's model
+            (``encoder_pose.EncoderPose``, proprioceptive feedback).
         ``joint_state``: encoder [q; q̇] (nq + nv of the controller plant).
         ``desired_pose``: RigidTransform X_WTd.
         ``desired_twist``: z_d (6), body twist of T_d in T_d, [ω; v];
@@ -413,11 +392,22 @@ class HybridTaskSpaceController(LeafSystem):
             (module docstring), whose sample times must include the
             start-up check times (1/h a multiple of
             ``startup_check_hz``).
+        joint_offsets: the controller model's zero-position errors [rad]
+            (nq), added to the encoder angles as the model reads them
+            (``loop.calibration.model_errors.joint_offset_deg``); None =
+            none.
+        estimate_in_loop: ``estimated_pose`` is an estimate to wait for
+            (an observer's: the start-up rule watches its residual);
+            False = the pose is known from the encoders' first sample
+            (proprioceptive feedback): the controller engages then, through
+            the transition of ``engage_blend``, whatever ``startup`` says
+            (docs/controller.md, "Model errors and feedback").
     """
 
     def __init__(self, controller_plant: MultibodyPlant, arm: Arm,
                  X_ST: RigidTransform, config: ControllerConfig,
-                 sampled_period=None):
+                 sampled_period=None, joint_offsets=None,
+                 estimate_in_loop=True):
         super().__init__()
         plant = controller_plant
         if not plant.is_finalized():
@@ -445,9 +435,9 @@ class HybridTaskSpaceController(LeafSystem):
         self._W = plant.world_frame()
         self._T = arm.tool_frame
         self._X_ST = RigidTransform(X_ST)
-        self._X_TS = self._X_ST.inverse()
-        self._proprioceptive = config.feedback == "proprioceptive"
-        offsets = np.radians(config.model_errors.joint_offset_deg)
+        self._estimate_in_loop = bool(estimate_in_loop)
+        offsets = (np.zeros(nq) if joint_offsets is None else require_shape(
+            "controller joint_offsets", joint_offsets, (nq,)))
         self._joint_offsets = offsets if np.any(offsets) else None
         self._threshold = float(config.singular_value_threshold)
         self._threshold_sq = self._threshold**2
@@ -484,7 +474,7 @@ class HybridTaskSpaceController(LeafSystem):
         else:
             self.DeclareContinuousState(BasicVector([0.0]))
             theta_ticket = self.xc_ticket()
-        engaged = config.startup == "none" and not self._proprioceptive
+        engaged = config.startup == "none" and self._estimate_in_loop
         self._mode = self.DeclareAbstractState(AbstractValue.Make(
             ControllerMode(engaged=engaged,
                            engage_time=0.0 if engaged else float("nan"))))
@@ -506,9 +496,7 @@ class HybridTaskSpaceController(LeafSystem):
 
         mode_ticket = self.abstract_state_ticket(self._mode)
         encoders = {self._joint_state.ticket()}
-        poses = {self._desired_pose.ticket()} | (
-            encoders if self._proprioceptive
-            else {self._estimated_pose.ticket()})
+        poses = {self._desired_pose.ticket(), self._estimated_pose.ticket()}
         twists = {self._desired_twist.ticket(),
                   self._desired_twist_rate.ticket()}
         # X_e of the desired pose, and (only during the transition after
@@ -643,9 +631,8 @@ class HybridTaskSpaceController(LeafSystem):
 
     def _sync_plant(self, context, x):
         """The controller plant's context of ``context``, holding the
-        encoder state x as the model reads it (plus
-        ``model_errors.joint_offset_deg``; set only when it changed: that
-        keeps Drake's kinematics cache)."""
+        encoder state x as the model reads it (plus ``joint_offsets``; set
+        only when it changed: that keeps Drake's kinematics cache)."""
         scratch = self._scratch.Eval(context)
         key = x.tobytes()
         if key != scratch["plant_x"]:
@@ -683,15 +670,8 @@ class HybridTaskSpaceController(LeafSystem):
     # -------------------------------------------------------- cache entries
 
     def _pose_source(self, context):
-        """X_WS the law acts on: the observer's estimate, or (proprioceptive
-        feedback) the model's forward kinematics of the encoder angles,
-        X_WT(q) X_STᵀ."""
-        if not self._proprioceptive:
-            return self._estimated_pose.Eval(context)
-        plant_context = self._sync_plant(
-            context, self._joint_state.Eval(context))
-        return self._plant.CalcRelativeTransform(
-            plant_context, self._W, self._T).multiply(self._X_TS)
+        """X_WS the law acts on: the ``estimated_pose`` input."""
+        return self._estimated_pose.Eval(context)
 
     def _calc_raw_error(self, context, value):
         """X_e = X_WTd⁻¹ X̂_WS X_ST (docs/math.md §3.1) as (R_e, p_e) tuples,
@@ -862,7 +842,7 @@ class HybridTaskSpaceController(LeafSystem):
         fields of the mode it changes."""
         config = self._config
         t = context.get_time()
-        if self._proprioceptive:
+        if not self._estimate_in_loop:
             # No estimate to wait for: engage once the encoders have their
             # first sample (the pose is their forward kinematics).
             if mode.engaged or q_now is None:
@@ -1049,9 +1029,7 @@ class HybridTaskSpaceController(LeafSystem):
 __all__ = [
     "ControllerConfig",
     "ControllerMode",
-    "FEEDBACKS",
     "HybridTaskSpaceController",
-    "LAWS",
     "STARTUPS",
     "VARIANTS",
 ]

@@ -12,7 +12,7 @@ Three observers share the diagram:
 """
 
 import json
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
@@ -33,11 +33,14 @@ class ObserverDemoConfig(rig.RigConfig):
 
     Attributes:
         contrast: also run the hybrid / flow-only pair from 180°.
+        flow_only: the observer under test without its jumps (the
+            closed loop's ``loop.estimator: flow_only``).
         observer: the observer under test.
     """
 
     hold_s: float = 2.0
     contrast: bool = True
+    flow_only: bool = False
     # k_i = 0.5 rather than 1: with 30 Hz stereo the estimate follows each
     # frame's depth noise less (lap RMS 4.3 mm / 0.17° against 5.5 mm /
     # 0.22° for k_i = 1, seed 0), at the price of a slower attitude
@@ -47,9 +50,9 @@ class ObserverDemoConfig(rig.RigConfig):
 
 
 def _add_observer(builder, name, sensors, suffix, landmarks, gravity,
-                  config):
+                  config, jumps=True):
     observer = builder.AddNamedSystem(
-        name, HybridObserver(landmarks, gravity, config))
+        name, HybridObserver(landmarks, gravity, config, jumps=jumps))
     for port in INPUTS:
         source = sensors[("imu" if port in ("gyro", "accel") else "stereo")
                          + suffix]
@@ -58,9 +61,9 @@ def _add_observer(builder, name, sensors, suffix, landmarks, gravity,
     return observer
 
 
-def _contrast_configs(config):
-    return {f"observer_{kind}_180": replace(
-        config.observer, kind="hybrid" if kind == "hybrid" else "flow_only")
+def _contrast_observers(config):
+    """name → (config, jumps) of the contrast pair: hybrid and flow-only."""
+    return {f"observer_{kind}_180": (config.observer, kind == "hybrid")
             for kind in ("hybrid", "flow")}
 
 
@@ -74,12 +77,13 @@ def build(config, meshcat=None):
                               config.landmarks)
     observers = {"observer": _add_observer(
         builder, "observer", sensors, "", config.landmarks, gravity,
-        config.observer)}
+        config.observer, jumps=not config.flow_only)}
     if config.contrast:
-        for name, observer_config in _contrast_configs(config).items():
+        for name, (observer_config, jumps) in _contrast_observers(
+                config).items():
             observers[name] = _add_observer(
                 builder, name, sensors, "_truth", config.landmarks, gravity,
-                observer_config)
+                observer_config, jumps)
     period = config.log_period_s
     logs = {"state": LogVectorOutput(
         plant.get_state_output_port(arm.model_instance), builder, period),

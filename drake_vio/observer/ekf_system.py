@@ -101,8 +101,8 @@ class InvariantEkfObserver(LeafSystem):
     Args:
         landmarks_W: n×3 known landmark positions p_i.
         gravity: g in world.
-        config: ObserverConfig with ``kind: invariant_ekf``; the filter's
-            settings are ``config.ekf``, the initial estimate and
+        config: ObserverConfig (``loop.estimator: invariant_ekf``); the
+            filter's settings are ``config.ekf``, the initial estimate and
             ``initialization`` are the config's own.
         imu_noise: ``invariant_ekf.AssumedImuNoise`` the filter assumes
             (default: from ``config.ekf``, an ideal IMU's floor where it

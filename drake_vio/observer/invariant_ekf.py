@@ -38,7 +38,7 @@ _LARGEST_SIGMA = 1e6
 @dataclass
 class InvariantEkfConfig:
     """The invariant EKF's settings (``observer.ekf``; used with
-    ``observer.kind: invariant_ekf``).
+    ``loop.estimator: invariant_ekf``).
 
     Attributes:
         rate_hz: the tick rate for a continuous IMU (a sampled one sets

@@ -142,13 +142,15 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
     Args:
         landmarks_W: n×3 known landmark positions p_i.
         gravity: g in world.
-        config: ObserverConfig (kind hybrid or flow_only).
+        config: ObserverConfig.
         frame_rate_hz: the camera's frame rate, accepted for the
             HybridObserver's signature; unused (a new frame is picked up
             at the first tick after its capture, whatever the rate).
         imu_period: the IMU's sample period dt [s] (required): the step.
         pickup_s: how long after each sample the block ticks, in
             (0, imu_period); the estimate still refers to the sample time.
+        jumps: False = the flow alone, no jumps (``loop.estimator:
+            flow_only``).
 
     Raises:
         ValueError: one line naming the field, for a bad config, a missing
@@ -157,13 +159,10 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
     """
 
     def __init__(self, landmarks_W, gravity, config: ObserverConfig,
-                 frame_rate_hz=None, imu_period=None, pickup_s=_PICKUP_S):
+                 frame_rate_hz=None, imu_period=None, pickup_s=_PICKUP_S,
+                 jumps=True):
         super().__init__()
         config.validate()
-        if config.kind == "invariant_ekf":
-            raise ValueError("SampledHybridObserver: observer.kind "
-                             "invariant_ekf is the InvariantEkfObserver "
-                             "block (ekf_system)")
         if frame_rate_hz is not None:
             require_positive("frame_rate_hz", frame_rate_hz)
         if imu_period is None:
@@ -174,7 +173,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
         if not self._lag < self._dt:
             raise ValueError(f"SampledHybridObserver: pickup_s ({pickup_s}) "
                              f"must be below imu_period ({imu_period})")
-        self._set_constants(landmarks_W, gravity, config)
+        self._set_constants(landmarks_W, gravity, config, jumps)
         n = self._n
         self._floor = float(config.residual_floor_m)
         self._check_stability(config)

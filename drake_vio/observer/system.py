@@ -47,7 +47,6 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from drake_vio.calibration import ExtrinsicError
 from drake_vio.landmarks import validate_landmarks
 from drake_vio.lie import (
     project_to_so3,
@@ -61,7 +60,6 @@ from drake_vio.observer.invariant_ekf import InvariantEkfConfig
 from drake_vio.observer.ports import declare_inputs
 from drake_vio.scratch import declare_scratch
 from drake_vio.validation import (
-    require_nonnegative,
     require_positive,
     require_shape,
 )
@@ -71,9 +69,6 @@ _DQ, _DV, _DP = kernel.DELTA_Q, kernel.DELTA_V, kernel.DELTA_P
 _UNIT_Q = np.array([1.0, 0.0, 0.0, 0.0])
 # How the initial estimate is set (ObserverConfig.initialization).
 INITIALIZATIONS = ("given", "kabsch")
-# The estimators (ObserverConfig.kind): the hybrid observer, its flow alone
-# (no jumps), and the right-invariant EKF (``ekf_system``).
-KINDS = ("hybrid", "flow_only", "invariant_ekf")
 # With a known frame rate, a new frame is picked up this long after capture.
 _FRAME_PICKUP_S = 1e-6
 
@@ -110,16 +105,15 @@ class ObserverConfig(ObserverGains):
     """Everything the observer needs besides the landmarks and the camera's
     frame rate: its gains (``ObserverGains``, docs/math.md §2.2, whose
     fields it has) and the following. The defaults are the paper
-    scenario's. It is the scenario's ``observer`` section as it is.
+    scenario's. It is the scenario's ``observer`` section as it is: the
+    estimator's own parameters. Which estimator sits in the loop and the
+    calibration errors of what it is given are the loop's
+    (``loop.estimator``, ``loop.calibration``: drake_vio/loop.py).
 
     Attributes:
-        kind: one of ``KINDS``: "hybrid" (this module's block), "flow_only"
-            (the same without jumps, for comparisons) or "invariant_ekf"
-            (``ekf_system.InvariantEkfObserver``, settings in ``ekf``).
-            Replaces the old ``hybrid: false``, which still reads as
-            ``kind: flow_only``.
         ekf: the invariant EKF's settings (``invariant_ekf.
-            InvariantEkfConfig``).
+            InvariantEkfConfig``), read when ``loop.estimator:
+            invariant_ekf`` puts that filter in the loop.
         initial_position, initial_velocity: p̂(0), v̂(0) in world.
         initial_rpy_deg: R̂(0) as roll-pitch-yaw in degrees.
         predict_held_measurements: move held frames to the present with
@@ -132,19 +126,11 @@ class ObserverConfig(ObserverGains):
             (``reference.kabsch``) from the first frame with ≥ 3 valid,
             non-collinear landmarks (v̂ stays the given one): the honest
             "global" baseline of a local observer plus a one-shot solve.
-        extrinsic_error: the VI scheme's extrinsic calibration error
-            (``calibration.ExtrinsicError``); the diagram applies it to the
-            stereo sensor's camera-to-IMU transform and to the controller's
-            IMU-to-tool transform (this block only sees its measurements).
-        landmark_map_error_m: RMS of a seeded per-landmark error in the map
-            the diagram gives this block [m] (``calibration.
-            perturbed_landmarks``, seeded by the scenario's seed).
         residual_floor_m: σ₀ of the ``normalized_residual`` output, the
             floor of each landmark's noise for noise-free sensors [A]
             (docs/controller.md, "Start-up").
     """
 
-    kind: str = "hybrid"
     ekf: InvariantEkfConfig = field(default_factory=InvariantEkfConfig)
     initial_position: list[float] = field(
         default_factory=lambda: [3.6, 0.0, 1.0])
@@ -155,16 +141,11 @@ class ObserverConfig(ObserverGains):
     predict_held_measurements: bool = True
     reorthonormalize_hz: float = 10.0
     initialization: str = "given"
-    extrinsic_error: ExtrinsicError = field(default_factory=ExtrinsicError)
-    landmark_map_error_m: float = 0.0
     residual_floor_m: float = 1e-4
 
     def validate(self, prefix="observer"):
         """Raises ValueError naming the first bad field; returns ``self``."""
         super().validate(prefix)
-        if self.kind not in KINDS:
-            raise ValueError(f"{prefix}.kind must be one of "
-                             f"{', '.join(KINDS)} (got {self.kind!r})")
         self.ekf.validate(f"{prefix}.ekf")
         for name in ("initial_position", "initial_velocity",
                      "initial_rpy_deg"):
@@ -179,9 +160,6 @@ class ObserverConfig(ObserverGains):
             raise ValueError(f"{prefix}.initialization must be one of "
                              f"{', '.join(INITIALIZATIONS)} (got "
                              f"{self.initialization!r})")
-        self.extrinsic_error.validate(f"{prefix}.extrinsic_error")
-        require_nonnegative(f"{prefix}.landmark_map_error_m", require_shape(
-            f"{prefix}.landmark_map_error_m", self.landmark_map_error_m, ()))
         require_positive(f"{prefix}.residual_floor_m", self.residual_floor_m)
         return self
 
@@ -222,14 +200,15 @@ class HeldFrameMixin:
     ``_declare_frame_cache``.
     """
 
-    def _set_constants(self, landmarks_W, gravity, config):
-        """The landmarks, gravity, gains and switches both forms keep."""
+    def _set_constants(self, landmarks_W, gravity, config, jumps):
+        """The landmarks, gravity, gains and switches both forms keep
+        (``jumps`` False: the flow alone)."""
         self._p_W = validate_landmarks(landmarks_W)
         self._n = self._p_W.shape[0]
         self._g = require_shape("gravity", gravity, (3,))
         self._g_floats = tuple(self._g.tolist())
         self._gains = config
-        self._jumps = config.kind == "hybrid"
+        self._jumps = bool(jumps)
         self._k_R = config.attitude_gain(self._g)
         self._schedule = (config.schedule if config.schedule.k_R is not None
                           else None)
@@ -365,18 +344,17 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
             then picked up by a periodic update 1 µs after each capture
             instead of a per-step update (much cheaper on a 1 ms step grid).
             None = detect new frames at every step.
+        jumps: False = the flow alone, no jumps (``loop.estimator:
+            flow_only``, for comparisons).
     """
 
     def __init__(self, landmarks_W, gravity, config: ObserverConfig,
-                 frame_rate_hz=None):
+                 frame_rate_hz=None, jumps=True):
         super().__init__()
         config.validate()
-        if config.kind == "invariant_ekf":
-            raise ValueError("HybridObserver: observer.kind invariant_ekf is "
-                             "the InvariantEkfObserver block (ekf_system)")
         if frame_rate_hz is not None:
             frame_rate_hz = require_positive("frame_rate_hz", frame_rate_hz)
-        self._set_constants(landmarks_W, gravity, config)
+        self._set_constants(landmarks_W, gravity, config, jumps)
         n = self._n
         # Per context: the witness's last answer.
         self._scratch = declare_scratch(self, "observer scratch")

@@ -49,7 +49,6 @@ controller:
   k_theta: 0.25
   engage_residual_m: 0.005
   rate_hz: 1000.0
-  model_errors: {mass_error: 0.05, friction_error: 0.05}
   friction_compensation_epsilon: 0.02
   # Lift and tilt have no joint friction of their own here: it is the
   # cylinders', which the force loop compensates (actuation.force_loop).
@@ -79,6 +78,8 @@ actuation:
 loop:
   observer_form: sampled
   controller_form: sampled
+  calibration:                # realistic's: 5 % heavier, 5 % more friction
+    model_errors: {mass_error: 0.05, friction_error: 0.05}
 # realistic's integrator: semi-explicit Euler on the 1 ms grid the 1 kHz
 # hold fixes. Against RK3 with error control at 1e-6 (steps <= 0.5 ms),
 # 12 s, seed 0: tracking 2.32 mm / 0.399 deg against 2.24 mm / 0.387 deg,

@@ -30,7 +30,6 @@ observer:
   initial_position: [3.6, 0.0, 1.0]   # the paper's "[3.6 1 0]" (y-up)
   initial_rpy_deg: [0.0, 0.0, 0.0]
   initial_velocity: [0.0, 0.0, 0.0]
-  kind: hybrid                # hybrid | flow_only | invariant_ekf
   k_R: null                   # = |g|^2, the paper's value
   k_v1: 9.0                   # no effect (erratum E4)
   k_v2: 25.0
@@ -48,18 +47,28 @@ controller:
   rate_hz: 0.0                # continuous, like the paper's law
   compensate_friction: true
   friction_compensation_epsilon: null   # exact model: the plant's own tanh
-  model_errors:               # an exact model
-    link_length_fraction: [0.0]
-    joint_offset_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    mass_error: 0.0
-    friction_error: 0.0
-  feedback: visual_inertial
   startup: hold_until_observer_converged
   # Engage once the landmark residual has stayed below 2 mm for 0.25 s.
   # With these landmarks a residual r bounds the attitude error by
   # r / 0.19 m per rad (docs/controller.md, "Start-up"): 2 mm -> 0.6 deg.
   engage_residual_m: 0.002
   engage_dwell_s: 0.25
+# The loop (drake_vio/loop.py): the paper's scheme, in its continuous
+# forms, with an exact controller model and exact calibration.
+loop:
+  estimator: hybrid           # hybrid | flow_only | invariant_ekf
+  observer_form: continuous
+  controller_law: hybrid_task_space
+  feedback: visual_inertial   # visual_inertial | proprioceptive
+  controller_form: continuous
+  calibration:
+    model_errors:             # an exact model
+      link_length_fraction: [0.0]
+      joint_offset_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      mass_error: 0.0
+      friction_error: 0.0
+    extrinsic_error: {position_m: [0.0, 0.0, 0.0], rpy_deg: [0.0, 0.0, 0.0]}
+    landmark_map_error_m: 0.0
 # The 100 Hz logging puts a step boundary every 10 ms anyway: fixed-step
 # RK2 on that grid (2 derivative evaluations per step) gives the figures of
 # error-controlled RK3 at accuracy 1e-4 (3.1 evaluations per step): tracking

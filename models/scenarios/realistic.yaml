@@ -66,8 +66,12 @@ controller:
   k_theta: 0.25
   engage_residual_m: 0.005
   rate_hz: 1000.0
-  model_errors: {mass_error: 0.05, friction_error: 0.05}
   friction_compensation_epsilon: 0.02
+# The controller's model is 5 % heavier, with 5 % more friction, than the
+# arm (drake_vio/loop.py; docs/controller.md, "Model errors and feedback").
+loop:
+  calibration:
+    model_errors: {mass_error: 0.05, friction_error: 0.05}
 # The 1 kHz zero-order hold fixes a 1 ms step grid anyway (error control
 # only shrank steps below 1 ms on the friction's stiffness near zero
 # velocity, 3.5x the steps for no accuracy gain). On that grid,
