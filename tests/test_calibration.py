@@ -24,7 +24,7 @@ def _tracking(text):
 @pytest.mark.slow
 def test_exact_model_both_feedbacks_track():
     for feedback in ("visual_inertial", "proprioceptive"):
-        assert _tracking(f"controller: {{feedback: {feedback}}}") < 1e-5
+        assert _tracking(f"loop: {{feedback: {feedback}}}") < 1e-5
 
 
 @pytest.mark.slow
@@ -32,10 +32,10 @@ def test_exact_model_both_feedbacks_track():
     "link_length_fraction: [0.01]",
     "joint_offset_deg: [0.5, -0.5, 0.5, -0.5, 0.5, -0.5]"])
 def test_calibration_errors_reach_only_the_proprioceptive_scheme(errors):
-    vi = _tracking(f"controller: {{model_errors: {{{errors}}}}}")
+    vi = _tracking(f"loop: {{calibration: {{model_errors: {{{errors}}}}}}}")
     proprioceptive = _tracking(
-        f"controller: {{feedback: proprioceptive, "
-        f"model_errors: {{{errors}}}}}")
+        f"loop: {{feedback: proprioceptive, "
+        f"calibration: {{model_errors: {{{errors}}}}}}}")
     assert proprioceptive > 0.01  # > 1 cm RMS
     assert vi < 1e-3 and vi < proprioceptive / 20
 
@@ -60,8 +60,9 @@ def test_an_extrinsic_error_moves_the_measurements():
     error = "{position_m: [0.001, -0.002, 0.0005], rpy_deg: [0.1, -0.2, 0.3]}"
     exact = load_scenario(name="paper")
     wrong = load_scenario(name="paper",
-                          text=f"observer: {{extrinsic_error: {error}}}")
-    X_err = wrong.observer.extrinsic_error.transform()
+                          text=f"loop: {{calibration: {{extrinsic_error: "
+                               f"{error}}}}}")
+    X_err = wrong.loop.calibration.extrinsic_error.transform()
     frames = {}
     for key, scenario in (("exact", exact), ("wrong", wrong)):
         handles = build_closed_loop(scenario, log=False)
@@ -87,28 +88,28 @@ def test_an_extrinsic_error_moves_the_measurements():
 def test_the_vi_schemes_own_calibration_costs_about_its_size():
     """1 mm / 0.1° of extrinsic error moves the VI tracking by about that
     much (not by a centimetre, not by nothing)."""
-    tracking = _tracking("observer: {extrinsic_error: {position_m: "
-                         "[0.001, 0.0, 0.0], rpy_deg: [0.1, 0.0, 0.0]}}")
+    tracking = _tracking("loop: {calibration: {extrinsic_error: {position_m: "
+                         "[0.001, 0.0, 0.0], rpy_deg: [0.1, 0.0, 0.0]}}}")
     assert 5e-4 < tracking < 5e-3
 
 
 @pytest.mark.slow
 def test_the_joint_space_baseline_tracks_and_inherits_the_model_errors():
-    exact = _tracking("controller: {law: joint_space_ik}")
-    wrong = _tracking("controller: {law: joint_space_ik, model_errors: "
-                      "{link_length_fraction: [0.01]}}")
+    exact = _tracking("loop: {controller_law: joint_space_ik}")
+    wrong = _tracking("loop: {controller_law: joint_space_ik, calibration: "
+                      "{model_errors: {link_length_fraction: [0.01]}}}")
     assert exact < 1e-4 and wrong > 0.01
 
 
 @pytest.mark.parametrize("method", ["feedback: proprioceptive",
-                                    "law: joint_space_ik"])
+                                    "controller_law: joint_space_ik"])
 def test_an_observer_out_of_the_loop_does_not_end_the_run(method):
     """With no landmark in view the VI scheme cannot start (status
     lost_landmarks at t = 0, tests/test_run_status.py); a scheme that does
     not use the estimate runs on."""
     scenario = load_scenario(name="paper", text=(
         "duration: 1.0\nlandmarks: [[30, 0, 0], [31, 0, 0], [30, 1, 0]]\n"
-        f"controller: {{{method}}}"))
+        f"loop: {{{method}}}"))
     _, data, _, status = simulate(scenario, progress=False)
     assert status.status == "ok", status.reason
     assert data["landmark_count"][1][:, 0].max() == 0

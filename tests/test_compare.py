@@ -1,6 +1,7 @@
 """``drake-vio compare``: experiments are checked, every cell is a sweep on
 the same seeds, and the table, figure and report say what the cells hold."""
 
+import copy
 import csv
 import json
 from concurrent.futures import ProcessPoolExecutor
@@ -8,6 +9,7 @@ from concurrent.futures import ProcessPoolExecutor
 import matplotlib.image
 import numpy as np
 import pytest
+import yaml
 from headless_chromium import CHROMIUM, SKIP_REASON, screenshot
 from scenario_runs import run_metrics
 
@@ -21,6 +23,7 @@ from drake_vio.compare import (
     table_markdown,
     write_outputs,
 )
+from drake_vio.scenario import dump_scenario
 from drake_vio.sweep import (
     SpecError,
     flatten,
@@ -35,8 +38,7 @@ TINY = {
     "overrides": {"duration": 3.5, "trajectory": {"start_s": 0.5}},
     "seeds": 2,
     "methods": {"vi": {},
-                "proprioceptive": {"controller": {
-                    "feedback": "proprioceptive"}}},
+                "proprioceptive": {"loop": {"feedback": "proprioceptive"}}},
     "conditions": {
         "exact": {"group": ["links"], "level": 0.0},
         "links_1pct": {"group": "links", "level": 1.0, "vary": {
@@ -57,6 +59,13 @@ TINY = {
      "controller.k_q"),
     ({"methods": {"m": {"controller": {"feedback": "sonar"}}}},
      "controller.feedback"),
+    ({"methods": {"m": {"loop": {"feedback": "sonar"}}}}, "loop.feedback"),
+    ({"methods": {"m": {"loop": {"feedback": "proprioceptive"},
+                        "controller": {"feedback": "proprioceptive"}}}},
+     "give loop.feedback or its old spelling controller.feedback"),
+    ({"conditions": {"x": {"vary": {
+        "loop.calibration.landmark_map_error_m": {"uniform": [-1, -0.5]}}}}},
+     "loop.calibration.landmark_map_error_m must not be negative"),
     ({"conditions": {"x": {"methods": ["vi", "sonar"]}}},
      "conditions.x.methods names 'sonar'"),
     ({"conditions": {"x": {"methods": []}}}, "conditions.x.methods must"),
@@ -207,8 +216,8 @@ def test_a_condition_runs_only_the_methods_it_names(tmp_path, monkeypatch):
     experiment = parse_experiment({**TINY, "conditions": {
         **TINY["conditions"],
         "vi_map": {"group": "VI", "level": 2.0, "methods": ["vi"],
-                   "overrides": {"observer": {"landmark_map_error_m":
-                                              0.002}}}}})
+                   "overrides": {"loop": {"calibration": {
+                       "landmark_map_error_m": 0.002}}}}}})
     assert experiment.skipped() == [("proprioceptive", "vi_map")]
     ran, pools = [], []
 
@@ -235,23 +244,92 @@ def test_a_condition_runs_only_the_methods_it_names(tmp_path, monkeypatch):
         assert len(list(csv.DictReader(f))) == 5
 
 
+def _scenario_fields(scenario):
+    """A loaded scenario as {dotted field: value}."""
+    return flatten(yaml.safe_load(dump_scenario(scenario)))
+
+
 def test_the_calibration_experiment_skips_only_what_cannot_matter():
     """Each cell calibration.yaml leaves out pairs a method whose loop does
     not read the estimate (proprioceptive feedback, or the joint-space law)
-    with a condition that changes only the observer's calibration; and the
-    VI methods run every condition."""
+    with a condition that changes only the VI scheme's own calibration
+    (extrinsics, landmark map); and the VI methods run every condition."""
     experiment = load_experiment("models/experiments/calibration.yaml")
     skipped = experiment.skipped()
     assert len(skipped) == 4 and len(experiment.cells()) == 28
+    vi_calibration = ("loop.calibration.extrinsic_error.",
+                      "loop.calibration.landmark_map_error_m")
     for method, condition in skipped:
-        controller = experiment.methods[method].get("controller", {})
-        assert (controller.get("feedback") == "proprioceptive"
-                or controller.get("law") == "joint_space_ik")
-        c = experiment.conditions[condition]
-        changed = list(flatten(c.overrides)) + list(c.vary)
-        assert changed and all(f.startswith("observer.") for f in changed)
+        loop = sample_scenario(cell_spec(experiment, method, "exact"),
+                               0).loop
+        assert (loop.feedback == "proprioceptive"
+                or loop.controller_law == "joint_space_ik")
+        exact, erred = (_scenario_fields(sample_scenario(cell_spec(
+            experiment, "vi_hybrid", c), 0)) for c in ("exact", condition))
+        changed = [f for f in exact if exact[f] != erred[f]]
+        assert changed and all(f.startswith(vi_calibration)
+                               for f in changed), changed
     for method in ("vi_hybrid", "vi_invariant_ekf"):
         assert all(cell.method != method for cell in skipped)
+
+
+# The shipped experiments' methods and fixed overrides as they were
+# written before the loop section held them (their draws still are).
+_OLD_SPELLING = {
+    "methods": {
+        "vi_invariant_ekf": {"observer": {"kind": "invariant_ekf"}},
+        "proprioceptive": {"controller": {"feedback": "proprioceptive"}},
+        "joint_space_ik": {"controller": {"law": "joint_space_ik"}},
+        "flow_only": {"observer": {"kind": "flow_only"}},
+        "invariant_ekf": {"observer": {
+            "kind": "invariant_ekf", "ekf": {"attitude_sigma_deg": 90.0,
+                                             "position_sigma_m": 0.6}}},
+        "invariant_ekf_kabsch": {"observer": {
+            "kind": "invariant_ekf", "initialization": "kabsch",
+            "ekf": {"attitude_sigma_deg": 90.0, "position_sigma_m": 0.6}}},
+        "invariant_ekf_bias": {"observer": {
+            "kind": "invariant_ekf", "ekf": {
+                "attitude_sigma_deg": 90.0, "position_sigma_m": 0.6,
+                "bias_states": True}}},
+    },
+    "conditions": {
+        "vi_map_2mm": {"overrides": {"observer": {
+            "landmark_map_error_m": 0.002}}},
+        # a draw in the new spelling, as a user may now write it
+        "joints_0.5deg": {"vary": {
+            "loop.calibration.model_errors.joint_offset_deg": {
+                "random_signs": {"magnitude": 0.5, "size": 6}}}},
+    },
+}
+
+
+@pytest.mark.parametrize("name", ["calibration", "estimators", "hydraulic"])
+def test_a_shipped_experiment_in_the_old_spelling_runs_the_same(name):
+    """Written the old way, every cell of the experiment loads the same
+    scenarios as the shipped file's (samples 0 and 1: seeds and signs)."""
+    path = compare.EXPERIMENT_DIR / f"{name}.yaml"
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    old = copy.deepcopy(data)
+    rewritten = 0
+    for section in ("methods", "conditions"):
+        for key, fields in _OLD_SPELLING[section].items():
+            if key not in old[section]:
+                continue
+            if section == "methods":
+                old[section][key] = fields
+            elif "vary" in fields:
+                old[section][key]["vary"] = fields["vary"]
+            else:
+                old[section][key].update(fields)
+            rewritten += 1
+    assert rewritten >= 1
+    new, old = parse_experiment(data), parse_experiment(old)
+    assert new.cells() == old.cells()
+    for cell in new.cells():
+        for i in (0, 1):
+            assert dump_scenario(sample_scenario(
+                cell_spec(new, *cell), i)) == dump_scenario(sample_scenario(
+                    cell_spec(old, *cell), i)), (cell, i)
 
 
 def test_the_observer_calibration_does_not_reach_a_proprioceptive_loop():
@@ -259,15 +337,15 @@ def test_the_observer_calibration_does_not_reach_a_proprioceptive_loop():
     errors move the VI loop's tracking by about their size, and leave the
     proprioceptive loop's as it is (to rounding: ideal encoders, exact
     model, so its error is ~1e-14)."""
-    errors = ("observer: {landmark_map_error_m: 0.002, extrinsic_error: "
-              "{position_m: [0.001, -0.001, 0.001], rpy_deg: [0.1, 0.1, "
-              "-0.1]}}\n")
+    errors = ("{landmark_map_error_m: 0.002, extrinsic_error: {position_m: "
+              "[0.001, -0.001, 0.001], rpy_deg: [0.1, 0.1, -0.1]}}")
     for feedback, moved in (("visual_inertial", True),
                             ("proprioceptive", False)):
         text = ("duration: 2.5\ntrajectory: {start_s: 1.0}\n"
-                f"controller: {{feedback: {feedback}}}\n")
-        exact = run_metrics(text)["tracking"]["rms_position_error_m"]
-        erred = run_metrics(text + errors)["tracking"]["rms_position_error_m"]
+                f"loop: {{feedback: {feedback}")
+        exact = run_metrics(text + "}")["tracking"]["rms_position_error_m"]
+        erred = run_metrics(text + f", calibration: {errors}}}")[
+            "tracking"]["rms_position_error_m"]
         assert (abs(erred - exact) > 2e-4) == moved, (feedback, exact, erred)
         if not moved:
             assert erred == pytest.approx(exact, abs=1e-9)

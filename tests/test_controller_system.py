@@ -26,6 +26,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_vio.arm import add_hydraulic_arm
 from drake_vio.controller import reference
+from drake_vio.controller.encoder_pose import EncoderPose
 from drake_vio.controller.gains import ControllerGains
 from drake_vio.controller.model import (
     LINK_OFFSET_JOINTS,
@@ -179,31 +180,61 @@ def test_link_scales_lengthen_each_joint_to_joint_offset():
         [1.01] * 6
 
 
-def test_joint_offsets_and_proprioceptive_feedback_read_the_model():
+def _proprioceptive_loop(offsets, startup="hold_until_observer_converged"):
+    """The controller on proprioceptive feedback as diagram.py wires it:
+    its ``estimated_pose`` from an EncoderPose on the same model and
+    offsets, no observer (``estimate_in_loop`` False). Returns (diagram,
+    controller, plant, arm)."""
+    plant, arm = make_controller_plant()
+    X_ST = _X_ST(plant, arm)
+    offsets = np.radians(offsets)
+    builder = DiagramBuilder()
+    controller = builder.AddSystem(HybridTaskSpaceController(
+        plant, arm, X_ST, ControllerConfig(
+            **vars(GAINS), startup=startup, engage_blend=False),
+        joint_offsets=offsets, estimate_in_loop=False))
+    pose = builder.AddSystem(EncoderPose(plant, arm, X_ST,
+                                         joint_offsets=offsets))
+    builder.Connect(pose.GetOutputPort("pose"),
+                    controller.GetInputPort("estimated_pose"))
+    builder.ExportInput(controller.GetInputPort("joint_state"),
+                        "joint_state")
+    builder.ConnectInput("joint_state", pose.GetInputPort("joint_state"))
+    for port in ("desired_pose", "desired_twist", "desired_twist_rate"):
+        builder.ExportInput(controller.GetInputPort(port), port)
+    builder.ExportOutput(controller.GetOutputPort("tracking_error"),
+                         "tracking_error")
+    return builder.Build(), controller, plant, arm
+
+
+@pytest.mark.parametrize("startup", ["hold_until_observer_converged",
+                                     "none"])
+def test_joint_offsets_and_proprioceptive_feedback_read_the_model(startup):
     """With proprioceptive feedback the controller's pose is its model's
     forward kinematics at q + joint_offset_deg: the tracking error output
-    equals X_WTd⁻¹ X_WT(model, q + offset) computed here with Drake."""
+    equals X_WTd⁻¹ X_WT(model, q + offset) computed here with Drake. With
+    no estimate to wait for it engages at the encoders' first sample,
+    whatever ``startup`` says."""
     offsets = [0.5, -0.3, 0.2, 0.0, 0.4, -0.1]
-    controller, plant, arm = _controller(
-        feedback="proprioceptive", engage_blend=False,
-        model_errors=ModelErrors(joint_offset_deg=offsets))
-    context = controller.CreateDefaultContext()
+    diagram, controller, plant, arm = _proprioceptive_loop(offsets, startup)
+    root = diagram.CreateDefaultContext()
+    context = controller.GetMyMutableContextFromRoot(root)
+    assert not controller.get_mode(context).engaged
     x = np.r_[Q0, [0.0] * 6]
-    controller.GetInputPort("joint_state").FixValue(context, x)
+    diagram.GetInputPort("joint_state").FixValue(root, x)
     plant_context = plant.CreateDefaultContext()
     plant.SetPositions(plant_context, Q0)
     X_WTd = plant.CalcRelativeTransform(
         plant_context, plant.world_frame(), arm.tool_frame)
-    controller.GetInputPort("desired_pose").FixValue(context, X_WTd)
+    diagram.GetInputPort("desired_pose").FixValue(root, X_WTd)
     for port in ("desired_twist", "desired_twist_rate"):
-        controller.GetInputPort(port).FixValue(context, np.zeros(6))
-    controller.ExecuteInitializationEvents(context)  # engages at once
+        diagram.GetInputPort(port).FixValue(root, np.zeros(6))
+    diagram.ExecuteInitializationEvents(root)  # engages at once
     assert controller.get_mode(context).engaged
     plant.SetPositions(plant_context, Q0 + np.radians(offsets))
     X_e = X_WTd.InvertAndCompose(plant.CalcRelativeTransform(
         plant_context, plant.world_frame(), arm.tool_frame))
-    attitude, position = controller.GetOutputPort("tracking_error").Eval(
-        context)
+    attitude, position = diagram.GetOutputPort("tracking_error").Eval(root)
     assert position == pytest.approx(np.linalg.norm(X_e.translation()),
                                      rel=1e-9)
     assert attitude == pytest.approx(
@@ -946,13 +977,6 @@ def _bad_friction():
 @pytest.mark.parametrize("kwargs, field", [
     (dict(k_d=-1.0), "controller.k_d"),
     (dict(rate_hz=-1.0), "controller.rate_hz"),
-    (dict(model_errors=ModelErrors(mass_error=-1.0)),
-     "controller.model_errors.mass_error"),
-    (dict(model_errors=ModelErrors(link_length_fraction=[0.1, 0.2])),
-     "controller.model_errors.link_length_fraction"),
-    (dict(model_errors=ModelErrors(joint_offset_deg=[1.0])),
-     "controller.model_errors.joint_offset_deg"),
-    (dict(feedback="encoders"), "controller.feedback"),
     (dict(hybrid="yes"), "controller.hybrid"),
     (dict(variant="literal"), "controller.variant"),
     (dict(compensate_friction=1), "controller.compensate_friction"),
@@ -975,6 +999,26 @@ def test_bad_config_raises_naming_the_field(kwargs, field):
     plant, arm = make_controller_plant()
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
         HybridTaskSpaceController(plant, arm, RigidTransform(), config)
+
+
+@pytest.mark.parametrize("errors, field", [
+    (ModelErrors(mass_error=-1.0), "loop.calibration.model_errors.mass_error"),
+    (ModelErrors(link_length_fraction=[0.1, 0.2]),
+     "loop.calibration.model_errors.link_length_fraction"),
+    (ModelErrors(joint_offset_deg=[1.0]),
+     "loop.calibration.model_errors.joint_offset_deg"),
+])
+def test_bad_model_errors_raise_naming_the_field(errors, field):
+    with pytest.raises(ValueError, match=field.replace(".", r"\.")) as info:
+        errors.validate()
+    assert "\n" not in str(info.value)
+
+
+def test_bad_joint_offsets_raise():
+    plant, arm = make_controller_plant()
+    with pytest.raises(ValueError, match="joint_offsets"):
+        HybridTaskSpaceController(plant, arm, RigidTransform(),
+                                  ControllerConfig(), joint_offsets=[0.1])
 
 
 def test_default_config_is_valid():

@@ -13,14 +13,14 @@ from drake_vio.diagram import build_closed_loop
 from drake_vio.lie import rodrigues
 from drake_vio.observer import invariant_ekf as ekf
 from drake_vio.observer.ekf_system import InvariantEkfObserver
+from drake_vio.observer.sampled import SampledHybridObserver
 from drake_vio.observer.system import HybridObserver, ObserverConfig
 from drake_vio.scenario import load_scenario
 
 
 def _observer(rate_hz=1000.0, **kwargs):
     return InvariantEkfObserver(rb.LANDMARKS_6_1, rb.GRAVITY, ObserverConfig(
-        kind="invariant_ekf", ekf=ekf.InvariantEkfConfig(rate_hz=rate_hz),
-        **kwargs))
+        ekf=ekf.InvariantEkfConfig(rate_hz=rate_hz), **kwargs))
 
 
 def _ports(system):
@@ -42,10 +42,24 @@ def test_it_has_the_hybrid_observers_ports():
     assert ours_out - hybrid_out == {"covariance"}
 
 
-def test_the_hybrid_block_refuses_the_ekf_kind():
-    with pytest.raises(ValueError, match="InvariantEkfObserver"):
-        HybridObserver(rb.LANDMARKS_6_1, rb.GRAVITY,
-                       ObserverConfig(kind="invariant_ekf"))
+@pytest.mark.parametrize("text, block, jumps", [
+    ("", HybridObserver, True),
+    ("loop: {estimator: flow_only}", HybridObserver, False),
+    ("loop: {estimator: invariant_ekf}", InvariantEkfObserver, None),
+    ("{loop: {estimator: invariant_ekf, observer_form: sampled}, imu: "
+     "{ideal: false}}", InvariantEkfObserver, None),
+    ("{loop: {estimator: flow_only, observer_form: sampled}, imu: "
+     "{ideal: false}}", SampledHybridObserver, False),
+])
+def test_the_diagram_puts_the_estimator_of_the_loop_section_in(text, block,
+                                                               jumps):
+    """``loop.estimator`` picks the block (the InvariantEkfObserver under
+    either form) and whether the hybrid observer jumps."""
+    observer = build_closed_loop(load_scenario(text=text), log=False) \
+        .observer
+    assert type(observer) is block
+    if jumps is not None:
+        assert observer.jumps is jumps
 
 
 def _run(observer, R_err, p_err, duration, frame_rate_hz=30.0):
@@ -145,7 +159,7 @@ def test_its_nees_on_the_arm_follows_chi_squared():
     values = []
     for seed in range(2):
         scenario = load_scenario(name="realistic", text=(
-            "{duration: 8.0, seed: %d, observer: {kind: invariant_ekf}, "
+            "{duration: 8.0, seed: %d, loop: {estimator: invariant_ekf}, "
             "imu: {gyro_bias_random_walk: 0, accel_bias_random_walk: 0}}"
             % seed))
         handles = build_closed_loop(scenario, log=False)
@@ -184,8 +198,7 @@ def test_frames_without_a_capture_time_are_used_with_a_sampled_imu():
     """``capture_time`` unconnected = every frame is current, also when
     the ticks come 1 µs after the IMU's samples."""
     observer = InvariantEkfObserver(
-        rb.LANDMARKS_6_1, rb.GRAVITY, ObserverConfig(kind="invariant_ekf"),
-        imu_period=0.005)
+        rb.LANDMARKS_6_1, rb.GRAVITY, ObserverConfig(), imu_period=0.005)
     simulator = Simulator(observer)
     context = simulator.get_mutable_context()
     R0, p0, v0, _ = rb.pose(0.0)

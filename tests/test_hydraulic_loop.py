@@ -78,6 +78,6 @@ def test_a_piston_at_its_end_ends_the_run_saturated_naming_the_cylinder():
     # 20 bar cannot carry the arm: it sinks until the lift piston bottoms.
     _, _, m = _run("{duration: 8.0, actuation: {supply_pressure_bar: 20}, "
                    "failure: {max_saturated_s: 100, max_tracking_error_m: "
-                   "100}, controller: {feedback: proprioceptive}}")
+                   "100}, loop: {feedback: proprioceptive}}")
     assert m["status"] == "saturated"
     assert "the lift cylinder hit its retracted end" in m["reason"]

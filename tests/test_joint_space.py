@@ -7,9 +7,15 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_vio.controller.joint_space import JointSpaceIkController
-from drake_vio.controller.model import ModelErrors, make_controller_plant
-from drake_vio.controller.system import ControllerConfig
+from drake_vio.controller.model import make_controller_plant
+from drake_vio.controller.system import (
+    ControllerConfig,
+    HybridTaskSpaceController,
+)
+from drake_vio.diagram import build_closed_loop
 from drake_vio.lie import rotation_angle
+from drake_vio.loop import LoopConfig
+from drake_vio.scenario import load_scenario
 from drake_vio.trajectory import SquareConfig, SquareTrajectory
 
 GUESS = np.array([0.0, 0.95, -1.35, 0.0, 1.18, 0.0])
@@ -46,8 +52,8 @@ def test_joint_offsets_shift_the_spline_the_model_reads():
     exact = JointSpaceIkController(plant, arm, SquareConfig(),
                                    ControllerConfig(), GUESS)
     shifted = JointSpaceIkController(
-        plant, arm, SquareConfig(), ControllerConfig(
-            model_errors=ModelErrors(joint_offset_deg=offsets)), GUESS)
+        plant, arm, SquareConfig(), ControllerConfig(), GUESS,
+        joint_offsets=np.radians(offsets))
     # The same model solves the same IK: the same path, read at q + offset.
     np.testing.assert_allclose(shifted.joint_path.value(5.0),
                                exact.joint_path.value(5.0), atol=1e-8)
@@ -75,6 +81,15 @@ def test_joint_offsets_shift_the_spline_the_model_reads():
 
 @pytest.mark.parametrize("law", ["hybrid_task_space", "joint_space_ik"])
 def test_the_law_is_checked_by_name(law):
-    ControllerConfig(law=law).validate()
-    with pytest.raises(ValueError, match="controller.law"):
-        ControllerConfig(law="ik").validate()
+    LoopConfig(controller_law=law).validate()
+    with pytest.raises(ValueError, match="loop.controller_law"):
+        LoopConfig(controller_law="ik").validate()
+
+
+@pytest.mark.parametrize("text, block", [
+    ("", HybridTaskSpaceController),
+    ("loop: {controller_law: joint_space_ik}", JointSpaceIkController),
+])
+def test_the_diagram_builds_the_controller_of_the_loop_section(text, block):
+    assert type(build_closed_loop(load_scenario(text=text),
+                                  log=False).controller) is block

@@ -24,9 +24,10 @@ GEOMETRY = landmark_geometry(rb.LANDMARKS_6_1, [1] * 4,
                              ObserverGains(landmark_weight=0.25))
 
 
-def _observer(**kwargs):
+def _observer(jumps=True, **kwargs):
     return HybridObserver(rb.LANDMARKS_6_1, rb.GRAVITY,
-                          ObserverConfig(landmark_weight=0.25, **kwargs))
+                          ObserverConfig(landmark_weight=0.25, **kwargs),
+                          jumps=jumps)
 
 
 def _run(R_err, p_hat=None, v_hat=None, duration=3.0, frame_rate_hz=None,
@@ -108,7 +109,7 @@ def test_flow_only_is_held_on_the_180_degree_set():
     through round-off, while the hybrid observer jumps off at once."""
     R_err = rodrigues(np.pi, GEOMETRY.eigenvectors[:, 2])  # the saddle
     hybrid, _ = _run(R_err, duration=1.0)
-    flow, mode = _run(R_err, duration=1.0, kind="flow_only")
+    flow, mode = _run(R_err, duration=1.0, jumps=False)
     assert mode[0] == 0
     t_hybrid = _settle_time(hybrid[:, 0], hybrid[:, 1], 179.0)
     t_flow = _settle_time(flow[:, 0], flow[:, 1], 179.0)

@@ -64,8 +64,8 @@ def test_a_diverging_invariant_ekf_is_a_status_not_an_exception():
     from drake_vio.observer.ekf_system import InvariantEkfObserver
     from drake_vio.observer.system import ObserverConfig
     landmarks = [[2, 0, 0.2], [0, 2, 0.5], [-1.5, -1, 0], [0.5, -1.5, 1.5]]
-    observer = InvariantEkfObserver(landmarks, [0, 0, -9.81], ObserverConfig(
-        kind="invariant_ekf"))
+    observer = InvariantEkfObserver(landmarks, [0, 0, -9.81],
+                                    ObserverConfig())
     simulator = Simulator(observer)
     context = simulator.get_mutable_context()
     for name, value in (("gyro", [0, 0, 0]), ("accel", [0, 0, 9.81]),

@@ -31,11 +31,11 @@ GEOMETRY = landmark_geometry(rb.LANDMARKS_6_1, [1] * 4,
                              ObserverGains(landmark_weight=0.25))
 
 
-def _observer(imu_period=DT, pickup_s=1e-6, **kwargs):
+def _observer(imu_period=DT, pickup_s=1e-6, jumps=True, **kwargs):
     return SampledHybridObserver(
         rb.LANDMARKS_6_1, rb.GRAVITY,
         ObserverConfig(landmark_weight=0.25, **kwargs),
-        imu_period=imu_period, pickup_s=pickup_s)
+        imu_period=imu_period, pickup_s=pickup_s, jumps=jumps)
 
 
 def _fixed(observer, y, valid=None, gyro=(0.3, -0.2, 0.5),
@@ -268,7 +268,7 @@ def test_from_180_degrees_the_sampled_observer_jumps(name, axis):
 
 def test_flow_only_does_not_jump():
     log, mode = _run(rodrigues(np.pi, GEOMETRY.eigenvectors[:, 2]),
-                     duration=0.2, kind="flow_only")
+                     duration=0.2, jumps=False)
     assert mode[0] == 0
     # The π-sphere is invariant under the flow: it leaves by round-off
     # and prediction error only, while the hybrid form leaves at once.

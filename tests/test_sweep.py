@@ -12,7 +12,7 @@ import pytest
 from pydrake.math import RollPitchYaw
 
 from drake_vio import sweep
-from drake_vio.scenario import load_scenario
+from drake_vio.scenario import dump_scenario, load_scenario
 from drake_vio.simulate import metrics, series, simulate
 
 SPEC = {
@@ -311,6 +311,39 @@ def test_the_sampled_sweep_draws_the_continuous_sweeps_samples():
         assert a.observer.initial_position == b.observer.initial_position
 
 
+@pytest.mark.parametrize("overrides, field", [
+    ({"controller": {"feedback": "proprioceptive", "law": "joint_space_ik"},
+      "observer": {"kind": "flow_only", "landmark_map_error_m": 0.001}},
+     "controller.model_errors.joint_offset_deg"),
+    ({"loop": {"feedback": "proprioceptive",
+               "controller_law": "joint_space_ik", "estimator": "flow_only",
+               "calibration": {"landmark_map_error_m": 0.001}}},
+     "loop.calibration.model_errors.joint_offset_deg"),
+])
+def test_a_spec_overrides_and_draws_the_loop_in_either_spelling(overrides,
+                                                                field):
+    """A spec's overrides and draws reach the scenario in the old spelling
+    as in the new, to the same scenarios; a draw's columns keep the name
+    the spec gives it."""
+    new = {"overrides": {"loop": {
+        "feedback": "proprioceptive", "controller_law": "joint_space_ik",
+        "estimator": "flow_only",
+        "calibration": {"landmark_map_error_m": 0.001}}},
+        "vary": {"loop.calibration.model_errors.joint_offset_deg": {
+            "random_signs": {"magnitude": 0.5, "size": 6}}}}
+    given = {"overrides": overrides, "vary": {field: {
+        "random_signs": {"magnitude": 0.5, "size": 6}}}}
+    spec, reference = (sweep.parse_spec({"scenario": "paper", "samples": 3,
+                                         **data}) for data in (given, new))
+    for index in range(3):
+        scenario = sweep.sample_scenario(spec, index)
+        assert dump_scenario(scenario) == dump_scenario(
+            sweep.sample_scenario(reference, index))
+        assert scenario.loop.feedback == "proprioceptive"
+        assert np.any(scenario.loop.calibration.model_errors.joint_offset_deg)
+    assert list(sweep.sample_values(spec, 0)) == [field]
+
+
 def sweep_spec_path(name):
     from drake_vio.arm import MODELS_DIR
     return MODELS_DIR / "sweeps" / f"{name}.yaml"
@@ -327,7 +360,7 @@ def test_copy_of_the_spec_folder_is_not_needed(tmp_path):
 
 def test_a_diagram_is_reused_across_seeds_unless_its_build_uses_the_seed():
     """The seed is a context field (noise), except that the perturbed
-    landmark map of observer.landmark_map_error_m is drawn from it at
+    landmark map of loop.calibration.landmark_map_error_m is drawn from it at
     build time: a worker that reused the first sample's diagram gave every
     later sample that sample's map (the calibration experiment's map-error
     cells then depended on which worker ran what)."""
@@ -345,7 +378,8 @@ def test_a_diagram_is_reused_across_seeds_unless_its_build_uses_the_seed():
     maps = {}
     for seed in (1, 2):
         diagram, p_W, scenario = observer_map(
-            f"{{seed: {seed}, observer: {{landmark_map_error_m: 0.002}}}}")
+            f"{{seed: {seed}, loop: {{calibration: "
+            f"{{landmark_map_error_m: 0.002}}}}}}")
         np.testing.assert_array_equal(p_W, perturbed_landmarks(
             scenario.landmarks, 0.002, seed))
         maps[seed] = (diagram, p_W)

@@ -604,12 +604,14 @@ def test_ctrl_c_with_dask_is_one_line(tmp_path):
 
 def test_the_shipped_specs_keep_their_state():
     """The spec and scenario parts of a shipped sweep's (and an experiment
-    cell's) state, recorded before the specs were typed: folders swept
-    then still resume (the code part changes with any edit)."""
+    cell's) state: the spec parts recorded before the specs were typed,
+    the scenario part (the hash of realistic.yaml's content) since its
+    model errors moved to the loop section (issue 17): folders swept then
+    still resume (the code part changes with any edit)."""
     state = sweep.load_spec("models/sweeps/realistic_convergence.yaml").state()
     assert (state["spec"], state["scenario"]) == ("0a7c21e9feebcbbb",
-                                                  "5dcba53fa13dd243")
+                                                  "9222d1f1aeb4c7f3")
     hydraulic = load_experiment("models/experiments/hydraulic.yaml")
     state = cell_spec(hydraulic, "vi_hybrid", "torque_rigid").state()
     assert (state["spec"], state["scenario"]) == ("9c4ef7089fd23490",
-                                                  "5dcba53fa13dd243")
+                                                  "9222d1f1aeb4c7f3")

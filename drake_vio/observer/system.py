@@ -216,6 +216,11 @@ class HeldFrameMixin:
         self._geometries = {}
         self._floats = {}
 
+    @property
+    def jumps(self):
+        """Whether the observer jumps (False: the flow alone)."""
+        return self._jumps
+
     def _declare_frame_cache(self):
         # The frame's geometry and statistics change only with the inputs
         # (30 Hz), not with every derivative evaluation.

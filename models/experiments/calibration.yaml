@@ -7,14 +7,17 @@
 # The VI scheme's own calibration errors enter only the two VI methods
 # (the proprioceptive loops do not read the estimate): those conditions
 # name their methods, so 560 of the 4 x 8 x 20 runs are made.
+# The varied fields keep their old spelling (controller.model_errors.*,
+# observer.extrinsic_error.*, now under loop.calibration; both are read):
+# a varied field's name is its runs.csv column, which stays as it was.
 scenario: realistic
 seeds: 20
 seed: 0
-methods:
+methods:                                          # (drake_vio/loop.py)
   vi_hybrid: {}                                   # the paper's scheme
-  vi_invariant_ekf: {observer: {kind: invariant_ekf}}   # VI + InEKF
-  proprioceptive: {controller: {feedback: proprioceptive}}
-  joint_space_ik: {controller: {law: joint_space_ik}}   # IK + Drake's IDC
+  vi_invariant_ekf: {loop: {estimator: invariant_ekf}}  # VI + InEKF
+  proprioceptive: {loop: {feedback: proprioceptive}}
+  joint_space_ik: {loop: {controller_law: joint_space_ik}}  # IK + Drake's IDC
 conditions:
   exact:
     group: [link lengths, joint offsets, VI calibration]
@@ -62,4 +65,4 @@ conditions:
     group: VI calibration
     level: 2.0                                    # mm RMS per landmark
     methods: [vi_hybrid, vi_invariant_ekf]
-    overrides: {observer: {landmark_map_error_m: 0.002}}
+    overrides: {loop: {calibration: {landmark_map_error_m: 0.002}}}

@@ -16,19 +16,20 @@ seed: 1
 success:
   observer.attitude_converged_s: {max: 8.0}
   observer.position_converged_s: {max: 8.0}
-methods:
+methods:                  # the estimator: loop.estimator (drake_vio/loop.py)
   hybrid: {}
-  flow_only: {observer: {kind: flow_only}}
+  flow_only: {loop: {estimator: flow_only}}
   hybrid_kabsch: {observer: {initialization: kabsch}}
   invariant_ekf:
+    loop: {estimator: invariant_ekf}
     observer:
-      kind: invariant_ekf
       ekf: &p0 {attitude_sigma_deg: 90.0, position_sigma_m: 0.6}
   invariant_ekf_kabsch:
-    observer: {kind: invariant_ekf, ekf: *p0, initialization: kabsch}
+    loop: {estimator: invariant_ekf}
+    observer: {ekf: *p0, initialization: kabsch}
   invariant_ekf_bias:
+    loop: {estimator: invariant_ekf}
     observer:
-      kind: invariant_ekf
       ekf: {attitude_sigma_deg: 90.0, position_sigma_m: 0.6,
             bias_states: true}
 conditions:

@@ -8,15 +8,17 @@
 # (hydraulic), the hydraulic arm with the jib's first mode at the assumed
 # 4 Hz, 2 % damping (docs/arm.md §5), and the same with 1 % link-length
 # errors (random sign per offset and seed). Every cell draws the same 10
-# seeds and, per seed, the same signs.
+# seeds and, per seed, the same signs. The varied field keeps its old
+# spelling (controller.model_errors.*, now loop.calibration.model_errors.*;
+# both are read): it names runs.csv's columns, which stay as they were.
 scenario: hydraulic
 seeds: 10
 seed: 0
-methods:
+methods:                                          # (drake_vio/loop.py)
   vi_hybrid: {}                                   # the paper's scheme
-  vi_invariant_ekf: {observer: {kind: invariant_ekf}}   # VI + InEKF
-  proprioceptive: {controller: {feedback: proprioceptive}}
-  joint_space_ik: {controller: {law: joint_space_ik}}   # IK + Drake's IDC
+  vi_invariant_ekf: {loop: {estimator: invariant_ekf}}  # VI + InEKF
+  proprioceptive: {loop: {feedback: proprioceptive}}
+  joint_space_ik: {loop: {controller_law: joint_space_ik}}  # IK + Drake's IDC
 conditions:
 # The figure's level is the condition's index along one axis: 0 torque
 # rigid, 1 hydraulic rigid, 2 + the flexible jib, 3 + 1 % link errors.
