@@ -6,6 +6,11 @@ hardware_sim: the built-in defaults, then a file, then ``--scenario-text``
 YAML merged over it. Before Drake parses the YAML, ``check_fields`` walks it
 against the schema so that an unknown field or a wrong type is reported
 with its full name (``controller.k_d``) in one line.
+
+Fields that moved are still read under their old spelling
+(``MOVED_FIELDS``: the wiring switches and calibration errors that moved
+from the blocks' sections to ``loop``, drake_vio/loop.py), checked and
+named in messages as they were written (docs/reliability.md, "Bounds").
 """
 
 import dataclasses
