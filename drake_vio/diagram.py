@@ -144,6 +144,14 @@ def make_observer(scenario, landmarks_W, gravity):
         imu_period=None if imu.ideal else 1.0 / imu.rate_hz)
 
 
+def build_draws_from_seed(scenario):
+    """Whether ``build_closed_loop`` draws from the scenario's seed: the
+    landmark map the observer is given, perturbed by
+    ``loop.calibration.landmark_map_error_m`` (a sweep reuses a built
+    diagram across seeds only when it does not)."""
+    return bool(scenario.loop.calibration.landmark_map_error_m)
+
+
 def controller_config(scenario):
     """The scenario's controller section, compensating its friction model
     scaled by 1 + ``loop.calibration.model_errors.friction_error``."""

@@ -608,11 +608,13 @@ _MAX_DIAGRAMS = 4
 
 def _diagram_key(scenario):
     """What a built diagram depends on: the scenario without the
-    CONTEXT_FIELDS, except the seed when the build draws from it (the
-    perturbed landmark map of ``loop.calibration.landmark_map_error_m``)."""
+    CONTEXT_FIELDS, except the seed when the build draws from it
+    (``diagram.build_draws_from_seed``)."""
     from pydrake.common.yaml import yaml_dump_typed
+
+    from drake_vio.diagram import build_draws_from_seed
     neutral = copy.deepcopy(scenario)
-    if not scenario.loop.calibration.landmark_map_error_m:
+    if not build_draws_from_seed(scenario):
         neutral.seed = 0
     neutral.observer.initial_rpy_deg = [0.0] * 3
     neutral.observer.initial_position = [0.0] * 3

@@ -73,6 +73,38 @@ def test_every_input_port_is_connected(realistic_handles):
     assert missing == []
 
 
+@pytest.mark.parametrize("text, in_loop, source", [
+    ("", True, "observer"),
+    ("loop: {feedback: proprioceptive}", False, "encoder_pose"),
+    ("controller: {feedback: proprioceptive}", False, "encoder_pose"),
+    ("loop: {controller_law: joint_space_ik}", False, None),
+    ("loop: {controller_law: joint_space_ik, feedback: proprioceptive}",
+     False, None),
+])
+def test_the_loop_section_decides_where_the_pose_comes_from(text, in_loop,
+                                                            source):
+    """diagram.py wires the controller's estimated_pose from the observer
+    or from the EncoderPose block (the observer then runs beside the
+    loop, its residual inputs unconnected), and the ClosedLoop carries
+    that decision for the run's monitor."""
+    loop = build_closed_loop(load_scenario(name="realistic", text=text),
+                             log=False)
+    assert loop.estimate_in_loop is in_loop
+    assert (loop.encoder_pose is None) == (source != "encoder_pose")
+    assert loop.observer is not None  # beside the loop when not in it
+    if source is None:
+        return
+    feeds = {(system.get_name(), system.get_input_port(int(i)).get_name()):
+             (other.get_name(), other.get_output_port(int(j)).get_name())
+             for (system, i), (other, j) in
+             loop.diagram.connection_map().items()}
+    assert feeds[("controller", "estimated_pose")] == (source, "pose")
+    assert (("controller", "observer_residual") in feeds) is in_loop
+    if source == "encoder_pose":
+        assert feeds[("encoder_pose", "joint_state")] == (
+            "encoders", "joint_state")
+
+
 def test_the_diagram_has_no_algebraic_loop(realistic_handles):
     """Build() succeeded; evaluating the torque at t = 0 must not recurse
     into itself (Drake raises on a real algebraic loop)."""
