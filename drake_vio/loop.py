@@ -56,15 +56,16 @@ diagram decided (a constructor argument, a port connection).
   ``observer.extrinsic_error``) and ``landmark_map_error_m`` (the RMS of a
   seeded error of the map the estimator is given, ``calibration.
   perturbed_landmarks``; was ``observer.landmark_map_error_m``). They are
-  not any one block's parameter: each is the gap between two blocks.
+  not any one block's parameter: each is the gap between what one block
+  believes and what another (the plant, a sensor) holds true.
 
 ``controller.rate_hz`` stays the controller's own: like ``imu.rate_hz``,
 ``stereo.rate_hz`` and ``encoders.rate_hz`` it is the rate of a piece of
-hardware (the control computer), which every form of every block at that
-rate reads (the sampled controller's period, the hydraulic force loop's,
-the sampled observer's pickup, the encoders' check). What the loop
-chooses is the form that rate takes, ``controller_form``: a zero-order
-hold in the loop, or a controller that holds its own torque.
+hardware (the control computer), which every block at that rate reads
+(the sampled controller's period, the hydraulic force loop's, the sampled
+observer's pickup; sampled encoders need it). What the loop chooses is
+the form that rate takes, ``controller_form``: a zero-order hold in the
+loop, or a controller that holds its own torque.
 
 The old spellings are still read (``scenario.MOVED_FIELDS``).
 """
