@@ -608,11 +608,13 @@ _MAX_DIAGRAMS = 4
 
 def _diagram_key(scenario):
     """What a built diagram depends on: the scenario without the
-    CONTEXT_FIELDS, except the seed when the build draws from it (the
-    perturbed landmark map of ``observer.landmark_map_error_m``)."""
+    CONTEXT_FIELDS, except the seed when the build draws from it
+    (``diagram.build_draws_from_seed``)."""
     from pydrake.common.yaml import yaml_dump_typed
+
+    from drake_vio.diagram import build_draws_from_seed
     neutral = copy.deepcopy(scenario)
-    if not scenario.observer.landmark_map_error_m:
+    if not build_draws_from_seed(scenario):
         neutral.seed = 0
     for name in CONTEXT_FIELDS:
         if name != "seed":
