@@ -41,12 +41,20 @@ class AttitudeGainSchedule:
         dwell_s: how long [s].
         exit_residual_m: back to the first gain when the residual exceeds
             this, at a jump, or while fewer than 3 landmarks are valid.
+        noise_multiple: κ of the noise-scaled thresholds: both thresholds
+            above are multiplied by max(1, κ σ_n / ``residual_m``), σ_n the
+            residual the measurement noise alone gives (the stereo
+            sensor's covariances, ``reference.residual_noise_floor``), so
+            that a noisier camera settles on its own noise floor; None =
+            the fixed thresholds (docs/observer.md, "A schedule for any
+            camera").
     """
 
     k_R: float | None = None
     residual_m: float = 0.005
     dwell_s: float = 0.5
     exit_residual_m: float = 0.02
+    noise_multiple: float | None = 2.5
 
     def validate(self, prefix="observer.schedule"):
         """Raises ValueError naming the first bad field."""
@@ -61,6 +69,8 @@ class AttitudeGainSchedule:
                 f"{prefix}.exit_residual_m must exceed {prefix}.residual_m "
                 f"({self.residual_m}) so that the schedule does not chatter "
                 f"(got {exit_residual})")
+        if self.noise_multiple is not None:
+            require_positive(f"{prefix}.noise_multiple", self.noise_multiple)
 
 
 @dataclass

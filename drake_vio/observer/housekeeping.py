@@ -91,19 +91,27 @@ def jump_while_in_jump_set(state, statistics, geometry, candidates,
     return state, statistics, jumps, last_q
 
 
-def scheduled_mode(schedule, mode, t, residual, jumped):
+def scheduled_mode(schedule, mode, t, residual, jumped, noise_floor=None):
     """``mode`` (a ``system.ObserverMode``) with the gain schedule's rule
     applied at time t and landmark residual ``residual`` (``gains.
-    AttitudeGainSchedule``): settle once the residual has stayed below
-    ``residual_m`` for ``dwell_s``; leave at a jump, above
-    ``exit_residual_m`` or with too few landmarks (residual ∞)."""
+    AttitudeGainSchedule``; docs/observer.md, "A schedule for any camera"):
+    settle once the residual has stayed below ``residual_m`` for
+    ``dwell_s``; leave at a jump, above ``exit_residual_m`` or with too few
+    landmarks (residual ∞). With ``noise_floor`` σ_n (the residual the
+    measurement noise alone gives; None = not known) both thresholds are
+    scaled by max(1, κ σ_n / ``residual_m``), κ = ``noise_multiple``."""
     settled, below_since = mode.settled, mode.below_since
     if jumped or not mode.initialized:
-        settled, below_since = False, math.nan
-    elif settled:
-        if not residual <= schedule.exit_residual_m:
+        return replace(mode, settled=False, below_since=math.nan)
+    scale = 1.0
+    if (schedule.noise_multiple is not None and noise_floor is not None
+            and math.isfinite(noise_floor)):
+        scale = max(1.0, schedule.noise_multiple * noise_floor
+                    / schedule.residual_m)
+    if settled:
+        if not residual <= schedule.exit_residual_m * scale:
             settled, below_since = False, math.nan
-    elif residual < schedule.residual_m:
+    elif residual < schedule.residual_m * scale:
         if math.isnan(below_since):
             below_since = t
         settled = t - below_since >= schedule.dwell_s

@@ -113,6 +113,23 @@ def jump_margin(R_hat, stats, geometry):
     return float(gains[q]), q
 
 
+def residual_noise_floor(weights, Sigma_S, floor_m):
+    """σ_n = √(Σ_i k_i (tr Σ_i + 3σ₀²) / Σ_i k_i): the RMS of the
+    ``residual`` output that the measurement noise alone gives, with the
+    true pose (E‖e_i‖² = tr Σ_i; rotating Σ_i does not change its trace),
+    σ₀ = ``floor_m`` the floor for noise-free sensors (docs/observer.md,
+    "A schedule for any camera").
+
+    Args:
+        weights: the k_i of the m valid landmarks.
+        Sigma_S: m×3×3 covariances of their measurements.
+    """
+    k = np.asarray(weights, dtype=float)
+    traces = np.einsum("nii->n", np.asarray(Sigma_S, dtype=float))
+    return float(math.sqrt((k @ (traces + 3.0 * floor_m * floor_m))
+                           / k.sum()))
+
+
 def normalized_residual(A, b, p_W, y_S, Sigma_S, floor_m):
     """The landmark residual normalized by what the measurement noise
     explains (docs/controller.md, "Start-up"): per degree of freedom,

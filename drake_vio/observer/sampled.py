@@ -411,7 +411,10 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
                        residual=residual, held_map=held_map)
         if self._schedule is not None and t_c is None:
             scheduled_residual = residual  # no pickups to wait for
-        mode = self._schedule_gain(mode, now, scheduled_residual, jumped)
+        mode = self._schedule_gain(
+            mode, now, scheduled_residual, jumped,
+            self._noise_floor(context, frame[0])
+            if self._schedule is not None else None)
         state.get_mutable_discrete_state(self._x).SetFromVector(
             X[0] + X[1] + X[2] + increments[0] + increments[1]
             + increments[2])
@@ -481,15 +484,16 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
         X = kernel.exact_step(*X, factor, delta, self._g_floats, dt)
         return X, kernel.increment_step(*increments, factor, dt)
 
-    def _schedule_gain(self, mode, t, residual, jumped):
+    def _schedule_gain(self, mode, t, residual, jumped, noise_floor):
         """Job 5: ``mode`` with the gain schedule's rule (``housekeeping.
         scheduled_mode``) applied to ``residual`` (None = no new residual
         to judge: the rule runs only at a jump, which leaves the settled
-        gain)."""
+        gain) and the frame's ``noise_floor``."""
         if residual is None and not jumped:
             return mode
         return scheduled_mode(self._schedule, mode, t, math.inf
-                              if residual is None else residual, jumped)
+                              if residual is None else residual, jumped,
+                              noise_floor)
 
     # ------------------------------------------------------------ outputs
 

@@ -210,6 +210,20 @@ class HeldFrameMixin:
         """Whether the observer jumps (False: the flow alone)."""
         return self._jumps
 
+    def _noise_floor(self, context, geometry):
+        """``reference.residual_noise_floor`` of the valid landmarks of
+        ``geometry`` from the ``landmark_covariance`` input (None without
+        a frame; σ₀ alone without the input)."""
+        if geometry is None:
+            return None
+        if self._covariance.HasValue(context):
+            Sigma = np.reshape(self._covariance.Eval(context),
+                               (-1, 3, 3))[geometry.index]
+        else:
+            Sigma = np.zeros((len(geometry.index), 3, 3))
+        return reference.residual_noise_floor(geometry.weights, Sigma,
+                                              self._floor)
+
     def _declare_frame_cache(self):
         # The frame's geometry and statistics change only with the inputs
         # (30 Hz), not with every derivative evaluation.
@@ -623,7 +637,8 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
             return mode
         return scheduled_mode(
             self._schedule, mode, context.get_time(),
-            self._residual_at(context, x.tolist(), mode), jumped)
+            self._residual_at(context, x.tolist(), mode), jumped,
+            self._noise_floor(context, self._frame(context)[0]))
 
     # ------------------------------------------------------------ outputs
 
