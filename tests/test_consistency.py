@@ -5,6 +5,8 @@ the true pose (a Monte Carlo check), the rule refuses an estimate offset
 by several σ of the measurement noise and accepts one within it, and with
 noise-free sensors it is the absolute rule."""
 
+import math
+
 import numpy as np
 import pytest
 from scenario_runs import run_metrics
@@ -103,3 +105,115 @@ def test_the_rule_engages_with_a_noisier_camera(pixels):
     assert m["tracking"]["engaged_at_s"] < 2.5
     assert m["tracking"]["engaged_estimation_error_deg"] < 1.0
     assert m["tracking"]["engaged_estimation_error_m"] < 0.03
+
+
+# ------------------------------------- the gain schedule for any camera
+# docs/observer.md, "A schedule for any camera"; observer.housekeeping.
+# scheduled_mode is a pure function of plain values.
+
+
+def _schedule(**fields):
+    from drake_vio.observer.gains import AttitudeGainSchedule
+    return AttitudeGainSchedule(k_R=6.0, **fields)
+
+
+def _walk(schedule, checks, noise_floor):
+    """The ObserverMode after the checks (t, residual, jumped)."""
+    from drake_vio.observer.housekeeping import scheduled_mode
+    from drake_vio.observer.system import ObserverMode
+    mode = ObserverMode()
+    for t, residual, jumped in checks:
+        mode = scheduled_mode(schedule, mode, t, residual, jumped,
+                              noise_floor)
+    return mode
+
+
+SIGMA_2PX = 0.0185  # σ_n of 2 px at the start pose (docs/observer.md)
+
+
+def test_a_noisy_camera_settles_on_its_own_noise_floor():
+    """A 30 mm residual (2 px of stereo noise) never meets the fixed 5 mm;
+    with σ_n = 18.5 mm the threshold is κσ_n = 46 mm, and it settles once
+    the dwell has passed, not before."""
+    schedule = _schedule()
+    steps = [(k / 30.0, 0.03, False) for k in range(16)]
+    assert not _walk(schedule, steps[:15], SIGMA_2PX).settled  # < 0.5 s
+    assert _walk(schedule, steps, SIGMA_2PX).settled
+    # Without σ_n, or with the scaling off, the fixed threshold decides.
+    assert not _walk(schedule, steps, None).settled
+    assert not _walk(_schedule(noise_multiple=None), steps,
+                     SIGMA_2PX).settled
+    # One check above κσ_n restarts the dwell.
+    steps[8] = (8 / 30.0, 0.05, False)
+    assert not _walk(schedule, steps, SIGMA_2PX).settled
+
+
+def test_a_quiet_camera_keeps_the_fixed_thresholds():
+    """κσ_n below residual_m (σ_n = 1 mm): the rule is the fixed one, to
+    the bit: 4.9 mm settles, 5.1 mm does not, 2 cm + 1 µm leaves."""
+    schedule = _schedule()
+    assert _walk(schedule, [(k / 30.0, 0.0049, False) for k in range(16)],
+                 0.001).settled
+    assert not _walk(schedule, [(k / 30.0, 0.0051, False)
+                                for k in range(16)], 0.001).settled
+    settled = [(k / 30.0, 0.001, False) for k in range(16)]
+    assert _walk(schedule, settled + [(0.6, 0.02, False)], 0.001).settled
+    assert not _walk(schedule, settled + [(0.6, 0.020001, False)],
+                     0.001).settled
+
+
+def test_the_exit_scales_with_the_noise_too():
+    """Settled at 2 px: the exit is 2 cm × κσ_n/residual_m = 18.5 cm, so a
+    10 cm residual keeps the low gain and a 20 cm one, a jump or lost
+    landmarks (∞) leave it."""
+    schedule = _schedule()
+    settled = [(k / 30.0, 0.02, False) for k in range(16)]
+    assert _walk(schedule, settled, SIGMA_2PX).settled
+    for last, expected in (((0.6, 0.10, False), True),
+                           ((0.6, 0.20, False), False),
+                           ((0.6, 0.02, True), False),
+                           ((0.6, math.inf, False), False)):
+        assert _walk(schedule, settled + [last],
+                     SIGMA_2PX).settled is expected
+
+
+def test_the_noise_floor_is_the_residual_of_the_noise_alone():
+    """σ_n² = Σ k_i tr Σ_i / Σ k_i (+ 3σ₀²) is the mean of the squared
+    residual √(Σ k_i‖e_i‖²/Σ k_i) with e_i ~ N(0, Σ_i) (Monte Carlo, 20000
+    draws: within 2 %)."""
+    from drake_vio.observer.reference import residual_noise_floor
+    rng = np.random.default_rng(7)
+    m = 6
+    A = rng.normal(size=(m, 3, 3)) * [1e-3, 1e-3, 8e-3]
+    Sigma = A @ np.transpose(A, (0, 2, 1))
+    k = rng.uniform(0.5, 1.5, size=m)
+    e = np.einsum("nij,snj->sni", np.linalg.cholesky(Sigma),
+                  rng.normal(size=(20000, m, 3)))
+    mean_sq = np.mean(np.einsum("n,sni,sni->s", k, e, e) / k.sum())
+    sigma_n = residual_noise_floor(k, Sigma, 0.0)
+    assert abs(mean_sq / sigma_n ** 2 - 1.0) < 0.02
+    # The floor σ₀ adds 3σ₀² for noise-free sensors.
+    assert math.isclose(residual_noise_floor(k, np.zeros((m, 3, 3)), 1e-4),
+                        math.sqrt(3.0) * 1e-4, rel_tol=1e-12)
+
+
+def test_a_bad_noise_multiple_names_the_field():
+    with pytest.raises(ValueError, match="observer.schedule.noise_multiple"):
+        _schedule(noise_multiple=0.0).validate()
+
+
+@pytest.mark.slow
+def test_a_two_pixel_camera_settles_and_stays_within_the_limits():
+    """realistic with 2 px of stereo noise, 15 Hz frames and a 100 Hz IMU
+    (the sensor envelope's worst cell, docs/evidence.md): with the fixed
+    5 mm the schedule never settled, and the high attitude gain turned the
+    noise into joint speeds up to 3.1× and torque demands up to 8.3× the
+    limits. With the noise-scaled thresholds it settles soon after
+    engagement and the loop stays within them."""
+    m = run_metrics("{duration: 6.0, stereo: {rate_hz: 15.0, "
+                    "pixel_noise_px: 2.0, disparity_noise_px: 2.0}, "
+                    "imu: {rate_hz: 100.0}}", name="realistic")
+    assert m["status"] == "ok", m["reason"]
+    assert m["observer"]["settled_gain_at_s"] < 3.0
+    assert m["joints"]["peak_speed_fraction"] <= 1.0
+    assert m["torque"]["peak_demand_fraction"] <= 1.0
