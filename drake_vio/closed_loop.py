@@ -19,6 +19,7 @@ from drake_vio.actuation.cylinder import HydraulicCylinder
 from drake_vio.actuation.force_control import ActuatorController
 from drake_vio.arm import Arm
 from drake_vio.controller.encoder_pose import EncoderPose
+from drake_vio.controller.integral import TaskSpaceIntegral
 from drake_vio.controller.joint_space import JointSpaceIkController
 from drake_vio.controller.system import HybridTaskSpaceController
 from drake_vio.friction import Friction
@@ -73,6 +74,8 @@ class ClosedLoop:
         encoder_pose: The controller's pose from the encoders (``loop.
             feedback: proprioceptive``), or None (the observer's estimate,
             or the joint-space law).
+        integral: The integral action's reference offset (``controller.
+            integral``), or None (off, or the joint-space law).
         estimate_in_loop: Whether the controller acts on the observer's
             estimate (the task-space law on visual-inertial feedback), as
             ``build_closed_loop`` decided it from the scenario's ``loop``
@@ -104,6 +107,7 @@ class ClosedLoop:
     controller: HybridTaskSpaceController | JointSpaceIkController
     control_hold: ZeroOrderHold | None
     encoder_pose: EncoderPose | None
+    integral: TaskSpaceIntegral | None
     estimate_in_loop: bool
     lift_cylinder: HydraulicCylinder | None
     tilt_cylinder: HydraulicCylinder | None

@@ -54,6 +54,7 @@ from drake_vio.arm import (
 from drake_vio.calibration import perturbed_landmarks
 from drake_vio.closed_loop import ClosedLoop
 from drake_vio.controller.encoder_pose import EncoderPose
+from drake_vio.controller.integral import TaskSpaceIntegral
 from drake_vio.controller.joint_space import JointSpaceIkController
 from drake_vio.controller.model import make_controller_plant
 from drake_vio.controller.system import (
@@ -309,7 +310,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     # The task-space law's sampled form holds its own torque between
     # samples (the joint-space baseline has no sampled form).
     sampled = wiring.sampled_controller and not joint_space
-    encoder_pose = None
+    encoder_pose = integral = None
     if joint_space:
         config = controller_config(scenario)
         if not friction:
@@ -330,8 +331,8 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
                     else None), joint_offsets=joint_offsets,
                 estimate_in_loop=estimate_in_loop))
         if estimate_in_loop:
-            builder.Connect(observer.GetOutputPort("pose"),
-                            controller.GetInputPort("estimated_pose"))
+            pose = observer.GetOutputPort("pose")
+            builder.Connect(pose, controller.GetInputPort("estimated_pose"))
             builder.Connect(observer.GetOutputPort("residual"),
                             controller.GetInputPort("observer_residual"))
             builder.Connect(
@@ -350,12 +351,16 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
                     joint_offsets=joint_offsets))
             builder.Connect(encoders.GetOutputPort("joint_state"),
                             encoder_pose.GetInputPort("joint_state"))
-            builder.Connect(encoder_pose.GetOutputPort("pose"),
-                            controller.GetInputPort("estimated_pose"))
+            pose = encoder_pose.GetOutputPort("pose")
+            builder.Connect(pose, controller.GetInputPort("estimated_pose"))
         builder.Connect(encoders.GetOutputPort("joint_state"),
                         controller.GetInputPort("joint_state"))
+        reference = trajectory
+        if scenario.controller.integral.enabled:
+            reference = integral = _add_integral(
+                builder, scenario, trajectory, controller, pose, X_ST_model)
         for port in ("desired_pose", "desired_twist", "desired_twist_rate"):
-            builder.Connect(trajectory.GetOutputPort(port),
+            builder.Connect(reference.GetOutputPort(port),
                             controller.GetInputPort(port))
     torque = controller.GetOutputPort("torque")
     hold = None
@@ -402,7 +407,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         visualizer=visualizer, jib=jib, scene_graph=scene_graph,
         friction=friction_block, imu=imu, stereo=stereo, encoders=encoders,
         observer=observer, trajectory=trajectory, controller=controller,
-        control_hold=hold, encoder_pose=encoder_pose,
+        control_hold=hold, encoder_pose=encoder_pose, integral=integral,
         estimate_in_loop=estimate_in_loop, lift_cylinder=lift_cylinder,
         tilt_cylinder=tilt_cylinder, actuator_controller=actuator_controller,
         rotary_actuators=rotary_actuators)
@@ -576,6 +581,23 @@ def set_actuation_state(scenario, loop: ClosedLoop, root_context, q0):
     control = loop.actuator_controller
     control.set_state(control.GetMyMutableContextFromRoot(root_context),
                       forces)
+
+
+def _add_integral(builder, scenario, trajectory, controller, pose, X_ST):
+    """The integral action's reference offset (``controller.integral``,
+    docs/controller.md "Integral action") between the path and the law,
+    fed with ``pose``, the pose the law acts on (the estimate, or the
+    encoders' forward kinematics)."""
+    integral = builder.AddNamedSystem("integral", TaskSpaceIntegral(
+        X_ST, scenario.controller.integral,
+        1.0 / scenario.controller.rate_hz))
+    for port in ("desired_pose", "desired_twist", "desired_twist_rate"):
+        builder.Connect(trajectory.GetOutputPort(port),
+                        integral.GetInputPort(port))
+    builder.Connect(pose, integral.GetInputPort("pose"))
+    builder.Connect(controller.GetOutputPort("mode"),
+                    integral.GetInputPort("controller_mode"))
+    return integral
 
 
 def start_configuration(scenario, plant, arm, trajectory):

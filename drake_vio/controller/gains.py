@@ -31,7 +31,11 @@ class ControllerGains:
         k_c: The four diagonal entries of ``K_c = diag(k_c1..k_c4)``;
             ``K1 = diag(k_c1..k_c3)`` weighs attitude, ``k4 = k_c4``
             position. All > 0 (§3.2; paper: 300 I4).
-        k_d: Twist damping ``K_d >= 0`` (§3.4; paper: 5).
+        k_d: Twist damping ``K_d >= 0`` (§3.4; paper: 5): K_d = k_d I.
+        k_d_twist: the diagonal of K_d per twist entry [ω; v] (6 numbers
+            >= 0) instead of k_d I; None = k_d I. Any positive diagonal
+            keeps dV/dt = −yᵀK_d y − k_θ(∂Φ/∂θ)² ≤ 0 (§3.4); the
+            corrected law only (docs/controller.md, "Per-axis damping").
         theta_bar: Jump angle of the candidates ``(±theta_bar, j)``,
             in (0, π] (§3.5; the paper's Ξ bound π/10).
         gamma: Weight of ``γθ²/2`` in the potential, > 0.
@@ -42,6 +46,7 @@ class ControllerGains:
 
     k_c: list[float] = field(default_factory=lambda: [300.0] * 4)
     k_d: float = 5.0
+    k_d_twist: list[float] | None = None
     theta_bar: float = math.pi / 10
     gamma: float = 100.0
     k_theta: float = 0.1
@@ -63,6 +68,13 @@ class ControllerGains:
     def K1(self) -> np.ndarray:
         """The 3x3 attitude weight diag(k_c1, k_c2, k_c3)."""
         return np.diag(np.asarray(self.k_c, dtype=float)[:3])
+
+    @property
+    def K_d_diagonal(self) -> np.ndarray:
+        """The diagonal of K_d (6): ``k_d_twist``, or k_d in every entry."""
+        if self.k_d_twist is None:
+            return np.full(6, float(self.k_d))
+        return np.asarray(self.k_d_twist, dtype=float)
 
     @property
     def k4(self) -> float:
@@ -90,6 +102,12 @@ class ControllerGains:
                 f"K_c), got {self.k_c!r}")
         require_nonnegative(f"{prefix}.k_d", require_shape(
             f"{prefix}.k_d", self.k_d, ()))
+        if self.k_d_twist is not None:
+            require_nonnegative(f"{prefix}.k_d_twist", require_shape(
+                f"{prefix}.k_d_twist", self.k_d_twist, (6,)))
+            if getattr(self, "variant", "corrected") != "corrected":
+                raise ValueError(f"{prefix}.k_d_twist is for the corrected "
+                                 f"law only (variant: corrected)")
         theta_bar = require_positive(f"{prefix}.theta_bar", self.theta_bar)
         if theta_bar > math.pi:
             raise ValueError(f"{prefix}.theta_bar must be in (0, pi], got "

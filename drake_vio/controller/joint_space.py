@@ -104,9 +104,13 @@ class JointSpaceIkController(Diagram):
         acceleration = builder.AddNamedSystem(
             "joint_path_acceleration", TrajectorySource(path.derivative(2)))
         k_p, k_d = float(config.k_c[3]), float(config.k_d)
+        # controller.integral's k_I as the PID's integral gain: ë = −k_p e −
+        # k_d ė − k_p k_I ∫e, the loop the task-space law's reference
+        # offset makes (docs/controller.md, "Integral action").
+        k_i = k_p * float(config.integral.k_i)
         idc = builder.AddNamedSystem(
             "inverse_dynamics", InverseDynamicsController(
-                plant, kp=np.full(nq, k_p), ki=np.zeros(nq),
+                plant, kp=np.full(nq, k_p), ki=np.full(nq, k_i),
                 kd=np.full(nq, k_d), has_reference_acceleration=True))
         # The model reads the encoders plus its zero-position errors.
         reading = builder.AddNamedSystem("model_reading", Adder(2, nq + nv))

@@ -48,6 +48,8 @@ class CorrectedLaw:
         self.k_sum = sum(self.k)
         self.k4 = float(gains.k_c[3])
         self.k_d = float(gains.k_d)
+        # The diagonal of K_d (k_d everywhere unless k_d_twist).
+        self.k_d6 = tuple(float(x) for x in gains.K_d_diagonal)
         self.gamma = float(gains.gamma)
         self.k_theta = float(gains.k_theta)
         self.theta_bar = float(gains.theta_bar)
@@ -88,10 +90,11 @@ class CorrectedLaw:
         f = phi(mat_mul(KR, R_theta))
         g_w = mat_vec(R_theta, f)
         g_v = mat_t_vec(R_e, p_e)
-        k4, k_d = self.k4, self.k_d
-        zdot = [-2.0 * g_w[0] - k_d * y[0], -2.0 * g_w[1] - k_d * y[1],
-                -2.0 * g_w[2] - k_d * y[2], -k4 * g_v[0] - k_d * y[3],
-                -k4 * g_v[1] - k_d * y[4], -k4 * g_v[2] - k_d * y[5]]
+        k4 = self.k4
+        d0, d1, d2, d3, d4, d5 = self.k_d6
+        zdot = [-2.0 * g_w[0] - d0 * y[0], -2.0 * g_w[1] - d1 * y[1],
+                -2.0 * g_w[2] - d2 * y[2], -k4 * g_v[0] - d3 * y[3],
+                -k4 * g_v[1] - d4 * y[4], -k4 * g_v[2] - d5 * y[5]]
         if self.feedforward:
             b = ad(a, y)
             if zdot_d is not None:

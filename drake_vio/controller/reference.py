@@ -127,7 +127,7 @@ def commanded_twist_rate(X_e, z, z_d, zdot_d, theta, j,
     ``feedforward=False`` drops the first two terms (the law then has no
     Lyapunov guarantee for nonzero z_d)."""
     a, y = twist_error(X_e, z, z_d)
-    out = -gradient(X_e, theta, j, gains) - gains.k_d * y
+    out = -gradient(X_e, theta, j, gains) - gains.K_d_diagonal * y
     if feedforward:
         out = out + ad(a) @ y
         if zdot_d is not None:

@@ -119,6 +119,7 @@ from drake_vio.controller.engagement import (
 )
 from drake_vio.controller.gains import VARIANTS, ControllerGains
 from drake_vio.controller.hold import HOLD_KD, HOLD_KP, JointHold
+from drake_vio.controller.integral import IntegralConfig
 from drake_vio.controller.kernel import make_law
 from drake_vio.friction import (
     FrictionCompensation,
@@ -206,6 +207,8 @@ class ControllerConfig(ControllerGains):
             back) is evaluated [Hz].
         hold_kp, hold_kd: per-joint hold gains [N·m/rad], [N·m·s/rad]
             (``hold.JointHold``).
+        integral: integral action as a reference offset (``integral.
+            IntegralConfig``; off by default, not the paper's).
     """
 
     hybrid: bool = True
@@ -230,6 +233,7 @@ class ControllerConfig(ControllerGains):
     startup_check_hz: float = 100.0
     hold_kp: list[float] = field(default_factory=lambda: list(HOLD_KP))
     hold_kd: list[float] = field(default_factory=lambda: list(HOLD_KD))
+    integral: IntegralConfig = field(default_factory=IntegralConfig)
 
     def validate(self, prefix="controller", num_joints=6):
         """Checks every field; returns ``self``.
@@ -296,6 +300,12 @@ class ControllerConfig(ControllerGains):
         for name in ("hold_kp", "hold_kd"):
             require_nonnegative(f"{prefix}.{name}", require_shape(
                 f"{prefix}.{name}", getattr(self, name), (num_joints,)))
+        self.integral.validate(f"{prefix}.integral")
+        if self.integral.enabled and not self.rate_hz > 0:
+            raise ValueError(
+                f"{prefix}.integral.k_i > 0 needs a sampled controller: set "
+                f"{prefix}.rate_hz > 0 (the offset is updated at the control "
+                f"rate)")
         return self
 
     def compensated_friction(self):
