@@ -2,12 +2,17 @@
 # docs/evidence.md "The flexible jib"): visual-inertial feedback against
 # proprioceptive control when the arm bends where no encoder sees it.
 #   drake-vio compare models/experiments/hydraulic.yaml --out DIR --jobs 2
-# Realistic sensors and gains throughout (the gains are realistic's: no
-# bandwidth scale clears the 4 Hz mode, docs/evidence.md). Conditions: the
-# torque-driven rigid arm (realistic), the hydraulic rigid arm
-# (hydraulic), the hydraulic arm with the jib's first mode at the assumed
-# 4 Hz, 2 % damping (docs/arm.md §5), and the same with 1 % link-length
-# errors (random sign per offset and seed). Every cell draws the same 10
+# Realistic sensors throughout. Conditions: the torque-driven rigid arm
+# (realistic), the hydraulic rigid arm (hydraulic), both with realistic's
+# gains; the hydraulic arm with the jib's first mode at the assumed 4 Hz,
+# 2 % damping (docs/arm.md §5), and the same with 1 % link-length errors
+# (random sign per offset and seed), both with the jib's gains (&jib:
+# realistic's gains ring on a 4 Hz mode, docs/evidence.md "The margin"; an
+# attitude loop 5x softer, k_c = 48 (omega_n 9.8 rad/s, 0.4 of the mode),
+# a position stiffness k4 = 100 (10 rad/s) and integral action, k_I =
+# k_I,R = 2 1/s, for the offsets a soft loop leaves, docs/controller.md
+# "Integral action"; the same for every method, the joint-space baseline
+# taking k4 and k_d as its PD and k4 k_I as its integral gain). Every cell draws the same 10
 # seeds and, per seed, the same signs. The varied field keeps its old
 # spelling (controller.model_errors.*, now loop.calibration.model_errors.*;
 # both are read): it names runs.csv's columns, which stay as they were.
@@ -32,13 +37,17 @@ conditions:
   hydraulic_flexible:
     group: machine
     level: 2.0
-    overrides:
+    overrides: &jib
       arm: {flexibility: {mode_hz: 4.0, damping_ratio: 0.02}}
+      controller:
+        k_c: [48.0, 48.0, 48.0, 100.0]
+        k_d: 10.0
+        gamma: 6.0
+        integral: {k_i: 2.0, k_i_attitude: 2.0}
   hydraulic_flexible_link_1pct:
     group: machine
     level: 3.0
-    overrides:
-      arm: {flexibility: {mode_hz: 4.0, damping_ratio: 0.02}}
+    overrides: *jib
     vary:
       controller.model_errors.link_length_fraction:
         {random_signs: {magnitude: 0.01, size: 6}}
