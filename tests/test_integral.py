@@ -102,3 +102,30 @@ def test_an_attitude_error_integrates_and_turns_the_reference():
 def test_bad_fields_are_named(fields, name):
     with pytest.raises(ValueError, match=name):
         IntegralConfig(**fields).validate()
+
+
+JIB = ("{duration: 8.0, arm: {flexibility: {mode_hz: 4.0, damping_ratio: "
+       "0.02}}, controller: {k_c: [48.0, 48.0, 48.0, 100.0], k_d: 10.0, "
+       "gamma: 6.0, integral: {k_i: 2.0, k_i_attitude: 2.0}}%s}")
+
+
+@pytest.mark.slow
+def test_on_the_flexible_jib_the_estimate_sees_what_the_encoders_cannot():
+    """The hydraulic arm with a 4 Hz jib and the jib's gains
+    (models/experiments/hydraulic.yaml; docs/evidence.md): with visual-
+    inertial feedback the integral action puts the real tool on the path
+    (tracking RMS within 6 mm, no ringing); with the encoders' forward
+    kinematics it puts the rigid model's tool there, and the real one
+    stays off by the jib's deflection (over 3x worse). Independent of the
+    code's own bookkeeping: the sag is ≈ 16 mm (tests/test_jib.py)."""
+    from scenario_runs import run_metrics
+    vi = run_metrics(JIB % "", name="hydraulic")
+    proprio = run_metrics(JIB % ", loop: {feedback: proprioceptive}",
+                          name="hydraulic")
+    for m in (vi, proprio):
+        assert m["status"] == "ok", m["reason"]
+        assert m["arm"]["vibration_rms_mm"] < 1.0
+    vi_mm = 1e3 * vi["tracking"]["rms_position_error_m"]
+    proprio_mm = 1e3 * proprio["tracking"]["rms_position_error_m"]
+    assert vi_mm < 6.0
+    assert proprio_mm > 3.0 * vi_mm
