@@ -116,6 +116,7 @@ def test_only_the_joint_space_law_runs_without_estimation():
         build_closed_loop(load_scenario(name="paper"), estimation=False)
 
 
+@pytest.mark.slow
 def test_run_reports_a_same_grid_ratio_per_scenario():
     results = run(duration=0.3, repeat=1)
     for key in ("cpp_joint_space", "cpp_joint_space_no_friction"):

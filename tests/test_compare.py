@@ -88,6 +88,7 @@ def test_random_signs_draw_plus_or_minus_the_magnitude():
         parse_spec({"vary": {"seed": {"random_signs": {"size": 2}}}})
 
 
+@pytest.mark.slow
 def test_the_shipped_experiments_load():
     experiment = load_experiment("models/experiments/calibration.yaml")
     assert experiment.seeds >= 20 and len(experiment.conditions) >= 8
@@ -303,6 +304,7 @@ _OLD_SPELLING = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["calibration", "estimators", "hydraulic"])
 def test_a_shipped_experiment_in_the_old_spelling_runs_the_same(name):
     """Written the old way, every cell of the experiment loads the same
@@ -356,6 +358,7 @@ def _durations(experiment):
             for cell in experiment.cells()}
 
 
+@pytest.mark.slow
 def test_quick_keeps_two_seeds_and_short_runs(tmp_path):
     quick = load_experiment("models/experiments/calibration.yaml", quick=True)
     full = load_experiment("models/experiments/calibration.yaml")

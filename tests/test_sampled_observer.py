@@ -346,6 +346,7 @@ def _closed_loop(form):
                        name="realistic")
 
 
+@pytest.mark.slow
 def test_sampled_and_continuous_closed_loops_agree():
     """A short realistic closed loop with either form: both ok, and the
     sampled form's estimate RMS (lap window 3-7 s) within 0.5 mm and
