@@ -341,6 +341,16 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
             builder.Connect(
                 observer.GetOutputPort("normalized_residual"),
                 controller.GetInputPort("observer_normalized_residual"))
+            if (scenario.loop.estimator != "invariant_ekf"
+                    and scenario.observer.schedule.k_R is not None):
+                # Engage on the settled estimate: the third entry of the
+                # hybrid observer's mode, [jumps, last q, settled].
+                settled = builder.AddNamedSystem(
+                    "observer_settled", MatrixGain(np.array([[0., 0., 1.]])))
+                builder.Connect(observer.GetOutputPort("mode"),
+                                settled.get_input_port())
+                builder.Connect(settled.get_output_port(),
+                                controller.GetInputPort("observer_settled"))
         else:
             # Proprioceptive: the pose is the controller's model's forward
             # kinematics of the encoders; the controller engages at their

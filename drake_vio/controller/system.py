@@ -377,6 +377,10 @@ class HybridTaskSpaceController(LeafSystem):
         ``observer_normalized_residual``: (1) the observer's residual in
             units of the measurement noise; unconnected = the absolute
             rule alone.
+        ``observer_settled``: (1) 1 once the observer's gain schedule has
+            settled (its ``mode`` output's third entry); the controller
+            engages only on a settled estimate; unconnected = settled
+            (an observer without a schedule).
 
     Output ports:
         ``torque``: τ (nv) for the plant's actuation input (the arm's
@@ -496,6 +500,7 @@ class HybridTaskSpaceController(LeafSystem):
             "observer_landmark_count", 1)
         self._normalized = self.DeclareVectorInputPort(
             "observer_normalized_residual", 1)
+        self._settled = self.DeclareVectorInputPort("observer_settled", 1)
 
         mode_ticket = self.abstract_state_ticket(self._mode)
         encoders = {self._joint_state.ticket()}
@@ -833,6 +838,10 @@ class HybridTaskSpaceController(LeafSystem):
                   >= self._config.engage_min_landmarks)
         consistent, inconsistent = consistency(residual, normalized,
                                                self._config)
+        if self._settled.HasValue(context):
+            # Engage only on the schedule's settled estimate (docs/
+            # controller.md, "Engaging on a settled estimate").
+            consistent = consistent and self._settled.Eval(context)[0] > 0.5
         return consistent, inconsistent, enough
 
     def _start_up(self, context, mode, q_now):
