@@ -632,7 +632,7 @@ class _PoseChangedAtInitialization(LeafSystem):
 
 
 def _closed_loop(config, X_e0, z_d=None, residual=None, pose_at_init=None,
-                 landmark_count=None, sampled_period=None):
+                 landmark_count=None, sampled_period=None, settled=None):
     """Arm plant (= the controller's model, no friction, gravity on), true
     pose and encoder inputs; returns (simulator, controller, plant)."""
     builder = DiagramBuilder()
@@ -670,6 +670,9 @@ def _closed_loop(config, X_e0, z_d=None, residual=None, pose_at_init=None,
     if landmark_count is not None:
         builder.Connect(builder.AddSystem(landmark_count).get_output_port(),
                         controller.GetInputPort("observer_landmark_count"))
+    if settled is not None:
+        builder.Connect(builder.AddSystem(settled).get_output_port(),
+                        controller.GetInputPort("observer_settled"))
     builder.Connect(controller.GetOutputPort("torque"),
                     plant.get_actuation_input_port())
     simulator = Simulator(builder.Build())
@@ -888,6 +891,22 @@ def test_a_brief_dip_of_the_residual_does_not_engage():
         config, X_e0, residual=_StepResidual(0.05, 0.001, 0.2, 0.3))
     log = _run(simulator, controller, 0.6)
     assert np.all(log[:, 4] == 0) and np.all(log[:, 3] == 0)
+
+
+def test_engages_only_on_a_settled_estimate():
+    """Consistent from 0.1 s, but the observer's schedule settles only at
+    0.4 s: the dwell counts from then, so the controller engages at 0.65
+    s, not at 0.35 s (docs/controller.md, "Engaging on a settled
+    estimate")."""
+    X_e0 = _X_e(20.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])
+    config = ControllerConfig(**vars(GAINS), compensate_friction=False)
+    simulator, controller, _ = _closed_loop(
+        config, X_e0, residual=_StepResidual(0.05, 0.001, 0.1, 10.0),
+        settled=_Schedule([(0.0, 0.0), (0.4, 1.0)]))
+    log = _run(simulator, controller, 0.75)
+    t, engaged = log[:, 0], log[:, 4]
+    assert np.all(engaged[t < 0.65 - 1e-9] == 0)
+    assert np.all(engaged[t >= 0.66] == 1)
 
 
 @pytest.mark.slow
