@@ -6,6 +6,7 @@ field, or it is accepted and its first sample runs (a few are run: a
 build each; the rest are checked only)."""
 
 import dataclasses
+from pathlib import Path
 
 import pytest
 import yaml
@@ -16,6 +17,8 @@ from drake_vio import compare, sweep
 from drake_vio.run_status import STATUSES
 from drake_vio.scenario import Scenario, schema_fields
 from drake_vio.validation import ScenarioError
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def _field_names(kind, prefix=""):
@@ -125,6 +128,7 @@ def test_sweep_specs_run_or_fail_in_one_line(data):
     spec.success = {}
     row = sweep.run_sample(spec, 0, reuse=False)
     _RUNS.append(row)
+    assert row["status"] in STATUSES, row
     # The first sample runs; what only a build can refuse (a start
     # outside a joint's range) is an error row naming the field.
     if row["status"] == "error":
@@ -189,9 +193,14 @@ def test_a_field_of_the_wrong_length_is_named(data):
         sweep.parse_spec(data)
 
 
-def test_accepted_specs_ran_their_first_sample():
-    """The fuzz test above ran the first sample of accepted specs (when it
-    ran in this session and accepted any)."""
-    if not _RUNS:
-        pytest.skip("the sweep fuzz test accepted no spec in this session")
-    assert all(row["status"] in STATUSES for row in _RUNS), _RUNS
+def test_an_accepted_spec_runs_its_first_sample():
+    """What the fuzz test above does with each spec it accepts, on a
+    shipped spec, so that it runs whichever worker the fuzz test ran on:
+    the first sample ends with one of the statuses."""
+    spec = sweep.parse_spec(yaml.safe_load(
+        (REPO / "models" / "sweeps" / "global_convergence.yaml").read_text(
+            encoding="utf-8")))
+    spec.overrides = sweep.merged(spec.overrides, {"duration": 0.05})
+    spec.success = {}
+    row = sweep.run_sample(spec, 0, reuse=False)
+    assert row["status"] in STATUSES, row
