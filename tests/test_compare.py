@@ -142,6 +142,7 @@ def test_a_small_comparison_end_to_end(tmp_path):
     assert (tmp_path / "table.md").read_text().count("\n") == 6
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason=SKIP_REASON)
 def test_the_report_renders_offline_with_its_figure(tmp_path):
     """report.html in headless Chromium, offline: the embedded figure's
@@ -250,6 +251,7 @@ def _scenario_fields(scenario):
     return flatten(yaml.safe_load(dump_scenario(scenario)))
 
 
+@pytest.mark.slow
 def test_the_calibration_experiment_skips_only_what_cannot_matter():
     """Each cell calibration.yaml leaves out pairs a method whose loop does
     not read the estimate (proprioceptive feedback, or the joint-space law)
@@ -334,6 +336,7 @@ def test_a_shipped_experiment_in_the_old_spelling_runs_the_same(name):
                     cell_spec(old, *cell), i)), (cell, i)
 
 
+@pytest.mark.slow
 def test_the_observer_calibration_does_not_reach_a_proprioceptive_loop():
     """What the skip relies on, measured: the observer's extrinsic and map
     errors move the VI loop's tracking by about their size, and leave the

@@ -454,6 +454,7 @@ def test_the_sampled_form_is_one_update_of_the_continuous_law(engaged):
         np.testing.assert_array_equal(mode[1:4], [j, 0, float(engaged)])
 
 
+@pytest.mark.slow
 def test_the_sampled_form_jumps_from_180_degrees_and_converges():
     """From 180° about z the sampled controller jumps at its first sample,
     to reference.jump_target's (θ, j), counts it, and moves on the arm as

@@ -184,6 +184,7 @@ def _simulate_filter(seed, duration=8.0, bias_states=False):
 CHI2_9 = (2.700389, 19.022768)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("bias_states", [False, True])
 def test_the_nees_follows_chi_squared_with_nine_degrees_of_freedom(
         bias_states):

@@ -167,6 +167,7 @@ def test_lost_landmarks_are_reported_with_their_spans():
     assert m["observer"]["min_landmarks_in_use"] < 3
 
 
+@pytest.mark.slow
 def test_a_failed_final_move_leaves_nothing_hidden(tmp_path, monkeypatch,
                                                    capsys):
     """The results are complete but cannot be moved into --out: the
