@@ -317,8 +317,9 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
         points, weights = self._landmark_floats(geometry)
         residual = kernel.landmark_residual(A, b, points, weights, rows,
                                             geometry.total_weight)
-        Sigma = (np.array(self._covariance.Eval(context))
-                 if self._covariance.HasValue(context) else None)
+        Sigma = self._covariance_now(context)
+        if Sigma is not None:
+            Sigma = np.array(Sigma)
         return residual, (A, b, geometry, rows, Sigma)
 
     def _calc_normalized_residual(self, context, output):
@@ -330,10 +331,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             output.SetAtIndex(0, math.inf)
             return
         A, b, geometry, rows, Sigma = held
-        if Sigma is None:
-            Sigma = np.zeros((len(geometry.index), 3, 3))
-        else:
-            Sigma = np.reshape(Sigma, (-1, 3, 3))[geometry.index]
+        Sigma = self._valid_covariances(Sigma, geometry)
         output.SetAtIndex(0, reference.normalized_residual(
             np.reshape(A, (3, 3)), b, self._p_W[geometry.index], rows,
             Sigma, self._floor))
@@ -411,10 +409,12 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
                        residual=residual, held_map=held_map)
         if self._schedule is not None and t_c is None:
             scheduled_residual = residual  # no pickups to wait for
+        # The noise floor only where the rule judges a residual (not at
+        # every tick: a jump alone leaves the settled gain without it).
         mode = self._schedule_gain(
             mode, now, scheduled_residual, jumped,
-            self._noise_floor(context, frame[0])
-            if self._schedule is not None else None)
+            None if scheduled_residual is None
+            else self._noise_floor(context, frame[0]))
         state.get_mutable_discrete_state(self._x).SetFromVector(
             X[0] + X[1] + X[2] + increments[0] + increments[1]
             + increments[2])

@@ -210,19 +210,28 @@ class HeldFrameMixin:
         """Whether the observer jumps (False: the flow alone)."""
         return self._jumps
 
+    def _covariance_now(self, context):
+        """The ``landmark_covariance`` input (9n), or None unconnected."""
+        return (self._covariance.Eval(context)
+                if self._covariance.HasValue(context) else None)
+
+    @staticmethod
+    def _valid_covariances(covariance, geometry):
+        """The m×3×3 covariances of ``geometry``'s valid landmarks from the
+        9n ``covariance`` (None: noise-free, zeros)."""
+        if covariance is None:
+            return np.zeros((len(geometry.index), 3, 3))
+        return np.reshape(covariance, (-1, 3, 3))[geometry.index]
+
     def _noise_floor(self, context, geometry):
         """``reference.residual_noise_floor`` of the valid landmarks of
         ``geometry`` from the ``landmark_covariance`` input (None without
         a frame; σ₀ alone without the input)."""
         if geometry is None:
             return None
-        if self._covariance.HasValue(context):
-            Sigma = np.reshape(self._covariance.Eval(context),
-                               (-1, 3, 3))[geometry.index]
-        else:
-            Sigma = np.zeros((len(geometry.index), 3, 3))
-        return reference.residual_noise_floor(geometry.weights, Sigma,
-                                              self._floor)
+        return reference.residual_noise_floor(
+            geometry.weights, self._valid_covariances(
+                self._covariance_now(context), geometry), self._floor)
 
     def _declare_frame_cache(self):
         # The frame's geometry and statistics change only with the inputs
@@ -690,11 +699,8 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
         A, b = kernel.held_frame_map(
             kernel.rotation(x[0:4]), x[7:10],
             self._increments_now(context, x, mode), x[4:7], self._g_floats)
-        if self._covariance.HasValue(context):
-            Sigma = np.reshape(self._covariance.Eval(context),
-                               (-1, 3, 3))[geometry.index]
-        else:
-            Sigma = np.zeros((len(geometry.index), 3, 3))
+        Sigma = self._valid_covariances(self._covariance_now(context),
+                                        geometry)
         output.SetAtIndex(0, reference.normalized_residual(
             np.reshape(A, (3, 3)), b, self._p_W[geometry.index], y, Sigma,
             self._floor))
