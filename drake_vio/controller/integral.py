@@ -41,7 +41,11 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import EventStatus, LeafSystem
+from pydrake.systems.framework import (
+    EventStatus,
+    LeafSystem,
+    ValueProducer,
+)
 
 from drake_vio.lie import so3_exp, so3_log
 from drake_vio.validation import (
@@ -98,6 +102,13 @@ class TaskSpaceIntegral(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             self._h, 0.0, self._update)
         state = {self.discrete_state_ticket(self._state)}
+        # exp(ρ), once per state for the three outputs that turn by it.
+        self._turn = self.DeclareCacheEntry(
+            "turn", ValueProducer(
+                allocate=lambda: AbstractValue.Make(np.eye(3)),
+                calc=lambda c, value: value.set_value(so3_exp(
+                    c.get_discrete_state(self._state).value()[3:6]))),
+            prerequisites_of_calc=state)
         self.DeclareAbstractOutputPort(
             "desired_pose", lambda: AbstractValue.Make(RigidTransform()),
             self._calc_pose,
@@ -144,13 +155,14 @@ class TaskSpaceIntegral(LeafSystem):
 
     def _E(self, context):
         """exp(ρ)ᵀ."""
-        return so3_exp(context.get_discrete_state(self._state).value()[3:6]).T
+        return self._turn.Eval(context).T
 
     def _calc_pose(self, context, output):
         X_WTd = self._desired_pose.Eval(context)
         x = context.get_discrete_state(self._state).value()
         output.set_value(RigidTransform(
-            RotationMatrix(X_WTd.rotation().matrix() @ so3_exp(x[3:6])),
+            RotationMatrix(X_WTd.rotation().matrix()
+                           @ self._turn.Eval(context)),
             X_WTd.translation() + x[0:3]))
 
     def _calc_twist(self, context, output):
