@@ -27,7 +27,10 @@ from drake_vio.controller.paper_literal import (
 GAIN_SETS = (ControllerGains.paper(), ControllerGains.damped(),
              ControllerGains(k_c=[300.0, 500.0, 700.0, 200.0], gamma=50.0),
              ControllerGains(k_c=[400.0, 400.0, 150.0, 80.0], gamma=20.0,
-                             k_theta=0.7))
+                             k_theta=0.7),
+             ControllerGains(k_c=[48.0, 48.0, 48.0, 100.0], k_d=10.0,
+                             gamma=6.0,
+                             k_d_twist=[25.0, 10.0, 3.0, 10.0, 14.0, 0.0]))
 
 
 def random_rotation(rng, near_pi=False):
@@ -71,6 +74,39 @@ def test_corrected_flow_matches_the_reference(gains, feedforward):
         np.testing.assert_allclose(zdot0, reference.commanded_twist_rate(
             X_e, z, z_d, np.zeros(6), theta, j, gains, feedforward),
             rtol=1e-12, atol=1e-9)
+
+
+def test_per_axis_damping_changes_only_the_damping_term():
+    """K_d = diag(d) instead of k_d I: ż_cmd changes by −(d_i − k_d) y_i
+    in each entry and nowhere else (docs/controller.md, "Per-axis
+    damping")."""
+    rng = np.random.default_rng(5)
+    d = np.array([25.0, 10.0, 3.0, 10.0, 14.0, 0.0])
+    scalar = ControllerGains(k_c=[48.0, 48.0, 48.0, 100.0], k_d=10.0,
+                             gamma=6.0)
+    diagonal = ControllerGains(k_c=[48.0, 48.0, 48.0, 100.0], k_d=10.0,
+                               gamma=6.0, k_d_twist=list(d))
+    for _ in range(50):
+        _, R_e, p_e, z, z_d, zdot_d, theta, j = random_inputs(rng, scalar)
+        args = (R_e, p_e, tuple(z), theta, j, tuple(z_d), tuple(zdot_d))
+        zdot_s, thetadot_s, y = CorrectedLaw(scalar).flow(*args)
+        zdot_d6, thetadot_d6, _ = CorrectedLaw(diagonal).flow(*args)
+        np.testing.assert_allclose(
+            np.array(zdot_d6) - np.array(zdot_s),
+            -(d - 10.0) * np.array(y), rtol=1e-9, atol=1e-12)
+        assert thetadot_d6 == thetadot_s
+
+
+@pytest.mark.parametrize("fields, message", [
+    ({"k_d_twist": [1.0] * 5}, "controller.k_d_twist"),
+    ({"k_d_twist": [1.0, 1.0, 1.0, -1.0, 1.0, 1.0]}, "controller.k_d_twist"),
+    ({"k_d_twist": [1.0] * 6, "variant": "paper_literal"},
+     "controller.k_d_twist is for the corrected law only"),
+])
+def test_a_bad_k_d_twist_names_the_field(fields, message):
+    from drake_vio.controller.system import ControllerConfig
+    with pytest.raises(ValueError, match=message):
+        ControllerConfig(**fields).validate()
 
 
 def test_the_smooth_law_does_not_flow_theta():

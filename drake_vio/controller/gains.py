@@ -105,9 +105,6 @@ class ControllerGains:
         if self.k_d_twist is not None:
             require_nonnegative(f"{prefix}.k_d_twist", require_shape(
                 f"{prefix}.k_d_twist", self.k_d_twist, (6,)))
-            if getattr(self, "variant", "corrected") != "corrected":
-                raise ValueError(f"{prefix}.k_d_twist is for the corrected "
-                                 f"law only (variant: corrected)")
         theta_bar = require_positive(f"{prefix}.theta_bar", self.theta_bar)
         if theta_bar > math.pi:
             raise ValueError(f"{prefix}.theta_bar must be in (0, pi], got "

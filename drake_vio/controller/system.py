@@ -252,6 +252,9 @@ class ControllerConfig(ControllerGains):
                 raise ValueError(f"{prefix}.{name} must be one of "
                                  f"{', '.join(known)} (got "
                                  f"{getattr(self, name)!r})")
+        if self.k_d_twist is not None and self.variant != "corrected":
+            raise ValueError(f"{prefix}.k_d_twist is for the corrected law "
+                             f"only (variant: corrected)")
         require_nonnegative(f"{prefix}.rate_hz",
                             require_shape(f"{prefix}.rate_hz", self.rate_hz,
                                           ()))
