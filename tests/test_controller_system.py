@@ -896,18 +896,22 @@ def test_a_brief_dip_of_the_residual_does_not_engage():
 
 def test_engages_only_on_a_settled_estimate():
     """Consistent from 0.1 s, but the observer's schedule settles only at
-    0.4 s: the dwell counts from then, so the controller engages at 0.65
-    s, not at 0.35 s (docs/controller.md, "Engaging on a settled
-    estimate")."""
+    0.4 s: the dwell (complete at 0.35 s) counts alongside the schedule,
+    so the controller engages at 0.4 s, the first check at which both
+    hold (docs/controller.md, "Engaging on a settled estimate")."""
     X_e0 = _X_e(20.0, [0.0, 0.0, 1.0], [0.02, 0.0, 0.0])
     config = ControllerConfig(**vars(GAINS), compensate_friction=False)
     simulator, controller, _ = _closed_loop(
         config, X_e0, residual=_StepResidual(0.05, 0.001, 0.1, 10.0),
         settled=_Schedule([(0.0, 0.0), (0.4, 1.0)]))
-    log = _run(simulator, controller, 0.75)
+    log = _run(simulator, controller, 0.6)
     t, engaged = log[:, 0], log[:, 4]
-    assert np.all(engaged[t < 0.65 - 1e-9] == 0)
-    assert np.all(engaged[t >= 0.66] == 1)
+    assert np.all(engaged[t < 0.4 - 1e-9] == 0)
+    assert np.all(engaged[t >= 0.41] == 1)
+    mode = controller.get_mode(
+        controller.GetMyContextFromRoot(simulator.get_context()))
+    assert 0.4 - 1e-9 <= mode.engage_time < 0.41
+    assert mode.consistent_since == pytest.approx(0.1, abs=0.011)
 
 
 @pytest.mark.slow

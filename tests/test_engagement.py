@@ -110,6 +110,33 @@ def test_the_rule_engages_after_a_dwell_of_consistent_checks():
     assert mode.consistent_since == 0.8
 
 
+def test_the_rule_waits_for_the_schedule_alongside_the_dwell():
+    """The dwell counts whether or not the observer's schedule has
+    settled; the rule engages at the first check at which both hold."""
+    good = (True, False, True)
+
+    def walk(checks):
+        mode, actions = _mode(), []
+        for t, settled in checks:
+            action, changes = start_up_rule(mode, t, _RULE, good, _Q,
+                                            settled)
+            mode = SimpleNamespace(**{**vars(mode), **changes})
+            actions.append(action)
+        return actions, mode
+
+    # settled late: engaged at the settling, the dwell long complete
+    actions, mode = walk([(0.0, False), (0.5, False), (0.9, False),
+                          (1.0, True)])
+    assert actions == [HOLD] * 3 + [ENGAGE]
+    assert mode.consistent_since == 0.0
+    # settled early: the dwell decides
+    actions, _ = walk([(0.0, True), (0.49, True), (0.5, True)])
+    assert actions == [HOLD, HOLD, ENGAGE]
+    # unsettled again before the dwell ends: no engagement
+    actions, _ = walk([(0.0, True), (0.3, False), (0.6, False)])
+    assert actions == [HOLD] * 3
+
+
 def test_the_rule_falls_back_on_an_inconsistent_or_lost_estimate():
     engaged = _mode(engaged=True, fallbacks=2)
     action, changes = start_up_rule(engaged, 5.0, _RULE,

@@ -85,7 +85,7 @@ def consistency(residual, normalized, config):
 HOLD, ENGAGE, FALL_BACK = "hold", "engage", "fall_back"
 
 
-def start_up_rule(mode, t, config, health, q_now):
+def start_up_rule(mode, t, config, health, q_now, settled=True):
     """The engagement and fallback rule on plain values (module docstring),
     one check at time t of an observed estimate: ``(action, changes)``.
     (Without an estimate to watch, ``startup: none`` or proprioceptive
@@ -101,6 +101,11 @@ def start_up_rule(mode, t, config, health, q_now):
             observer's outputs (``consistency``).
         q_now: the encoders' joint angles as a tuple, or None before their
             first sample.
+        settled: whether the observer's gain schedule has settled (True
+            without a schedule). The dwell counts apart from it: the rule
+            engages at the first check at which both the dwell is complete
+            and the schedule has settled (docs/controller.md, "Engaging on
+            a settled estimate").
 
     Returns:
         action: ``HOLD`` (no change of engagement), ``ENGAGE`` (engage now:
@@ -118,7 +123,7 @@ def start_up_rule(mode, t, config, health, q_now):
                           {"consistent_since": math.nan})
         if math.isnan(since):
             since = t
-        if t - since < config.engage_dwell_s:
+        if t - since < config.engage_dwell_s or not settled:
             return HOLD, {"consistent_since": since}
         return ENGAGE, {"consistent_since": since}
     lost_since = mode.lost_since

@@ -841,11 +841,14 @@ class HybridTaskSpaceController(LeafSystem):
                   >= self._config.engage_min_landmarks)
         consistent, inconsistent = consistency(residual, normalized,
                                                self._config)
-        if self._settled.HasValue(context):
-            # Engage only on the schedule's settled estimate (docs/
-            # controller.md, "Engaging on a settled estimate").
-            consistent = consistent and self._settled.Eval(context)[0] > 0.5
         return consistent, inconsistent, enough
+
+    def _observer_settled(self, context):
+        """Whether the observer's gain schedule has settled (its ``mode``
+        output's third entry); unconnected = settled (docs/controller.md,
+        "Engaging on a settled estimate")."""
+        return (not self._settled.HasValue(context)
+                or self._settled.Eval(context)[0] > 0.5)
 
     def _start_up(self, context, mode, q_now):
         """The engagement rule (``engagement`` module): returns the
@@ -863,7 +866,8 @@ class HybridTaskSpaceController(LeafSystem):
                 return {}
             return dict(engaged=True, engage_time=t)
         action, changes = start_up_rule(
-            mode, t, config, self._observer_health(context), q_now)
+            mode, t, config, self._observer_health(context), q_now,
+            self._observer_settled(context))
         if action == ENGAGE:
             return self._engage(context, t, changes["consistent_since"])
         return changes
