@@ -4,7 +4,8 @@ docs/evidence.md): success, engagement and its true error against the
 observer's convergence (of its attitude alone, within 1°, and of its
 pose, the later of that and its position within 1 cm; a run whose
 position never stays within 1 cm counts by its attitude), estimate and
-tracking RMS, peak joint speed and torque demand; worst cases over the cell's seeds, medians where marked.
+tracking RMS, peak joint speed and torque demand; worst cases over the
+cell's seeds, medians where marked.
 
     python3 -m drake_vio.report.cell_table DIR
 """
