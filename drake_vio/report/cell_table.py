@@ -1,11 +1,8 @@
 """A per-cell table of a ``drake-vio compare`` folder, for experiments
 whose question is one cell at a time (the sensor envelope,
 docs/evidence.md): success, engagement and its true error against the
-observer's convergence (of its attitude alone, within 1°, and of its
-pose, the later of that and its position within 1 cm; a run whose
-position never stays within 1 cm counts by its attitude), estimate and
-tracking RMS, peak joint speed and torque demand; worst cases over the
-cell's seeds, medians where marked.
+observer's convergence, estimate and tracking RMS, peak joint speed and
+torque demand; worst cases over the cell's seeds, medians where marked.
 
     python3 -m drake_vio.report.cell_table DIR
 """
@@ -42,9 +39,6 @@ def summary(rows):
     engaged = _values(rows, "tracking.engaged_at_s")
     converged = _values(rows, "observer.attitude_converged_s")
     late = engaged - converged
-    position = _values(rows, "observer.position_converged_s")
-    pose = np.fmax(converged, position)
-    late_pose = engaged - pose
 
     def worst(key, scale=1.0):
         v = _values(rows, key) * scale
@@ -62,10 +56,6 @@ def summary(rows):
         "engaged_after_convergence_s": (float(np.nanmax(late))
                                         if np.isfinite(late).any()
                                         else None),
-        "pose_converged_s": (float(np.nanmax(pose))
-                             if np.isfinite(pose).any() else None),
-        "engaged_after_pose_s": (float(np.nanmax(late_pose))
-                                 if np.isfinite(late_pose).any() else None),
         "engaged_error_deg": worst("tracking.engaged_estimation_error_deg"),
         "engaged_error_mm": worst("tracking.engaged_estimation_error_m",
                                   1e3),
@@ -85,11 +75,10 @@ def markdown(folder):
     """The table as Markdown."""
     lines = [
         "| cell | ok | engaged by [s] | attitude converged by [s] | "
-        "engaged − converged, worst [s] | pose converged by [s] | "
-        "engaged − pose converged, worst [s] | true error at engagement, "
-        "worst | estimate RMS, median | tracking RMS, median | peak speed "
-        "/ demand |",
-        "|---|---|---|---|---|---|---|---|---|---|---|"]
+        "engaged − converged, worst [s] | true error at engagement, worst "
+        "| estimate RMS, median | tracking RMS, median | peak speed / "
+        "demand |",
+        "|---|---|---|---|---|---|---|---|---|"]
     for name, rows in cell_rows(folder):
         s = summary(rows)
         failures = f" ({', '.join(s['statuses'])})" if s["statuses"] else ""
@@ -97,8 +86,6 @@ def markdown(folder):
             f"| {name.split('__', 1)[-1]} | {s['ok']}/{s['n']}{failures} | "
             f"{_fmt(s['engaged_s'])} | {_fmt(s['attitude_converged_s'])} | "
             f"{_fmt(s['engaged_after_convergence_s'])} | "
-            f"{_fmt(s['pose_converged_s'])} | "
-            f"{_fmt(s['engaged_after_pose_s'])} | "
             f"{_fmt(s['engaged_error_deg'])}° / "
             f"{_fmt(s['engaged_error_mm'], 1)} mm | "
             f"{_fmt(s['estimate_rms_mm'], 1)} mm | "
