@@ -97,14 +97,23 @@ def test_bad_thresholds_name_the_field():
 def test_the_rule_engages_with_a_noisier_camera(pixels):
     """realistic with 1 px and 2 px of pixel and disparity noise: the
     absolute 5 mm rule never engaged there (single frames carry more depth
-    noise than that); the noise-aware rule does, on a converged
-    estimate."""
+    noise than that); the noise-aware rule does, on a converged estimate,
+    and the start-up stays within the joint limits.
+
+    The stereo noise at the landmarks' range grows linearly with the pixel
+    noise (σ_xy = zσ/f, σ_z = z²σ_d/(fb), docs/arm.md §4), and so does the
+    rule's bound of 4.9 σ (docs/controller.md, "Noise-aware consistency":
+    98 mm along the line of sight at 1 px). The thresholds here scale the
+    same way and are far inside it (15 mm and 0.75° per pixel): an
+    estimate that has not converged is off by tens of degrees."""
     m = run_metrics(f"{{duration: 4.0, stereo: {{pixel_noise_px: {pixels}, "
                     f"disparity_noise_px: {pixels}}}}}", name="realistic")
     assert m["status"] == "ok", m["reason"]
     assert m["tracking"]["engaged_at_s"] < 2.5
-    assert m["tracking"]["engaged_estimation_error_deg"] < 1.0
-    assert m["tracking"]["engaged_estimation_error_m"] < 0.03
+    assert m["tracking"]["engaged_estimation_error_deg"] < 0.75 * pixels
+    assert m["tracking"]["engaged_estimation_error_m"] < 0.015 * pixels
+    assert m["joints"]["peak_speed_fraction"] < 1.0
+    assert m["torque"]["peak_demand_fraction"] < 1.0
 
 
 # ------------------------------------- the gain schedule for any camera
