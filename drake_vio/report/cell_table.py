@@ -4,7 +4,16 @@ docs/evidence.md): success, engagement and its true error against the
 observer's convergence, estimate and tracking RMS, peak joint speed and
 torque demand; worst cases over the cell's seeds, medians where marked.
 
-    python3 -m drake_vio.report.cell_table DIR
+The observer's convergence is given twice: of its attitude alone (within
+1° from then on) and of its pose, the later of that and its position
+within 1 cm from then on (a run whose position never stays within 1 cm
+counts by its attitude; a negative "engaged − pose converged" is an
+engagement before the position's 1 cm, which noise above 1 px delays).
+
+    python3 -m drake_vio.report.cell_table DIR [DIR ...]
+
+With several folders (runs of the same experiment on other seeds) each
+cell's rows are pooled.
 """
 
 import csv
@@ -24,13 +33,16 @@ def _values(rows, key):
     return np.array(out)
 
 
-def cell_rows(folder):
-    """(cell name, rows of its runs.csv) for every cell of a compare
-    ``folder``, in name order."""
-    cells = sorted(Path(folder, "cells").glob("*/runs.csv"))
-    for path in cells:
-        with open(path, newline="", encoding="utf-8") as f:
-            yield path.parent.name, list(csv.DictReader(f))
+def cell_rows(*folders):
+    """(cell name, rows of its runs.csv) for every cell of the compare
+    ``folders`` (rows of a cell pooled over them), in name order."""
+    pooled = {}
+    for folder in folders:
+        for path in sorted(Path(folder, "cells").glob("*/runs.csv")):
+            with open(path, newline="", encoding="utf-8") as f:
+                pooled.setdefault(path.parent.name, []).extend(
+                    csv.DictReader(f))
+    yield from sorted(pooled.items())
 
 
 def summary(rows):
@@ -39,6 +51,9 @@ def summary(rows):
     engaged = _values(rows, "tracking.engaged_at_s")
     converged = _values(rows, "observer.attitude_converged_s")
     late = engaged - converged
+    position = _values(rows, "observer.position_converged_s")
+    pose = np.fmax(converged, position)
+    late_pose = engaged - pose
 
     def worst(key, scale=1.0):
         v = _values(rows, key) * scale
@@ -56,6 +71,10 @@ def summary(rows):
         "engaged_after_convergence_s": (float(np.nanmax(late))
                                         if np.isfinite(late).any()
                                         else None),
+        "pose_converged_s": (float(np.nanmax(pose))
+                             if np.isfinite(pose).any() else None),
+        "engaged_after_pose_s": (float(np.nanmax(late_pose))
+                                 if np.isfinite(late_pose).any() else None),
         "engaged_error_deg": worst("tracking.engaged_estimation_error_deg"),
         "engaged_error_mm": worst("tracking.engaged_estimation_error_m",
                                   1e3),
@@ -71,21 +90,24 @@ def _fmt(value, digits=2):
     return "—" if value is None else f"{value:.{digits}f}"
 
 
-def markdown(folder):
+def markdown(*folders):
     """The table as Markdown."""
     lines = [
         "| cell | ok | engaged by [s] | attitude converged by [s] | "
-        "engaged − converged, worst [s] | true error at engagement, worst "
-        "| estimate RMS, median | tracking RMS, median | peak speed / "
-        "demand |",
-        "|---|---|---|---|---|---|---|---|---|"]
-    for name, rows in cell_rows(folder):
+        "engaged − converged, worst [s] | pose converged by [s] | "
+        "engaged − pose converged, worst [s] | true error at engagement, "
+        "worst | estimate RMS, median | tracking RMS, median | peak speed "
+        "/ demand |",
+        "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, rows in cell_rows(*folders):
         s = summary(rows)
         failures = f" ({', '.join(s['statuses'])})" if s["statuses"] else ""
         lines.append(
             f"| {name.split('__', 1)[-1]} | {s['ok']}/{s['n']}{failures} | "
             f"{_fmt(s['engaged_s'])} | {_fmt(s['attitude_converged_s'])} | "
             f"{_fmt(s['engaged_after_convergence_s'])} | "
+            f"{_fmt(s['pose_converged_s'])} | "
+            f"{_fmt(s['engaged_after_pose_s'])} | "
             f"{_fmt(s['engaged_error_deg'])}° / "
             f"{_fmt(s['engaged_error_mm'], 1)} mm | "
             f"{_fmt(s['estimate_rms_mm'], 1)} mm | "
@@ -96,4 +118,4 @@ def markdown(folder):
 
 
 if __name__ == "__main__":
-    print(markdown(sys.argv[1]))
+    print(markdown(*sys.argv[1:]))
