@@ -705,6 +705,22 @@ def _run(simulator, controller, duration):
     return np.array(rows)
 
 
+def _run_engaging_at(simulator, controller, duration, t_engage,
+                     rounding=1e-9):
+    """Runs to ``duration`` and checks that the controller engaged at the
+    first 10 ms check at or after ``t_engage`` (less ``rounding`` for a
+    check time that float arithmetic puts just below it): held before,
+    engaged from the next step on. Returns (the log, the final mode)."""
+    log = _run(simulator, controller, duration)
+    t, engaged = log[:, 0], log[:, 4]
+    assert np.all(engaged[t < t_engage - 1e-9] == 0)
+    assert np.all(engaged[t >= t_engage + 0.01] == 1)
+    mode = controller.get_mode(
+        controller.GetMyContextFromRoot(simulator.get_context()))
+    assert t_engage - rounding <= mode.engage_time < t_engage + 0.01
+    return log, mode
+
+
 def _X_e(angle_deg, axis, p):
     return psi(rodrigues(math.radians(angle_deg), axis), p)
 
@@ -904,13 +920,7 @@ def test_engages_only_on_a_settled_estimate():
     simulator, controller, _ = _closed_loop(
         config, X_e0, residual=_StepResidual(0.05, 0.001, 0.1, 10.0),
         settled=_Schedule([(0.0, 0.0), (0.4, 1.0)]))
-    log = _run(simulator, controller, 0.6)
-    t, engaged = log[:, 0], log[:, 4]
-    assert np.all(engaged[t < 0.4 - 1e-9] == 0)
-    assert np.all(engaged[t >= 0.41] == 1)
-    mode = controller.get_mode(
-        controller.GetMyContextFromRoot(simulator.get_context()))
-    assert 0.4 - 1e-9 <= mode.engage_time < 0.41
+    _, mode = _run_engaging_at(simulator, controller, 0.6, 0.4)
     assert mode.consistent_since == pytest.approx(0.1, abs=0.011)
 
 
@@ -926,13 +936,9 @@ def test_engages_after_the_dwell(blend):
                               engage_blend=blend)
     simulator, controller, _ = _closed_loop(
         config, X_e0, residual=_StepResidual(0.05, 0.001, 0.2, 10.0))
-    log = _run(simulator, controller, 0.8)
-    t, engaged = log[:, 0], log[:, 4]
-    assert np.all(engaged[t < 0.45 - 1e-9] == 0)
-    assert np.all(engaged[t >= 0.46] == 1)
-    mode = controller.get_mode(
-        controller.GetMyContextFromRoot(simulator.get_context()))
-    assert 0.45 <= mode.engage_time < 0.46
+    log, mode = _run_engaging_at(simulator, controller, 0.8, 0.45,
+                                 rounding=0.0)
+    t = log[:, 0]
     if blend:
         assert mode.jumps == 0
         assert mode.blend is not None and mode.blend.duration_s > 0.5
