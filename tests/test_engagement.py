@@ -82,12 +82,14 @@ _Q = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
 
 
 def _walk(checks, mode=None):
-    """Applies the rule at each (t, health) of ``checks``, as the block
-    does (an engagement sets ``engaged``); returns the actions."""
+    """Applies the rule at each (t, health) or (t, health, settled) of
+    ``checks``, as the block does (an engagement sets ``engaged``);
+    returns the actions."""
     mode = mode or _mode()
     actions = []
-    for t, health in checks:
-        action, changes = start_up_rule(mode, t, _RULE, health, _Q)
+    for t, health, *settled in checks:
+        action, changes = start_up_rule(mode, t, _RULE, health, _Q,
+                                        *settled)
         if action == ENGAGE:
             changes = {**changes, "engaged": True}
         mode = SimpleNamespace(**{**vars(mode), **changes})
@@ -114,26 +116,18 @@ def test_the_rule_waits_for_the_schedule_alongside_the_dwell():
     """The dwell counts whether or not the observer's schedule has
     settled; the rule engages at the first check at which both hold."""
     good = (True, False, True)
-
-    def walk(checks):
-        mode, actions = _mode(), []
-        for t, settled in checks:
-            action, changes = start_up_rule(mode, t, _RULE, good, _Q,
-                                            settled)
-            mode = SimpleNamespace(**{**vars(mode), **changes})
-            actions.append(action)
-        return actions, mode
-
     # settled late: engaged at the settling, the dwell long complete
-    actions, mode = walk([(0.0, False), (0.5, False), (0.9, False),
-                          (1.0, True)])
+    actions, mode = _walk([(0.0, good, False), (0.5, good, False),
+                           (0.9, good, False), (1.0, good, True)])
     assert actions == [HOLD] * 3 + [ENGAGE]
     assert mode.consistent_since == 0.0
     # settled early: the dwell decides
-    actions, _ = walk([(0.0, True), (0.49, True), (0.5, True)])
+    actions, _ = _walk([(0.0, good, True), (0.49, good, True),
+                        (0.5, good, True)])
     assert actions == [HOLD, HOLD, ENGAGE]
     # unsettled again before the dwell ends: no engagement
-    actions, _ = walk([(0.0, True), (0.3, False), (0.6, False)])
+    actions, _ = _walk([(0.0, good, True), (0.3, good, False),
+                        (0.6, good, False)])
     assert actions == [HOLD] * 3
 
 
