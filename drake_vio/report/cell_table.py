@@ -45,19 +45,21 @@ def cell_rows(*folders):
     yield from sorted(pooled.items())
 
 
+def _largest(values):
+    """The largest of ``values``, NaN ignored; None when none is finite."""
+    return float(np.nanmax(values)) if np.isfinite(values).any() else None
+
+
 def summary(rows):
     """The table's entries of one cell's rows (module docstring)."""
     ok = [r.get("status") == "ok" for r in rows]
     engaged = _values(rows, "tracking.engaged_at_s")
     converged = _values(rows, "observer.attitude_converged_s")
-    late = engaged - converged
-    position = _values(rows, "observer.position_converged_s")
-    pose = np.fmax(converged, position)
-    late_pose = engaged - pose
+    pose = np.fmax(converged,
+                   _values(rows, "observer.position_converged_s"))
 
     def worst(key, scale=1.0):
-        v = _values(rows, key) * scale
-        return float(np.nanmax(v)) if np.isfinite(v).any() else None
+        return _largest(_values(rows, key) * scale)
 
     def median(key, scale=1.0):
         v = _values(rows, key) * scale
@@ -67,14 +69,10 @@ def summary(rows):
         "ok": sum(ok), "n": len(rows),
         "statuses": sorted({r.get("status") for r in rows} - {"ok"}),
         "engaged_s": worst("tracking.engaged_at_s"),
-        "attitude_converged_s": worst("observer.attitude_converged_s"),
-        "engaged_after_convergence_s": (float(np.nanmax(late))
-                                        if np.isfinite(late).any()
-                                        else None),
-        "pose_converged_s": (float(np.nanmax(pose))
-                             if np.isfinite(pose).any() else None),
-        "engaged_after_pose_s": (float(np.nanmax(late_pose))
-                                 if np.isfinite(late_pose).any() else None),
+        "attitude_converged_s": _largest(converged),
+        "engaged_after_convergence_s": _largest(engaged - converged),
+        "pose_converged_s": _largest(pose),
+        "engaged_after_pose_s": _largest(engaged - pose),
         "engaged_error_deg": worst("tracking.engaged_estimation_error_deg"),
         "engaged_error_mm": worst("tracking.engaged_estimation_error_m",
                                   1e3),
