@@ -146,7 +146,20 @@ def _compare(args):
                                            scheduler=args.scheduler),
                        out / "cells", lambda: kept_cells(out))
     print(table_markdown(table, skipped_note(experiment)))
-    print(f"table.md, table.csv and report.html written to {args.out}/",
+    print(f"table.md, table.csv, figures and report.html written to "
+          f"{args.out}/ (drake-vio report {args.out} rebuilds them)",
+          file=sys.stderr)
+
+
+def _report(args):
+    from drake_vio.compare import rebuild_report, skipped_note, table_markdown
+    from drake_vio.report.output import check_output_dir
+
+    out = check_output_dir(args.folder, "FOLDER")
+    table, experiment = rebuild_report(out, figure=args.figure)
+    print(table_markdown(table, skipped_note(experiment)))
+    print(f"table, figures and report.html rebuilt in {args.folder}/"
+          + (f"; chart written to {args.figure}" if args.figure else ""),
           file=sys.stderr)
 
 
@@ -291,7 +304,8 @@ def make_parser():
     compare.add_argument("experiment", metavar="EXPERIMENT.yaml",
                          help="an experiment file, or the name of a "
                               "shipped one (models/experiments/: "
-                              "calibration, estimators)")
+                              "calibration, estimators, hydraulic, "
+                              "sensor_envelope)")
     compare.add_argument("--out", required=True, help="output folder")
     compare.add_argument("--jobs", type=_positive_int, default=None,
                          help="worker processes (default: all cores)")
@@ -303,6 +317,17 @@ def make_parser():
                               "run)")
     _bound_flags(compare)
     compare.set_defaults(func=_compare)
+
+    report = commands.add_parser(
+        "report", help="rebuild a comparison's table, figures and "
+                       "report.html from its folder, running nothing")
+    report.add_argument("folder", metavar="FOLDER",
+                        help="the --out folder of a drake-vio compare")
+    report.add_argument("--figure", default=None, metavar="FILE.svg|.png",
+                        help="also write the chart of the headline's "
+                             "metric to this file (e.g. docs/figures/"
+                             "hydraulic_tracking.svg)")
+    report.set_defaults(func=_report)
 
     diagram = commands.add_parser(
         "diagram", help="render the closed-loop block diagram (Graphviz)")

@@ -16,10 +16,8 @@ in the VI scheme's extrinsics changes nothing in a loop without the
 camera): the table lists those as not run.
 """
 
-import base64
 import contextlib
 import csv
-import html
 import io
 import json
 import math
@@ -33,6 +31,8 @@ import numpy as np
 import yaml
 
 from drake_vio.arm import MODELS_DIR
+from drake_vio.report import comparison
+from drake_vio.report.output import write_files
 from drake_vio.scenario import RUNTIME, schema_fields
 from drake_vio.sweep import (
     MAX_SAMPLES,
@@ -61,6 +61,10 @@ MEASURES = (
 )
 
 
+# What a headline may claim: a table column, or the success rate.
+HEADLINE_METRICS = [column for column, *_ in MEASURES] + ["success_rate"]
+
+
 _NEVER = 1e300
 # A method or condition name is a folder name (cells/<method>__<condition>):
 # letters, digits, '_', '.', '-', not starting with '.' or '-', without
@@ -86,6 +90,20 @@ class Condition:
         return self.methods is None or method in self.methods
 
 
+@dataclass
+class Headline:
+    """What the report's headline claims (docs/compare.md, "The
+    headline"): ``method``'s ``statistic`` of ``metric`` (a table column)
+    on each condition, beside each method of ``against``; without
+    ``against``, its range over the conditions."""
+
+    method: str = ""
+    metric: str = "tracking_position"
+    statistic: str = "median"
+    against: str | list[str] | None = None  # parsed: a list
+    conditions: list[str] | None = None  # None: every condition
+
+
 class Cell(NamedTuple):
     method: str
     condition: str
@@ -96,7 +114,11 @@ class Experiment(SpecCommon):
     seeds: int = 20
     methods: dict[str, dict | None] | None = field(default_factory=dict)
     conditions: dict | None = field(default_factory=dict)  # of Condition
+    headline: Headline | None = None
     source: str = field(default="", metadata=RUNTIME)
+    # The experiment as the user named it (a path as given, or a shipped
+    # name), for the report's title.
+    given: str = field(default="", metadata=RUNTIME)
     text: str = field(default="", metadata=RUNTIME)
     # Relative scenario files are resolved beside the experiment file
     # (None: the working directory), when checked and when run alike.
@@ -107,6 +129,23 @@ class Experiment(SpecCommon):
     allow_long: bool = field(default=False, metadata=RUNTIME)
     # --quick: runs of at most this
     max_duration: float | None = field(default=None, metadata=RUNTIME)
+
+    def display_name(self):
+        """The experiment's name for a reader: as given, a shipped one by
+        its name and place in the package, never an absolute path of the
+        machine that ran it."""
+        given = self.given or Path(self.source).name or "experiment"
+        shipped = EXPERIMENT_DIR / Path(given).name
+        path = Path(given)
+        if path.parent == Path(".") and not path.exists() and (
+                shipped.is_file() or shipped.with_suffix(".yaml").is_file()):
+            return f"{path.stem} (models/experiments/{path.stem}.yaml)"
+        if path.is_absolute():
+            try:
+                return str(path.relative_to(Path.cwd()))
+            except ValueError:
+                return path.name
+        return given
 
     def cells(self):
         """The (method, condition) cells that run, method by method."""
@@ -152,6 +191,7 @@ def load_experiment(path, quick=False, allow_many=False, allow_long=False):
     Raises:
         SpecError: one line naming the file and the field at fault.
     """
+    given = str(path)
     path = experiment_file(path)
     text, data = read_yaml_file(path, "experiment")
     experiment = parse_experiment(
@@ -159,6 +199,7 @@ def load_experiment(path, quick=False, allow_many=False, allow_long=False):
         allow_long=allow_long,
         max_duration=QUICK_DURATION_S if quick else None)
     experiment.text = text
+    experiment.given = given
     if quick:
         experiment.seeds = min(experiment.seeds, 2)
     return experiment
@@ -182,7 +223,13 @@ def _check_name(name, kind, source, seen):
 
 
 def parse_experiment(data, source="experiment", base=None, allow_many=False,
-                     allow_long=False, max_duration=None):
+                     allow_long=False, max_duration=None, check_cells=True):
+    """An experiment from its YAML mapping, every field checked;
+    ``check_cells``: each cell's sweep spec too (its scenario loaded).
+
+    Raises:
+        SpecError: one line naming the field at fault.
+    """
     experiment = Experiment(
         **typed_fields(data, Experiment, source, "experiment field",
                        whole="an experiment"),
@@ -220,10 +267,78 @@ def parse_experiment(data, source="experiment", base=None, allow_many=False,
                             f"name or a list of names, got []")
         _condition_methods(c, name, methods, source)
         experiment.conditions[name] = c
+    experiment.headline = _headline(experiment, source)
     # Every cell is a valid sweep: checked (its draws loaded) now.
-    for cell in experiment.cells():
+    for cell in experiment.cells() if check_cells else ():
         cell_spec(experiment, cell.method, cell.condition)
     return experiment
+
+
+def _names(value, field_name, source):
+    """A name or a non-empty list of names (``headline.against``,
+    ``headline.conditions``) as a list."""
+    names = [value] if isinstance(value, str) else value
+    if not isinstance(names, list) or not names or not all(
+            isinstance(n, str) for n in names):
+        raise SpecError(f"{source}: {field_name} must be a name or a "
+                        f"non-empty list of names, got {value!r}")
+    return names
+
+
+def _headline(experiment, source):
+    """The ``headline:`` section checked against the experiment's methods,
+    conditions and the table's columns (None when absent)."""
+    data = experiment.headline
+    if data is None:
+        return None
+    headline = Headline(**typed_fields(data, Headline, source, "field",
+                                       path="headline.",
+                                       whole="headline"))
+    methods, conditions = experiment.methods, experiment.conditions
+
+    def known(name, field_name, kind, choices):
+        if name not in choices:
+            raise SpecError(f"{source}: {field_name} names {name!r}, which "
+                            f"is not a {kind}; known {kind}s: "
+                            f"{', '.join(map(str, choices))}")
+    if not headline.method:
+        raise SpecError(f"{source}: headline.method: name the method the "
+                        f"headline is about (one of {', '.join(methods)})")
+    known(headline.method, "headline.method", "method", list(methods))
+    known(headline.metric, "headline.metric", "metric", HEADLINE_METRICS)
+    known(headline.statistic, "headline.statistic", "statistic",
+          ["median", "p90"])
+    against = [] if headline.against is None else _names(
+        headline.against, "headline.against", source)
+    for name in against:
+        known(name, "headline.against", "method", list(methods))
+        if name == headline.method:
+            raise SpecError(f"{source}: headline.against names "
+                            f"{name!r}, the headline's own method")
+    headline.against = list(dict.fromkeys(against))
+    chosen = None if headline.conditions is None else _names(
+        headline.conditions, "headline.conditions", source)
+    for name in chosen or ():
+        known(name, "headline.conditions", "condition", list(conditions))
+        c = conditions[name]
+        missing = [m for m in [headline.method, *headline.against]
+                   if not c.enters(m)]
+        if missing:
+            raise SpecError(
+                f"{source}: headline.conditions names {name!r}, which has "
+                f"no cell of {', '.join(missing)} (conditions.{name}."
+                f"methods)")
+    headline.conditions = None if chosen is None else list(
+        dict.fromkeys(chosen))
+    both = [name for name, c in conditions.items()
+            if c.enters(headline.method) and (
+                not headline.against
+                or any(c.enters(m) for m in headline.against))]
+    if not both:
+        raise SpecError(f"{source}: headline.against: no condition has a "
+                        f"cell of {headline.method} beside one of "
+                        f"{', '.join(headline.against)}")
+    return headline
 
 
 def _condition_methods(condition, name, methods, source):
@@ -297,8 +412,7 @@ def cell_rows(summary_rows, method, condition, experiment):
         values = [never if v is None else scale * float(v) for v in values]
         row[f"{column}_median"] = _quantile(values, 0.5)
         row[f"{column}_p90"] = _quantile(values, 0.9)
-        if never is not None:  # every run's time, for the ECDF figure
-            row[f"{column}_values"] = values
+        row[f"{column}_values"] = values  # every seed's, for the figures
     return row
 
 
@@ -341,6 +455,14 @@ def kept_cells(out):
                if cell.is_dir())
 
 
+def _row_count(folder):
+    """How many rows 0.json, 1.json, … ``folder`` holds in a row."""
+    count = 0
+    while (Path(folder) / f"{count}.json").is_file():
+        count += 1
+    return count
+
+
 def _read_rows(folder, count):
     rows = [json.loads((folder / f"{i}.json").read_text())
             for i in range(count)]
@@ -355,14 +477,7 @@ def _columns():
     return names
 
 
-def _fmt(value, digits=3):
-    if value is None:
-        return "—"
-    if value == math.inf:
-        return "never"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}"
-    return str(value)
+_fmt = comparison.fmt
 
 
 def skipped_note(experiment):
@@ -391,130 +506,130 @@ def table_markdown(table, note=""):
     return "\n".join(lines) + "\n"
 
 
-def _png(fig, filename):
-    """``fig`` as PNG bytes, also written to ``filename`` unless None."""
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    if filename is not None:
-        Path(filename).write_bytes(buffer.getvalue())
-    return buffer.getvalue()
+# The top-level outputs compare writes (and the ones it wrote before, so
+# that a rebuilt folder keeps none of an older layout's).
+OUTPUTS = ("table.csv", "table.md", "compare.json", "experiment.yaml",
+           "tracking.png", "convergence.png",
+           *(f"{column}.svg" for column in comparison.CHARTS),
+           *(f"{column}_ecdf.svg" for column in comparison.CONVERGENCE),
+           "report.html")
 
 
-def compare_figure(table, filename=None):
-    """Median tracking RMS against the error level, one panel per group of
-    conditions and one line per method, log scale; PNG bytes."""
-    from matplotlib.figure import Figure
-    groups = list(dict.fromkeys(g for r in table for g in r["groups"]))
-    fig = Figure(figsize=(5 * len(groups), 4))
-    axes = fig.subplots(1, len(groups), squeeze=False)[0]
-    for ax, group in zip(axes, groups, strict=True):
-        methods = list(dict.fromkeys(r["method"] for r in table))
-        for k, method in enumerate(methods):
-            points = sorted((r["level"], r["tracking_position_median"])
-                            for r in table
-                            if group in r["groups"] and r["method"] == method
-                            and r["tracking_position_median"] is not None)
-            if points:
-                x, y = np.array(points).T
-                # Distinct markers and dashes: methods that coincide (the
-                # two proprioceptive schemes) stay visible.
-                ax.plot(x, y, marker="os^Dv<>"[k % 7], linestyle=(
-                    "-", "--", ":", "-.")[k % 4], markersize=9 - 1.5 * (
-                        k % 3), label=method)
-        ax.set_yscale("log")
-        ax.set_xlabel(f"{group}: error level")
-        ax.set_ylabel("tracking RMS position error, median [mm]")
-        ax.grid(True, which="both", alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=8)
-    return _png(fig, filename)
-
-
-def convergence_figure(table, filename=None):
-    """The ECDF of the attitude and position convergence times over the
-    seeds, one panel per condition and measure, one line per method (a run
-    that never converged keeps its curve below 1); PNG bytes, or None when
-    no row has convergence times."""
-    from matplotlib.figure import Figure
-    measures = [c for c, m, *_ in MEASURES if m.endswith("_converged_s")
-                and any(r.get(f"{c}_values") for r in table)]
-    if not measures:
-        return None
-    conditions = list(dict.fromkeys(r["condition"] for r in table))
-    methods = list(dict.fromkeys(r["method"] for r in table))
-    fig = Figure(figsize=(5 * len(conditions), 3.6 * len(measures)))
-    axes = fig.subplots(len(measures), len(conditions), squeeze=False)
-    for i, measure in enumerate(measures):
-        for j, condition in enumerate(conditions):
-            ax = axes[i][j]
-            for k, method in enumerate(methods):
-                values = [r.get(f"{measure}_values") for r in table
-                          if r["method"] == method
-                          and r["condition"] == condition]
-                if not values or not values[0]:
-                    continue
-                times = np.sort(np.asarray(values[0], dtype=float))
-                fraction = np.arange(1, times.size + 1) / times.size
-                finite = np.isfinite(times)
-                ax.step(np.concatenate([[0.0], times[finite]]),
-                        np.concatenate([[0.0], fraction[finite]]),
-                        where="post", linestyle=("-", "--", ":", "-.")[
-                            k % 4], label=method)
-            ax.set_ylim(0.0, 1.02)
-            ax.set_xlabel(f"{measure.replace('_', ' ')} [s]")
-            ax.set_ylabel("fraction of runs")
-            ax.set_title(condition, fontsize=10)
-            ax.grid(True, alpha=0.3)
-            if ax.get_legend_handles_labels()[0]:
-                ax.legend(fontsize=7)
-    return _png(fig, filename)
-
-
-def report_html(experiment, table, png, convergence_png=None):
-    """One self-contained page: the figures (embedded), the table and the
-    experiment as given."""
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in _columns())
-    body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(_fmt(r[c]))}</td>"
-                         for c in _columns()) + "</tr>" for r in table)
-    image = base64.b64encode(png).decode("ascii")
-    ecdf = "" if convergence_png is None else (
-        '<h2>Convergence times</h2><img alt="convergence ECDF" '
-        'src="data:image/png;base64,'
-        + base64.b64encode(convergence_png).decode("ascii") + '">')
-    return f"""<!DOCTYPE html>
-<html><head><meta charset="utf-8"><title>drake-vio compare</title>
-<style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:
-collapse}}td,th{{border:1px solid #999;padding:2px 6px;font-size:12px}}
-</style></head><body>
-<h1>drake-vio compare: {html.escape(experiment.source)}</h1>
-<p>{len(experiment.methods)} methods × {len(experiment.conditions)}
-conditions ({len(experiment.cells())} cells) × {experiment.seeds} seeds on
-<code>{html.escape(experiment.scenario)}</code>. Lengths in mm, angles in
-degrees; median and 90th percentile over the seeds.</p>
-<img alt="tracking against error level" src="data:image/png;base64,{image}">
-{ecdf}
-<h2>Table</h2><table><tr>{head}</tr>{body}</table>
-<p>{html.escape(skipped_note(experiment))}</p>
-<h2>Experiment</h2><pre>{html.escape(experiment.text)}</pre>
-</body></html>
-"""
-
-
-def write_outputs(experiment, table, out):
-    out.mkdir(parents=True, exist_ok=True)
+def output_files(experiment, table):
+    """Every top-level output of a comparison, {name: bytes}, made in
+    memory (so a failure to draw writes nothing); report.html last."""
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=_columns(),
                             extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
     for r in table:
         writer.writerow({k: ("" if v is None else v) for k, v in r.items()})
-    (out / "table.csv").write_text(buffer.getvalue(), encoding="utf-8")
-    (out / "table.md").write_text(
-        table_markdown(table, skipped_note(experiment)), encoding="utf-8")
-    png = compare_figure(table, out / "tracking.png")
-    convergence = convergence_figure(table, out / "convergence.png")
-    (out / "report.html").write_text(
-        report_html(experiment, table, png, convergence), encoding="utf-8")
-    (out / "experiment.yaml").write_text(experiment.text, encoding="utf-8")
+    files = {"table.csv": buffer.getvalue(),
+             "table.md": table_markdown(table, skipped_note(experiment)),
+             "experiment.yaml": experiment.text}
+    charts, convergence = [], []
+    for column in comparison.CHARTS:
+        fig = comparison.grouped_chart(table, column)
+        charts.append((column, comparison.svg_text(fig, column)))
+        if column == "tracking_position":
+            files["tracking.png"] = comparison.png_bytes(fig)
+    for column in comparison.CONVERGENCE:
+        fig = comparison.convergence_chart(table, column)
+        if fig is not None:
+            convergence.append((column, comparison.svg_text(
+                fig, f"{column}_ecdf")))
+    agree = comparison.agreeing_conditions(table)
+    lines = comparison.headlines(experiment.headline, table)
+    files.update({f"{column}.svg": svg for column, svg in charts})
+    files.update({f"{column}_ecdf.svg": svg for column, svg in convergence})
+    files["compare.json"] = json.dumps({
+        "experiment": experiment.given or Path(experiment.source).name,
+        "seeds": experiment.seeds,
+        "max_duration_s": experiment.max_duration,
+        "headline": [{"condition": line["condition"], "text": line["text"]}
+                     for line in lines]}, indent=2, ensure_ascii=False,
+        allow_nan=False) + "\n"
+    files["report.html"] = comparison.report_html(
+        experiment, table, charts, convergence, lines, agree)
+    return {name: (text.encode("utf-8") if isinstance(text, str) else text)
+            for name, text in files.items()}
+
+
+def write_outputs(experiment, table, out):
+    """Writes the top-level outputs all at once or not at all
+    (``output.write_files``): on a full disk the folder keeps the files
+    it had."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_files(out, output_files(experiment, table), stale=OUTPUTS)
+
+
+def rebuild_report(out, figure=None):
+    """Rebuilds the table, figures and report.html of the compare folder
+    ``out`` from its experiment.yaml, compare.json and cells, without
+    running anything; ``figure``: also write the headline metric's chart
+    (tracking position without a headline) to that .svg or .png file.
+    Returns the table and the experiment.
+
+    Raises:
+        SpecError: one line, when the folder is not a finished comparison.
+    """
+    out = Path(out)
+    if not (out / "experiment.yaml").is_file():
+        raise SpecError(f"{out}: no experiment.yaml here; give the --out "
+                        f"folder of a finished drake-vio compare")
+    if figure is not None:
+        figure = Path(figure)
+        if figure.suffix not in (".svg", ".png"):
+            raise SpecError(f"--figure: {figure} must end in .svg or .png "
+                            f"(the format it is written in)")
+        if figure.is_symlink() or figure.is_dir():
+            raise SpecError(f"--figure: {figure} is a symbolic link or a "
+                            f"folder; name a file")
+        if not figure.resolve().parent.is_dir():
+            raise SpecError(f"--figure: the folder of {figure} does not "
+                            f"exist")
+    facts = {}
+    with contextlib.suppress(OSError, ValueError):
+        facts = json.loads((out / "compare.json").read_text("utf-8"))
+    facts = facts if isinstance(facts, dict) else {}
+    _, data = read_yaml_file(out / "experiment.yaml", "experiment")
+    experiment = parse_experiment(data, str(out / "experiment.yaml"),
+                                  check_cells=False)
+    experiment.text = (out / "experiment.yaml").read_text("utf-8")
+    given = facts.get("experiment")
+    experiment.given = given if isinstance(given, str) else ""
+    seeds = facts.get("seeds")
+    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds > 0:
+        experiment.seeds = seeds
+    else:  # a folder of an older drake-vio: the rows every cell has
+        experiment.seeds = max(1, min(_row_count(
+            out / "cells" / f"{m}__{c}" / "rows") for m, c in
+            experiment.cells()))
+    duration = facts.get("max_duration_s")
+    if isinstance(duration, (int, float)) and not isinstance(duration, bool):
+        experiment.max_duration = float(duration)
+    table = []
+    with FolderLock(out, "report"):
+        for method, condition in experiment.cells():
+            rows = out / "cells" / f"{method}__{condition}" / "rows"
+            have = sum((rows / f"{i}.json").is_file()
+                       for i in range(experiment.seeds))
+            if have < experiment.seeds:
+                raise SpecError(
+                    f"{out}: cells/{method}__{condition} holds {have} of "
+                    f"{experiment.seeds} rows; finish it with drake-vio "
+                    f"compare first")
+            table.append(cell_rows(_read_rows(rows, experiment.seeds),
+                                   method, condition, experiment))
+        write_outputs(experiment, table, out)
+    if figure is not None:
+        column = experiment.headline.metric if experiment.headline else \
+            "tracking_position"
+        if column not in comparison.CHARTS:
+            column = "tracking_position"
+        fig = comparison.grouped_chart(table, column)
+        data = comparison.svg_text(fig, column).encode("utf-8") \
+            if figure.suffix == ".svg" else comparison.png_bytes(fig)
+        write_files(figure.resolve().parent, {figure.name: data})
+    return table, experiment

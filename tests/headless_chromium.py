@@ -44,3 +44,37 @@ def screenshot(page, shot, *, window="1280,800", webgl=False,
             except subprocess.TimeoutExpired:
                 if attempt == attempts - 1:
                     raise
+
+
+# A layout probe: once the page has loaded, its widths as attributes of
+# <html>, so that the dumped DOM says whether anything overflows.
+PROBE = """<script>
+addEventListener("load", () => {
+  const root = document.documentElement;
+  let widest = 0;
+  for (const e of document.body.querySelectorAll("*")) {
+    widest = Math.max(widest, e.getBoundingClientRect().right);
+  }
+  root.setAttribute("data-scroll-width", root.scrollWidth);
+  root.setAttribute("data-client-width", root.clientWidth);
+  root.setAttribute("data-widest-right", Math.ceil(widest));
+});
+</script>"""
+
+
+def dump_dom(page, *, window="1280,900", timeout_s=60, attempts=3):
+    """The DOM of the file ``page`` after its load event, as headless
+    Chromium lays it out in a window of that size (text)."""
+    for attempt in range(attempts):
+        with tempfile.TemporaryDirectory() as profile:
+            command = [CHROMIUM, *_QUIET, f"--user-data-dir={profile}",
+                       f"--window-size={window}", "--dump-dom",
+                       page.as_uri()]
+            try:
+                return subprocess.run(command, check=True,
+                                      capture_output=True, text=True,
+                                      timeout=timeout_s).stdout
+            except subprocess.TimeoutExpired:
+                if attempt == attempts - 1:
+                    raise
+    return ""

@@ -70,6 +70,29 @@ TINY = {
      "conditions.x.methods names 'sonar'"),
     ({"conditions": {"x": {"methods": []}}}, "conditions.x.methods must"),
     ({"conditions": {"x": {"methods": "vi"}}}, "conditions.x.methods must"),
+    # the headline: every name it uses is one of the experiment's
+    ({"headline": {"method": "sonar"}}, "headline.method names 'sonar'"),
+    ({"headline": {}}, "headline.method: name the method"),
+    ({"headline": {"method": "vi", "against": "sonar"}},
+     "headline.against names 'sonar'"),
+    ({"headline": {"method": "vi", "against": ["vi"]}},
+     "headline.against names 'vi', the headline's own method"),
+    ({"headline": {"method": "vi", "metric": "speed"}},
+     "headline.metric names 'speed', which is not a metric"),
+    ({"headline": {"method": "vi", "statistic": "mean"}},
+     "headline.statistic names 'mean'"),
+    ({"headline": {"method": "vi", "conditions": ["links_2pct"]}},
+     "headline.conditions names 'links_2pct', which is not a condition"),
+    ({"headline": {"method": "vi", "conditions": []}},
+     "headline.conditions must be a name or a non-empty list"),
+    ({"headline": {"method": "vi", "colour": "red"}},
+     "unknown experiment field 'headline.colour'"),
+    ({"headline": "vi"}, "headline must be a mapping"),
+    ({"headline": {"method": "vi", "against": "proprioceptive",
+                   "conditions": ["only_vi"]}, "conditions": {
+        **TINY["conditions"], "only_vi": {"methods": ["vi"]}}},
+     "headline.conditions names 'only_vi', which has no cell of "
+     "proprioceptive"),
 ])
 def test_experiment_errors_name_the_field(change, match):
     with pytest.raises((SpecError, ScenarioError), match=match) as info:
@@ -137,7 +160,10 @@ def test_a_small_comparison_end_to_end(tmp_path):
             ["tracking_position_median"]
             > 2 * by_cell["vi", "links_1pct"]["tracking_position_median"])
     report = (tmp_path / "report.html").read_text()
-    assert "data:image/png;base64," in report and "http" not in report
+    assert "<svg" in report and "<img" not in report
+    # no resource from the network (the SVG namespace is a name, not a
+    # fetch)
+    assert "http" not in report.replace("http://www.w3.org/", "")
     assert "links_1pct" in report
     assert (tmp_path / "table.md").read_text().count("\n") == 6
 
@@ -191,24 +217,32 @@ def test_convergence_times_get_their_ecdf_figure(tmp_path):
     table = []
     for k, method in enumerate(experiment.methods):
         for condition in experiment.conditions:
+            # the methods' position times agree on links_1pct only
+            scale = 1 if condition == "links_1pct" else k + 1
             rows = [{"success": True, "observer.attitude_converged_s":
                      0.1 * (i + 1) * (k + 1),
                      "observer.position_converged_s": None if i == 0
-                     else 0.2 * i} for i in range(4)]
+                     else 0.2 * i * scale} for i in range(4)]
             table.append(cell_rows(rows, method, condition, experiment))
     assert table[0]["attitude_converged_values"] == pytest.approx(
         [0.1, 0.2, 0.3, 0.4])
     assert table[0]["position_converged_values"][0] == float("inf")
     write_outputs(experiment, table, tmp_path)
-    image = matplotlib.image.imread(tmp_path / "convergence.png")
-    assert image.shape[0] > 300 and image.shape[1] > 300
-    assert (tmp_path / "report.html").read_text().count(
-        "data:image/png;base64,") == 2
+    # one panel per condition where the methods' times differ
+    attitude = (tmp_path / "attitude_converged_ecdf.svg").read_text()
+    assert ">exact</text>" in attitude and ">links_1pct</text>" in attitude
+    position = (tmp_path / "position_converged_ecdf.svg").read_text()
+    assert ">exact</text>" in position
+    assert ">links_1pct</text>" not in position
+    report = (tmp_path / "report.html").read_text()
+    assert report.count('<figure id="ecdf-') == 2
     # without convergence times there is no such figure
     plain = [{k: v for k, v in r.items() if not k.endswith("_values")}
              for r in table]
     write_outputs(experiment, plain, tmp_path / "plain")
-    assert not (tmp_path / "plain" / "convergence.png").exists()
+    assert not list((tmp_path / "plain").glob("*_ecdf.svg"))
+    assert '<figure id="ecdf-' not in (tmp_path / "plain" /
+                                       "report.html").read_text()
 
 
 def test_a_condition_runs_only_the_methods_it_names(tmp_path, monkeypatch):

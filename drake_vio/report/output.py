@@ -79,3 +79,47 @@ def staged_output_dir(out, name="--out"):
         shutil.rmtree(old, ignore_errors=True)
         raise
     shutil.rmtree(old, ignore_errors=True)
+
+
+def write_files(folder, files, stale=()):
+    """Writes ``files`` ({name: bytes}) into ``folder`` all at once or not
+    at all: each goes to a temporary file beside its place first (never
+    through a symlink), and only when every one is written and synced are
+    they renamed into place, in order (a rename needs no space, so a full
+    disk leaves the folder as it was). Names in ``stale`` that ``files``
+    lacks are then removed (an older run's figure).
+
+    Raises:
+        OSError: one line naming the file that could not be written.
+    """
+    folder = Path(folder)
+    staged = []
+    try:
+        for name, data in files.items():
+            fd, temporary = tempfile.mkstemp(prefix=f".{name}.", dir=folder,
+                                             suffix=".partial")
+            staged.append((Path(temporary), folder / name))
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+    except OSError as e:
+        for temporary, _ in staged:
+            with contextlib.suppress(OSError):
+                temporary.unlink()
+        raise OSError(f"could not write {folder / name} ({e.strerror}); "
+                      f"the folder keeps the files it had") from None
+    except BaseException:
+        for temporary, _ in staged:
+            with contextlib.suppress(OSError):
+                temporary.unlink()
+        raise
+    umask = os.umask(0)
+    os.umask(umask)
+    for temporary, target in staged:
+        temporary.chmod(0o666 & ~umask)  # mkstemp makes it private
+        os.replace(temporary, target)  # replaces a symlink, not its target
+    for name in stale:
+        if name not in files:
+            with contextlib.suppress(FileNotFoundError):
+                (folder / name).unlink()

@@ -18,6 +18,13 @@ methods:                                          # (drake_vio/loop.py)
   vi_invariant_ekf: {loop: {estimator: invariant_ekf}}  # VI + InEKF
   proprioceptive: {loop: {feedback: proprioceptive}}
   joint_space_ik: {loop: {controller_law: joint_space_ik}}  # IK + Drake's IDC
+# The report's claim (docs/compare.md, "The headline"): the paper's scheme
+# against the two that take the pose from the encoders, per model error
+# (the VI calibration conditions have no such cells, so no claim).
+headline:
+  method: vi_hybrid
+  against: [proprioceptive, joint_space_ik]
+  metric: tracking_position
 conditions:
   exact:
     group: [link lengths, joint offsets, VI calibration]

@@ -32,6 +32,14 @@ methods:                  # the estimator: loop.estimator (drake_vio/loop.py)
     observer:
       ekf: {attitude_sigma_deg: 90.0, position_sigma_m: 0.6,
             bias_states: true}
+# The report's claim (docs/compare.md, "The headline"): how long the
+# hybrid observer takes to bring 90 % of the random starts within 1°,
+# beside its flow alone and the invariant EKF with and without Kabsch.
+headline:
+  method: hybrid
+  against: [flow_only, invariant_ekf, invariant_ekf_kabsch]
+  metric: attitude_converged
+  statistic: p90
 conditions:
   ideal:
     group: sensors

@@ -24,9 +24,16 @@ methods:                                          # (drake_vio/loop.py)
   vi_invariant_ekf: {loop: {estimator: invariant_ekf}}  # VI + InEKF
   proprioceptive: {loop: {feedback: proprioceptive}}
   joint_space_ik: {loop: {controller_law: joint_space_ik}}  # IK + Drake's IDC
+# The report's claim (docs/compare.md, "The headline"): the paper's scheme
+# against the two that take the pose from the encoders, on each machine.
+headline:
+  method: vi_hybrid
+  against: [proprioceptive, joint_space_ik]
+  metric: tracking_position
 conditions:
-# The figure's level is the condition's index along one axis: 0 torque
-# rigid, 1 hydraulic rigid, 2 + the flexible jib, 3 + 1 % link errors.
+# The level is the condition's index along one axis (the report's table
+# shows it): 0 torque rigid, 1 hydraulic rigid, 2 + the flexible jib,
+# 3 + 1 % link errors.
   torque_rigid:
     group: machine
     level: 0.0

@@ -17,6 +17,13 @@ success:
   torque.peak_demand_fraction: {max: 1.0}
 methods:
   vi_hybrid: {}
+# The report's claim (docs/compare.md, "The headline"): one method, so
+# its range over the envelope: the 90th percentile of tracking error from
+# the best sensors to the worst.
+headline:
+  method: vi_hybrid
+  metric: tracking_position
+  statistic: p90
 conditions:
   px0.3_cam10_imu100:
     group: cam10_imu100
