@@ -146,7 +146,7 @@ def test_the_chart_shows_every_seed_of_every_method_by_condition():
     assert sum(len(d) for d in dots) == 7 * 5
     heights = {tuple(np.round(d[:, 1], 6)) for d in dots}
     assert len(heights) == 7
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == [
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == [
         "vi", "encoders", "ik"]
     # 1.8 to 20.4 mm: more than a decade, so log, labelled plainly
     assert ax.get_xscale() == "log"

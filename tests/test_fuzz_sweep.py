@@ -101,7 +101,7 @@ def specs(draw):
 WORDS = (set(sweep.SPEC_FIELDS) | set(compare.EXPERIMENT_FIELDS)
          | set(SCENARIO_FIELDS) | set(METRICS)
          | {"--samples", "method name", "condition name", "conditions.",
-            "methods.", "vary.", "success."})
+            "methods.", "vary.", "success.", "headline"})
 
 
 def _one_line_naming_a_field(error):
@@ -163,7 +163,28 @@ def experiments(draw):
     if draw(st.booleans()):
         data["success"] = draw(st.dictionaries(st.sampled_from(METRICS),
                                                _bound(), max_size=1))
+    if draw(st.booleans()):
+        data["headline"] = draw(_headline(list(data["methods"]),
+                                          list(data["conditions"])))
     return data
+
+
+def _headline(methods, conditions):
+    """A headline naming the experiment's methods and conditions or
+    others, with the table's metrics or others, of any type."""
+    method = st.one_of(NAMES, st.sampled_from(methods or ["vi"]))
+    condition = st.one_of(NAMES, st.sampled_from(conditions or ["x"]))
+    return st.one_of(st.sampled_from(EXTREME), st.fixed_dictionaries(
+        {}, optional={
+            "method": method,
+            "against": st.one_of(method, st.lists(method, max_size=3)),
+            "metric": st.one_of(st.sampled_from(
+                compare.HEADLINE_METRICS + ["tracking.rms_position_error_m",
+                                            "speed"]), NUMBER),
+            "statistic": st.sampled_from(["median", "p90", "mean", 3]),
+            "conditions": st.one_of(condition, st.lists(condition,
+                                                        max_size=3)),
+            "colour": st.just("red")}))
 
 
 @settings(max_examples=80, deadline=None,
@@ -181,6 +202,12 @@ def test_experiments_load_or_fail_in_one_line(data):
         assert folder.count("__") == 1
     assert len({f"{m}__{c}".casefold() for m, c in experiment.cells()}) \
         == len(experiment.cells())
+    headline = experiment.headline
+    if headline is not None:  # it names only what the experiment has
+        assert headline.method in experiment.methods
+        assert set(headline.against) <= set(experiment.methods)
+        assert headline.metric in compare.HEADLINE_METRICS
+        assert set(headline.conditions or ()) <= set(experiment.conditions)
 
 
 @pytest.mark.parametrize("data", [

@@ -173,11 +173,15 @@ def grouped_chart(table, column):
         ax.axhline(j - 0.5, color="0.85", lw=0.8)
     ax.grid(True, axis="x", which="major", alpha=0.3)
     ax.set_xlabel(plain(f"{label} [{unit}]" if unit else label))
-    ax.set_title(plain(f"{label}: each seed a dot, the median a bar "
-                       f"(its value at the right)"), fontsize=9)
-    ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.06),
-              ncol=min(lanes, 4), fontsize=8, frameon=False)
-    fig.tight_layout()
+    ax.set_title(plain("each seed a dot, the median a bar (its value at "
+                       "the right)"), fontsize=8, color="0.3")
+    # the methods' key above the axes, a fixed height whatever the
+    # number of conditions
+    rows = math.ceil(lanes / 4)
+    fig.legend(*ax.get_legend_handles_labels(), loc="upper center",
+               ncol=min(lanes, 4), fontsize=8.5, frameon=False)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - (0.12 + 0.2 * rows)
+                           / fig.get_figheight()))
     return fig
 
 
@@ -199,19 +203,22 @@ def _same(a, b):
 def convergence_panels(table, column):
     """What the ECDFs of ``column`` show: (panel title, [(line label,
     times)]) for each condition whose methods' times differ (with one
-    method: a panel per group of conditions, a line per condition), and
-    the conditions left out because their methods agree."""
+    method: a panel per group of conditions, unless their times agree,
+    a line per condition), and the conditions left out because their
+    methods agree."""
     key = f"{column}_values"
     rows = [r for r in table if r.get(key)]
     methods = methods_of(rows)
     if not rows:
         return [], []
-    if len(methods) == 1:
+    if len(methods) == 1:  # the conditions of a group, where they differ
         groups = {}
         for r in rows:
             groups.setdefault(r["group"], []).append(
                 (r["condition"], r[key]))
-        return list(groups.items()), []
+        return [(group, lines) for group, lines in groups.items()
+                if len(lines) == 1 or not all(
+                    _same(lines[0][1], t) for _, t in lines[1:])], []
     panels, agree = [], []
     for condition in conditions_of(rows):
         lines = [(r["method"], r[key]) for r in rows
@@ -490,6 +497,10 @@ def _headline_html(headline, lines):
             f'<ul>{"".join(items)}</ul></div>')
 
 
+def _count(n, noun):
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def report_html(experiment, table, charts, convergence, lines, agree):
     """One self-contained page: the headline, the charts (inline SVG),
     the convergence ECDFs, the table by condition and the experiment."""
@@ -513,9 +524,10 @@ def report_html(experiment, table, charts, convergence, lines, agree):
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <title>drake-vio compare: {name}</title><style>{_CSS}</style></head><body>
 <h1>drake-vio compare: {name}</h1>
-<p class="sub">{len(experiment.methods)} methods ×
-{len(experiment.conditions)} conditions ({len(table)} cells) ×
-{experiment.seeds} seeds on <code>{html.escape(experiment.scenario)}</code>;
+<p class="sub">{_count(len(experiment.methods), "method")} ×
+{_count(len(experiment.conditions), "condition")}
+({_count(len(table), "cell")}) × {_count(experiment.seeds, "seed")} on
+<code>{html.escape(experiment.scenario)}</code>;
 medians and 90th percentiles over the seeds.</p>
 {_headline_html(experiment.headline, lines)}
 <div class="grid">{figures}</div>
