@@ -155,7 +155,11 @@ def grouped_chart(table, column):
                                            y + 0.45 * height],
                         color=colour, lw=3, solid_capstyle="butt",
                         zorder=4)
-            ax.annotate(plain(fmt(median)), (1.01, y),
+            # seeds without a value (a run that ended before the lap)
+            missing = row["samples"] - len(seeds)
+            text = fmt(median) + (f" ({missing} of {row['samples']} "
+                                  f"without)" if missing > 0 else "")
+            ax.annotate(plain(text), (1.01, y),
                         xycoords=("axes fraction", "data"), va="center",
                         fontsize=7.5, color=colour)
         ax.scatter([], [], s=30, marker=marker, facecolors="none",
@@ -186,7 +190,7 @@ def grouped_chart(table, column):
 
 
 def _ecdf_curve(values):
-    times = np.sort(np.minimum(np.asarray(values, dtype=float), np.inf))
+    times = np.sort(np.asarray(values, dtype=float))
     fraction = np.arange(1, times.size + 1) / times.size
     finite = np.isfinite(times)
     return (np.concatenate([[0.0], times[finite]]),
