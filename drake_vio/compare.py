@@ -550,7 +550,8 @@ def output_files(experiment, table):
                      for line in lines]}, indent=2, ensure_ascii=False,
         allow_nan=False) + "\n"
     files["report.html"] = comparison.report_html(
-        experiment, table, charts, convergence, lines, agree)
+        experiment, table, [column for column, *_ in MEASURES], charts,
+        convergence, lines, agree, skipped_note(experiment))
     return {name: (text.encode("utf-8") if isinstance(text, str) else text)
             for name, text in files.items()}
 

@@ -433,9 +433,8 @@ def _figure(svg, name):
     return f'<figure id="{name}"{width}>{element}</figure>'
 
 
-def _table_html(experiment, table, cited=()):
-    from drake_vio.compare import MEASURES
-    measures = [(c, unit) for c, _, _, unit in MEASURES]
+def _table_html(experiment, table, columns, cited=()):
+    measures = [(c, LABELS[c][1]) for c in columns]
     head1 = ('<tr><th rowspan="2">method</th><th rowspan="2">success</th>'
              + "".join(
                  f'<th colspan="2">{html.escape(LABELS[c][0])}'
@@ -505,10 +504,12 @@ def _count(n, noun):
     return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
-def report_html(experiment, table, charts, convergence, lines, agree):
+def report_html(experiment, table, columns, charts, convergence, lines,
+                agree, note=""):
     """One self-contained page: the headline, the charts (inline SVG),
-    the convergence ECDFs, the table by condition and the experiment."""
-    from drake_vio.compare import skipped_note
+    the convergence ECDFs, the table by condition (``columns``: the
+    measures, compare.MEASURES) and the experiment (compare.Experiment);
+    ``note``: the cells not run."""
     figures = "".join(_figure(svg, f"chart-{column}")
                       for column, svg in charts)
     ecdf = ""
@@ -520,7 +521,6 @@ def report_html(experiment, table, charts, convergence, lines, agree):
         ecdf += (f"<p>Convergence times are the same for every method on "
                  f"{html.escape(', '.join(agree))} (no ECDF drawn).</p>")
     name = html.escape(experiment.display_name())
-    note = skipped_note(experiment)
     cited = {"|".join(s[:3]) for line in lines for s in line["segments"]
              if not isinstance(s, str)}
     return f"""<!DOCTYPE html>
@@ -536,7 +536,7 @@ medians and 90th percentiles over the seeds.</p>
 {_headline_html(experiment.headline, lines)}
 <div class="grid">{figures}</div>
 {ecdf}
-<h2>Table</h2>{_table_html(experiment, table, cited)}
+<h2>Table</h2>{_table_html(experiment, table, columns, cited)}
 <p>{html.escape(note)}</p>
 <h2>Experiment <code>{name}</code></h2>
 <pre>{html.escape(experiment.text)}</pre>
