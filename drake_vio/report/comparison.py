@@ -521,6 +521,9 @@ def report_html(experiment, table, columns, charts, convergence, lines,
         ecdf += (f"<p>Convergence times are the same for every method on "
                  f"{html.escape(', '.join(agree))} (no ECDF drawn).</p>")
     name = html.escape(experiment.display_name())
+    quick = "" if experiment.max_duration is None else (
+        f", runs of at most {fmt(float(experiment.max_duration))} s "
+        f"(<code>--quick</code>)")
     cited = {"|".join(s[:3]) for line in lines for s in line["segments"]
              if not isinstance(s, str)}
     return f"""<!DOCTYPE html>
@@ -531,7 +534,7 @@ def report_html(experiment, table, columns, charts, convergence, lines,
 <p class="sub">{_count(len(experiment.methods), "method")} ×
 {_count(len(experiment.conditions), "condition")}
 ({_count(len(table), "cell")}) × {_count(experiment.seeds, "seed")} on
-<code>{html.escape(experiment.scenario)}</code>;
+<code>{html.escape(experiment.scenario)}</code>{quick};
 medians and 90th percentiles over the seeds.</p>
 {_headline_html(experiment.headline, lines)}
 <div class="grid">{figures}</div>
