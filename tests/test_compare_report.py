@@ -150,6 +150,7 @@ def test_the_chart_shows_every_seed_of_every_method_by_condition():
         "vi", "encoders", "ik"]
     # 1.8 to 20.4 mm: more than a decade, so log, labelled plainly
     assert ax.get_xscale() == "log"
+    assert ax.get_xlim() == pytest.approx((1.0, 50.0))  # labelled ends
     fig.canvas.draw()
     ticks = [t.get_text() for t in ax.get_xticklabels()
              if t.get_visible() and t.get_text()]

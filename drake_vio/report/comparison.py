@@ -98,6 +98,16 @@ def _log_axis(axis):
     axis.set_minor_formatter(NullFormatter())
 
 
+def _step_125(value, direction):
+    """The 1, 2, 5 × 10^k at or below (``direction`` -1) or above (+1)
+    ``value`` > 0: a log axis ends on a labelled tick."""
+    k = math.floor(math.log10(value))
+    steps = [m * 10.0**e for e in (k - 1, k, k + 1) for m in (1, 2, 5)]
+    if direction < 0:
+        return max(s for s in steps if s <= value * (1 + 1e-12))
+    return min(s for s in steps if s >= value * (1 - 1e-12))
+
+
 def _finite(values):
     return [v for v in values or () if v is not None and math.isfinite(v)]
 
@@ -167,6 +177,9 @@ def grouped_chart(table, column):
     if spans_a_decade(everything):
         ax.set_xscale("log")
         _log_axis(ax.xaxis)
+        positive = [v for v in everything if v > 0]
+        ax.set_xlim(_step_125(0.97 * min(positive), -1),
+                    _step_125(1.03 * max(positive), 1))
     else:
         top = max(everything, default=1.0)
         ax.set_xlim(0.0, 1.08 * top if top > 0 else 1.0)
