@@ -90,10 +90,22 @@ def png_bytes(fig):
     return buffer.getvalue()
 
 
-def _log_axis(axis):
-    """A log axis with plain tick labels at 1, 2, 5 × 10^k."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-    axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+def _log_axis(axis, low, high):
+    """A log axis from ``low`` to ``high`` with plain tick labels: at 1,
+    2, 5 × 10^k over up to 2.5 decades, at 10^k over up to 6, at every
+    n-th decade beyond (never more than about 7 labels)."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
+    decades = math.log10(high / low)
+    first, last = math.floor(math.log10(low)), math.ceil(math.log10(high))
+    if decades <= 2.5:
+        ticks = [m * 10.0**k for k in range(first, last + 1)
+                 for m in (1, 2, 5)]
+    else:
+        stride = max(1, math.ceil(decades / 6))
+        ticks = [10.0**k for k in range(first, last + 1)
+                 if k % stride == 0]
+    ticks = [t for t in ticks if low * (1 - 1e-9) <= t <= high * (1 + 1e-9)]
+    axis.set_major_locator(FixedLocator(ticks))
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     axis.set_minor_formatter(NullFormatter())
 
@@ -176,10 +188,11 @@ def grouped_chart(table, column):
                    edgecolors=colour, label=plain(method))
     if spans_a_decade(everything):
         ax.set_xscale("log")
-        _log_axis(ax.xaxis)
         positive = [v for v in everything if v > 0]
-        ax.set_xlim(_step_125(0.97 * min(positive), -1),
-                    _step_125(1.03 * max(positive), 1))
+        low = _step_125(0.97 * min(positive), -1)
+        high = _step_125(1.03 * max(positive), 1)
+        ax.set_xlim(low, high)
+        _log_axis(ax.xaxis, low, high)
     else:
         top = max(everything, default=1.0)
         ax.set_xlim(0.0, 1.08 * top if top > 0 else 1.0)
@@ -385,7 +398,7 @@ def headlines(headline, table):
         for k, (name, row) in enumerate(theirs):
             w = _number(row, column, statistic)
             phrase = _ratio_phrase(column, v, w)
-            segments.append(", " if k == 0 else " and ")
+            segments.append(" and " if 0 < k == len(theirs) - 1 else ", ")
             if phrase:
                 segments += [f"{phrase} {name} (",
                              *number(name, condition, w), ")"]

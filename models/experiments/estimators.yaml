@@ -34,10 +34,11 @@ methods:                  # the estimator: loop.estimator (drake_vio/loop.py)
             bias_states: true}
 # The report's claim (docs/compare.md, "The headline"): how long the
 # hybrid observer takes to bring 90 % of the random starts within 1°,
-# beside its flow alone and the invariant EKF with and without Kabsch.
+# beside its flow alone and the invariant EKF (both from the given start:
+# a Kabsch start is within 1° from its first frame).
 headline:
   method: hybrid
-  against: [flow_only, invariant_ekf, invariant_ekf_kabsch]
+  against: [flow_only, invariant_ekf]
   metric: attitude_converged
   statistic: p90
 conditions:
