@@ -128,13 +128,7 @@ def _sweep(args):
 
 
 def _compare(args):
-    from drake_vio.compare import (
-        kept_cells,
-        load_experiment,
-        run_compare,
-        skipped_note,
-        table_markdown,
-    )
+    from drake_vio.compare import kept_cells, load_experiment, run_compare
     from drake_vio.sweep import check_jobs
 
     experiment = load_experiment(args.experiment, quick=args.quick,
@@ -145,19 +139,29 @@ def _compare(args):
     table = _resumable(lambda: run_compare(experiment, out, jobs=jobs,
                                            scheduler=args.scheduler),
                        out / "cells", lambda: kept_cells(out))
-    print(table_markdown(table, skipped_note(experiment)))
+    _print_table(experiment, table)
     print(f"table.md, table.csv, figures and report.html written to "
           f"{args.out}/ (drake-vio report {args.out} rebuilds them)",
           file=sys.stderr)
 
 
+def _print_table(experiment, table):
+    """A comparison's table.md, then its headline."""
+    from drake_vio.compare import skipped_note, table_markdown
+    from drake_vio.report.comparison import headlines
+
+    print(table_markdown(table, skipped_note(experiment)))
+    for line in headlines(experiment.headline, table):
+        print(line["text"])
+
+
 def _report(args):
-    from drake_vio.compare import rebuild_report, skipped_note, table_markdown
+    from drake_vio.compare import rebuild_report
     from drake_vio.report.output import check_output_dir
 
     out = check_output_dir(args.folder, "FOLDER")
     table, experiment = rebuild_report(out, figure=args.figure)
-    print(table_markdown(table, skipped_note(experiment)))
+    _print_table(experiment, table)
     print(f"table, figures and report.html rebuilt in {args.folder}/"
           + (f"; chart written to {args.figure}" if args.figure else ""),
           file=sys.stderr)
