@@ -319,7 +319,7 @@ class _Page(HTMLParser):
             target.setdefault(self._cell[1], []).append(data.strip())
 
 
-def _check_page(page_file, conditions, window_width=1280):
+def _check_page(page_file, conditions, methods=(), window_width=1280):
     probe = page_file.with_name("probe.html")
     probe.write_text(page_file.read_text().replace("</body>",
                                                    PROBE + "</body>"))
@@ -333,8 +333,8 @@ def _check_page(page_file, conditions, window_width=1280):
     charts = [" ".join(t) for t in page.svg_text[:3]]
     assert len(charts) == 3
     for text in charts:
-        for condition in conditions:
-            assert condition in text, (condition, text[:200])
+        for name in [*conditions, *methods]:
+            assert name in text, (name, text[:200])
     assert page.headline
     for cell, printed in page.headline.items():
         assert printed[0] == page.table[cell][0], cell
@@ -345,12 +345,14 @@ def _check_page(page_file, conditions, window_width=1280):
 @pytest.mark.skipif(CHROMIUM is None, reason=SKIP_REASON)
 def test_the_report_fits_1280_px_and_its_headline_is_the_table(tmp_path):
     """In headless Chromium at 1280 px: nothing wider than the window,
-    every condition named in each chart's text, and every number of the
+    every condition and method named in each chart's text, and every
+    number of the
     headline equal to the table's cell it names; with 36 conditions of
     one method (the sensor envelope's shape) as well."""
     experiment = parse_experiment(EXPERIMENT, check_cells=False)
     write_outputs(experiment, _table(experiment), tmp_path)
-    page = _check_page(tmp_path / "report.html", experiment.conditions)
+    page = _check_page(tmp_path / "report.html", experiment.conditions,
+                       experiment.methods)
     assert len(page.headline) == 6  # 2 conditions × (vi + 2 others)
     envelope = compare.EXPERIMENT_DIR / "sensor_envelope.yaml"
     many = parse_experiment(yaml.safe_load(envelope.read_text("utf-8")),
