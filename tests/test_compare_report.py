@@ -346,9 +346,8 @@ def _check_page(page_file, conditions, methods=(), window_width=1280):
 def test_the_report_fits_1280_px_and_its_headline_is_the_table(tmp_path):
     """In headless Chromium at 1280 px: nothing wider than the window,
     every condition and method named in each chart's text, and every
-    number of the
-    headline equal to the table's cell it names; with 36 conditions of
-    one method (the sensor envelope's shape) as well."""
+    number of the headline equal to the table's cell it names; with 36
+    conditions of one method (the sensor envelope's shape) as well."""
     experiment = parse_experiment(EXPERIMENT, check_cells=False)
     write_outputs(experiment, _table(experiment), tmp_path)
     page = _check_page(tmp_path / "report.html", experiment.conditions,
