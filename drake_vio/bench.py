@@ -343,6 +343,8 @@ LOOPS = {
                  "use_error_control: true, accuracy: 1.0e-4}"),
     "realistic_rk2": (
         "realistic", "simulator: {integration_scheme: runge_kutta2}"),
+    # realistic through the rendered camera (docs/camera.md, "Cost").
+    "realistic_rendered": ("realistic_rendered", None),
 }
 
 
@@ -424,6 +426,10 @@ def run(duration=None, repeat=3):
         / rtf["paper_rk3_error_controlled"],
         "realistic_over_realistic_rk2": rtf["realistic"]
         / rtf["realistic_rk2"],
+        # The rendered camera's cost: wall per simulated second against
+        # realistic's (docs/camera.md, "Cost"; the bound is 4).
+        "realistic_rendered_cost_over_realistic": rtf["realistic"]
+        / rtf["realistic_rendered"],
     }
     # Per scenario, on the same plant, grid and integrator: the Python loop
     # over its yardstick, with and without the friction blocks in the
@@ -565,6 +571,7 @@ def main(duration=None, repeat=3):
              results["hydraulic_continuous"]),
             ("paper, RK3 1e-4", results["paper_rk3_error_controlled"]),
             ("realistic, RK2", results["realistic_rk2"]),
+            ("realistic, rendered camera", results["realistic_rendered"]),
             *((f"yardstick {name}", results["cpp_joint_space"][name])
               for name in YARDSTICKS),
             *((f"yardstick {name}, no fr.",

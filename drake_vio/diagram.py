@@ -75,7 +75,9 @@ from drake_vio.observer.sampled import SampledHybridObserver
 from drake_vio.observer.system import HybridObserver
 from drake_vio.sensors.encoders import add_encoders
 from drake_vio.sensors.imu import add_imu
+from drake_vio.sensors.rendered import add_rendered_stereo_sensor
 from drake_vio.sensors.stereo import add_stereo_landmark_sensor
+from drake_vio.sensors.tags import register_tags
 from drake_vio.trajectory import SquareTrajectory
 from drake_vio.validation import scenario_errors
 
@@ -230,8 +232,9 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     estimate_in_loop = (not joint_space
                         and wiring.feedback == "visual_inertial")
     builder = DiagramBuilder()
-    if geometry is None:
-        geometry = visualize is not None
+    rendered = estimation and scenario.stereo.model == "rendered"
+    if geometry is None or rendered:  # a rendered camera sees the arm
+        geometry = rendered or visualize is not None
     if geometry:
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder,
                                                          time_step=0.0)
@@ -252,6 +255,9 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     else:
         arm = add_hydraulic_arm(plant)
     plant.Finalize()
+    if scene_graph is not None:  # the landmarks' tags (docs/camera.md)
+        register_tags(scene_graph, scenario.landmarks,
+                      scenario.stereo.tag_size_m)
     gravity = plant.gravity_field().gravity_vector()
     state = plant.get_state_output_port(arm.model_instance)
     jib_logs = {}
@@ -279,11 +285,19 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         imu = add_imu(builder, plant, arm.imu_frame, scenario.imu)
         X_SC = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
             arm.pose_in_gripper(plant, arm.camera_frame))
-        stereo = add_stereo_landmark_sensor(
-            builder, plant, arm.camera_frame, arm.imu_frame,
-            scenario.landmarks, scenario.stereo, miscalibration=None
-            if calibration.extrinsic_error.is_zero()
+        miscalibration = (
+            None if calibration.extrinsic_error.is_zero()
             else X_SC.multiply(X_err).multiply(X_SC.inverse()))
+        if rendered:
+            stereo = add_rendered_stereo_sensor(
+                builder, plant, scene_graph, arm.camera_frame,
+                arm.imu_frame, scenario.landmarks, scenario.stereo,
+                miscalibration=miscalibration)
+        else:
+            stereo = add_stereo_landmark_sensor(
+                builder, plant, arm.camera_frame, arm.imu_frame,
+                scenario.landmarks, scenario.stereo,
+                miscalibration=miscalibration)
     encoders = add_encoders(builder, plant, arm.model_instance,
                             scenario.encoders,
                             state=None if jib is None else state)
@@ -400,6 +414,8 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
                 "landmark_count": observer.GetOutputPort("landmark_count"),
                 "normalized_residual":
                     observer.GetOutputPort("normalized_residual")})
+        if rendered:
+            ports["stereo_stats"] = stereo.GetOutputPort("frame_stats")
         ports.update({"torque": torque,
                       "controller_mode": controller.GetOutputPort("mode"),
                       "sigma_min": controller.GetOutputPort("sigma_min"),

@@ -33,8 +33,9 @@ from drake_vio.observer.system import ObserverConfig
 from drake_vio.run_status import FailureConfig
 from drake_vio.sensors.encoders import EncoderConfig
 from drake_vio.sensors.imu import ImuConfig
+from drake_vio.sensors.rendered import require_detectable, scene_range_m
 from drake_vio.sensors.stereo import StereoConfig
-from drake_vio.trajectory import SquareConfig
+from drake_vio.trajectory import SquareConfig, square_corners
 from drake_vio.validation import (
     require_positive,
     require_shape,
@@ -148,6 +149,10 @@ class Scenario:
         self.trajectory.validate("trajectory")
         self.imu.validate()
         self.stereo.validate()
+        if self.stereo.model == "rendered":
+            t = self.trajectory
+            require_detectable(self.stereo, scene_range_m(
+                self.landmarks, square_corners(t.center, t.side, t.plane)))
         self.encoders.validate()
         self.observer.validate("observer")
         self.controller.validate("controller")

@@ -45,6 +45,7 @@ from drake_vio.run_status import (
     status_of_exception,
 )
 from drake_vio.scenario import dump_scenario
+from drake_vio.sensors.rendered import stereo_metrics
 from drake_vio.sensors.stereo import visible
 from drake_vio.trajectory import square_corners
 
@@ -353,6 +354,10 @@ def metrics(scenario, handles, data, wall, s, status=None):
                   if "chamber_pressure_pa" in data else {})
     flexible = ({"arm": jib_metrics(handles, data, s, lap)}
                 if "tool_deflection_m" in s else {})
+    # The rendered camera's own measures (docs/camera.md).
+    camera = ({"stereo": stereo_metrics(data["stereo_stats"][1][-1])}
+              if "stereo_stats" in data and len(data["stereo_stats"][1])
+              else {})
     return {
         "status": status.status,
         "reason": status.reason,
@@ -398,6 +403,7 @@ def metrics(scenario, handles, data, wall, s, status=None):
         **limits,
         **hydraulics,
         **flexible,
+        **camera,
     }
 
 

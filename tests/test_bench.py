@@ -136,7 +136,8 @@ def test_run_reports_a_same_grid_ratio_per_scenario():
             / results["cpp_joint_space"][name]["realtime_factor"])
     for key in ("paper_over_cpp", "realistic_over_cpp",
                 "realistic_sampled_over_realistic",
-                "hydraulic_over_hydraulic_continuous"):
+                "hydraulic_over_hydraulic_continuous",
+                "realistic_rendered_cost_over_realistic"):
         assert math.isfinite(ratios[key]) and ratios[key] > 0
 
 

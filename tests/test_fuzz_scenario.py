@@ -76,7 +76,8 @@ def _plausible(kind):
                                 "sampled", "hybrid", "flow_only",
                                 "invariant_ekf", "hybrid_task_space",
                                 "joint_space_ik", "visual_inertial",
-                                "proprioceptive", "bogus", ""])
+                                "proprioceptive", "projected", "rendered",
+                                "bogus", ""])
     if origin is list:
         (item,) = typing.get_args(kind)
         if typing.get_origin(item) is list:  # landmarks
@@ -142,7 +143,9 @@ def test_the_fuzz_walks_the_loop_section_and_the_old_spellings():
                  "loop.calibration.model_errors.joint_offset_deg",
                  "loop.calibration.extrinsic_error.position_m",
                  "loop.calibration.landmark_map_error_m",
-                 "controller.feedback", "observer.kind"):
+                 "controller.feedback", "observer.kind", "stereo.model",
+                 "stereo.tag_size_m", "stereo.image_noise.grey_sigma",
+                 "stereo.image_noise.blur_px"):
         assert name in NAMES, name
     for gone in ("controller.law", "controller.feedback",
                  "controller.model_errors", "observer.kind",

@@ -35,6 +35,40 @@ from drake_vio.validation import (
     require_shape,
 )
 
+STEREO_MODELS = ("projected", "rendered")
+"""``StereoConfig.model``: ``projected`` projects the landmark points
+(this module); ``rendered`` renders the tags and detects them
+(drake_vio/sensors/rendered.py, docs/camera.md)."""
+MAX_RENDERED_PX = 2048
+"""Largest rendered image side (a bound a run survives: 2048² colour
+renders take about 1 s each here) [A]."""
+MAX_RENDERED_RATE_HZ = 60.0
+"""Largest rendered frame rate (about 0.1 s of work a frame) [A]."""
+MAX_TAG_SIZE_M = 2.0
+MAX_GREY_SIGMA = 50.0
+MAX_BLUR_PX = 5.0
+
+
+@dataclass
+class ImageNoiseConfig:
+    """Noise on the rendered images (``stereo.model: rendered``,
+    docs/camera.md, "Image noise"): a Gaussian blur of ``blur_px``
+    standard deviation, then white noise of ``grey_sigma`` grey levels
+    (of 255) on each pixel. Zeros: clean images."""
+
+    grey_sigma: float = 0.0
+    blur_px: float = 0.0
+
+    def validate(self, prefix="stereo.image_noise"):
+        """Raises ValueError naming the first bad field."""
+        for name, bound in (("grey_sigma", MAX_GREY_SIGMA),
+                            ("blur_px", MAX_BLUR_PX)):
+            value = float(require_nonnegative(f"{prefix}.{name}",
+                                              getattr(self, name)))
+            if value > bound:
+                raise ValueError(f"{prefix}.{name} must be <= {bound:g} "
+                                 f"(got {value:g})")
+
 
 @dataclass
 class StereoConfig:
@@ -53,6 +87,13 @@ class StereoConfig:
         pixel_noise_px: σ_uv of the left-image feature position.
         disparity_noise_px: σ_d of the disparity.
         min_depth_m: landmarks closer than this (or behind) are not seen.
+        model: ``projected`` (the points projected, the default) or
+            ``rendered`` (tags rendered and detected; ``pixel_noise_px``
+            and ``disparity_noise_px`` are then the detector's assumed
+            tag-centre and disparity noise, used for the covariance
+            only; docs/camera.md).
+        tag_size_m: the black square's side of each landmark's tag.
+        image_noise: ``ImageNoiseConfig`` of the rendered images.
     """
 
     ideal: bool = False
@@ -66,9 +107,23 @@ class StereoConfig:
     pixel_noise_px: float = 0.3
     disparity_noise_px: float = 0.3
     min_depth_m: float = 0.1
+    model: str = "projected"
+    tag_size_m: float = 0.16
+    image_noise: ImageNoiseConfig = field(default_factory=ImageNoiseConfig)
 
     def validate(self, prefix="stereo"):
         """Raises ValueError naming the first bad field."""
+        if self.model not in STEREO_MODELS:
+            raise ValueError(f"{prefix}.model must be one of "
+                             f"{', '.join(STEREO_MODELS)} (got "
+                             f"{self.model!r})")
+        size = require_positive(f"{prefix}.tag_size_m", self.tag_size_m)
+        if size > MAX_TAG_SIZE_M:
+            raise ValueError(f"{prefix}.tag_size_m must be <= "
+                             f"{MAX_TAG_SIZE_M:g} m (got {size:g})")
+        self.image_noise.validate(f"{prefix}.image_noise")
+        if self.model == "rendered":
+            self._validate_rendered(prefix)
         if self.rate_hz == 0 and self.ideal:
             pass  # continuous measurements, the paper's assumption
         elif self.rate_hz == 0:
@@ -84,6 +139,33 @@ class StereoConfig:
                       self.principal_point_px, (2,))
         for name in ("pixel_noise_px", "disparity_noise_px"):
             require_nonnegative(f"{prefix}.{name}", getattr(self, name))
+
+    def _validate_rendered(self, prefix):
+        """The rendered model's own rules (docs/camera.md)."""
+        if self.ideal or not self.rate_hz > 0:
+            raise ValueError(
+                f"{prefix}.model: rendered takes frames: it needs "
+                f"{prefix}.ideal: false and {prefix}.rate_hz > 0")
+        # ``visibility`` (point | tag) belongs to the projected model;
+        # a rendered camera sees tags, never points.
+        if getattr(self, "visibility", "tag") == "point":
+            raise ValueError(
+                f"{prefix}.visibility: point is the projected model's "
+                f"rule; {prefix}.model: rendered sees whole tags "
+                f"(visibility: tag)")
+        rate = require_positive(f"{prefix}.rate_hz", self.rate_hz)
+        if rate > MAX_RENDERED_RATE_HZ:
+            raise ValueError(f"{prefix}.rate_hz must be <= "
+                             f"{MAX_RENDERED_RATE_HZ:g} Hz with "
+                             f"{prefix}.model: rendered (got {rate:g})")
+        for name in ("width_px", "height_px"):
+            value = float(require_positive(f"{prefix}.{name}",
+                                           getattr(self, name)))
+            if value != round(value) or value > MAX_RENDERED_PX:
+                raise ValueError(
+                    f"{prefix}.{name} must be a whole number of pixels "
+                    f"<= {MAX_RENDERED_PX} with {prefix}.model: rendered "
+                    f"(got {value:g})")
 
 
 def project(p_C, config: StereoConfig):
