@@ -4,6 +4,8 @@ the pixel-centre conventions of Drake's renderer and of AprilTag 3 against
 the exact pinhole projection, the visible set against the geometric rule,
 a short closed loop, and the one-line errors of bad input."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from pupil_apriltags import Detector
@@ -162,6 +164,30 @@ def test_the_probe_names_what_does_not_load(monkeypatch):
     missing = rendered.missing_egl_packages()
     assert "libegl1" in missing and "libegl-mesa0" in missing
     assert "libgbm1" not in missing
+
+
+def test_the_replay_scene_has_a_textured_tag_per_landmark():
+    """With geometry (the replay's), each landmark's tag and plate are in
+    SceneGraph with illustration and perception roles, the tag a mesh
+    whose material maps its PNG; the projected loop is otherwise the
+    same."""
+    scenario = load_scenario(text="duration: 0.1")
+    loop = build_closed_loop(scenario, log=False, geometry=True)
+    inspector = loop.scene_graph.model_inspector()
+    names = {inspector.GetName(g): g for g in inspector.GetAllGeometryIds()}
+    for i in range(len(scenario.landmarks)):
+        for name in (f"tag_{i}", f"tag_plate_{i}"):
+            geometry = names[name]
+            assert inspector.GetIllustrationProperties(geometry) is not None
+            assert inspector.GetPerceptionProperties(geometry) is not None
+        mesh = inspector.GetShape(names[f"tag_{i}"])
+        obj = Path(mesh.source().path())
+        mtl = obj.with_suffix(".mtl").read_text()
+        png = obj.parent / mtl.split("map_Kd ")[1].split()[0]
+        assert png.is_file()
+        from PIL import Image
+
+        assert Image.open(png).mode == "RGB"
 
 
 def test_this_machine_renders():
