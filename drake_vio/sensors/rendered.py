@@ -64,9 +64,12 @@ then refined on the full one (docs/camera.md: 2–3× faster, corner RMS
 FALSE_DETECTION_PX = 3.0
 """A decoded tag whose centre is farther than this from its exact
 projection counts as a false detection [A]."""
-BORDER_PX = 1.0
+BORDER_PX = 5.0
 """Detected corners closer than this to the image's edge (or beyond it)
-discard the tag [A]."""
+discard the tag [D]: AprilTag reports a corner that the edge cuts off
+either extrapolated beyond the edge or a few pixels inside it (a true
+corner at row 485.3 of 480 came out at 477, the tag centre 3.3 px off;
+docs/camera.md, "Detection and measurement")."""
 EPIPOLAR_PX = 2.0
 """Left and right centres of one tag more than this apart in v (rows of a
 rectified pair) are not matched [A]."""
@@ -310,8 +313,7 @@ class TagStereoDetector(LeafSystem):
     def detect(self, grey):
         """{tag id: (centre [u, v], corners 4×2)} of the landmarks' tags
         decoded in a grey uint8 image with all four corners at least
-        ``BORDER_PX`` inside it (AprilTag extrapolates a corner cut off by
-        the image edge from the tag's edges; such a tag is not used).
+        ``BORDER_PX`` inside it (a tag the image edge cuts is not used).
         Ids that are no landmark's are left out; so is the second of an
         id seen twice. Nothing here knows the truth."""
         found = {}
