@@ -33,7 +33,11 @@ from drake_vio.observer.system import ObserverConfig
 from drake_vio.run_status import FailureConfig
 from drake_vio.sensors.encoders import EncoderConfig
 from drake_vio.sensors.imu import ImuConfig
-from drake_vio.sensors.rendered import require_detectable, scene_range_m
+from drake_vio.sensors.rendered import (
+    require_detectable,
+    require_tag_ids,
+    scene_range_m,
+)
 from drake_vio.sensors.stereo import StereoConfig
 from drake_vio.trajectory import SquareConfig, square_corners
 from drake_vio.validation import (
@@ -150,6 +154,7 @@ class Scenario:
         self.imu.validate()
         self.stereo.validate()
         if self.stereo.model == "rendered":
+            require_tag_ids(self.landmarks)
             t = self.trajectory
             require_detectable(self.stereo, scene_range_m(
                 self.landmarks, square_corners(t.center, t.side, t.plane)))

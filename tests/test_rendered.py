@@ -59,7 +59,13 @@ def test_the_tag_images_decode_to_their_ids(tag_id):
 
 
 def test_the_family_has_its_published_size():
-    assert tags.family_size() == 587  # tag36h11 (AprilTag 3)
+    assert tags.family_size() == tags.FAMILY_IDS == 587  # tag36h11
+
+
+def test_more_landmarks_than_ids_is_one_line():
+    with pytest.raises(ScenarioError, match=r"^landmarks: 600 landmarks"):
+        load_scenario(name=RENDERED, text="landmarks: " + str(
+            [[3.0 + 0.01 * i, 0.001 * i * i, 0.0] for i in range(600)]))
 
 
 def test_the_blur_is_a_unit_gaussian_of_its_sigma():

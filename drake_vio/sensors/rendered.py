@@ -21,7 +21,7 @@ in that same convention, so detections and the pinhole projection
 u = f x/z + c_x compare with no offset (tests/test_rendered.py pins it).
 
 A tag is used only if its id is a landmark's and its four detected
-corners lie inside the image (``BORDER_PX``). The detector also measures
+corners lie ``BORDER_PX`` inside the image. The detector also measures
 itself against the exact projection the simulation knows, without acting
 on it: its corner error and its false detections (a used tag whose
 centre is more than ``FALSE_DETECTION_PX`` from where that tag is),
@@ -29,7 +29,6 @@ output as ``frame_stats``.
 """
 
 import ctypes
-import ctypes.util
 import glob
 from functools import cache
 
@@ -59,8 +58,9 @@ BACKGROUND = (0.45, 0.45, 0.45)
 """The colour behind the tags (the ground's grey) [A]."""
 QUAD_DECIMATE = 2.0
 """AprilTag 3's quad decimation: quads found on a half-resolution image,
-then refined on the full one (docs/camera.md: 2–3× faster, corner RMS
-0.04–0.05 px at 1–2 m as with 1.0)."""
+then refined on the full one: corners as accurate as undecimated to 2 m
+(docs/camera.md, "Pixel centres"), detection faster, most on noisy
+images [D]."""
 FALSE_DETECTION_PX = 3.0
 """A decoded tag whose centre is farther than this from its exact
 projection counts as a false detection [A]."""
@@ -126,12 +126,29 @@ def require_rendering(prefix="stereo"):
                          f"pip install pupil-apriltags") from None
 
 
+CAMERA_REACH_M = 0.2
+"""A bound on the camera's distance from the tool centre point (0.16 m
+on the shipped gripper, docs/arm.md) [D]."""
+
+
 def scene_range_m(landmarks_W, path_points_W):
-    """The farthest any landmark is from any point of the path (the
-    camera rides within a few decimetres of the tool)."""
+    """A bound on how far any landmark is from the camera along the path:
+    the farthest landmark from the path's points (the corners of the
+    square, which is convex) plus ``CAMERA_REACH_M``."""
     p = np.asarray(landmarks_W, float)
     q = np.asarray(path_points_W, float)
-    return float(np.max(np.linalg.norm(p[:, None] - q[None], axis=2)))
+    return float(np.max(np.linalg.norm(p[:, None] - q[None], axis=2))
+                 + CAMERA_REACH_M)
+
+
+def require_tag_ids(landmarks_W, prefix="landmarks"):
+    """Raises ValueError when there are more landmarks than tag36h11 has
+    ids (one tag per landmark)."""
+    if len(landmarks_W) > tags.FAMILY_IDS:
+        raise ValueError(
+            f"{prefix}: {len(landmarks_W)} landmarks, but stereo.model: "
+            f"rendered gives each a tag36h11 id and the family has "
+            f"{tags.FAMILY_IDS}")
 
 
 def require_detectable(config: StereoConfig, range_m, prefix="stereo"):

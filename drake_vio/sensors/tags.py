@@ -35,6 +35,8 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 
 FAMILY = "tag36h11"
+FAMILY_IDS = 587
+"""tag36h11's ids (``family_size()`` reads it from the library)."""
 BLACK_CELLS = 8
 """Cells across the black square (tag36h11: 6 data cells + the black
 border)."""
