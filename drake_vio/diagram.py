@@ -257,7 +257,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     plant.Finalize()
     if scene_graph is not None:  # the landmarks' tags (docs/camera.md)
         register_tags(scene_graph, scenario.landmarks,
-                      scenario.stereo.tag_size_m)
+                      scenario.stereo.tag_size_m, plant.get_source_id())
     gravity = plant.gravity_field().gravity_vector()
     state = plant.get_state_output_port(arm.model_instance)
     jib_logs = {}

@@ -185,12 +185,16 @@ def black_square_corners_W(landmarks_W, tag_size_m):
                      for X in tag_poses(landmarks_W)])
 
 
-def register_tags(scene_graph, landmarks_W, tag_size_m, perception=True):
-    """Registers each landmark's tag and plate as anchored geometry of a
-    source "landmark_tags" of ``scene_graph`` (illustration; perception,
-    with render label LABEL_BASE + i, when ``perception``). Returns the
-    source id."""
-    source = scene_graph.RegisterSource("landmark_tags")
+def register_tags(scene_graph, landmarks_W, tag_size_m, source=None,
+                  perception=True):
+    """Registers each landmark's tag and plate as anchored geometry of
+    ``scene_graph`` (illustration; perception, with render label
+    LABEL_BASE + i, when ``perception``), under the geometry source
+    ``source`` (e.g. the plant's: a source of their own would give
+    SceneGraph one more input port), or a new source "landmark_tags" if
+    None. Returns the source id."""
+    if source is None:
+        source = scene_graph.RegisterSource("landmark_tags")
     plate_side = tag_size_m * TOTAL_CELLS / BLACK_CELLS + 2 * PLATE_MARGIN_M
     for i, X_WT in enumerate(tag_poses(landmarks_W)):
         tag = scene_graph.RegisterAnchoredGeometry(source, GeometryInstance(
