@@ -191,8 +191,10 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     visualizer and returns it (the run that wants one passes it; this
     module knows nothing about drawing).
 
-    SceneGraph (and the arm's geometry) is there to draw the arm: with
-    ``geometry`` (default: when there is ``visualize``). Without it the
+    SceneGraph (and the arm's geometry, with the landmarks' tags) is there
+    to draw the arm: with ``geometry`` (default: when there is
+    ``visualize``), and always for ``stereo.model: rendered``, whose
+    cameras render it (docs/camera.md). Without it the
     plant has no geometry, which changes nothing along the scenarios (the
     arm touches nothing: no other body, no self-collision on the square,
     tests/test_arm.py) but saves the continuous plant's contact queries at
