@@ -58,6 +58,22 @@ def test_the_tag_images_decode_to_their_ids(tag_id):
     assert found.tag_id == tag_id and found.hamming == 0
 
 
+def test_the_detector_reports_pixel_edges_at_integers():
+    """AprilTag 3's convention on a synthetic image: pixel i covers
+    [i, i + 1) (its centre at i + 0.5, as Drake's renderers): a black
+    square filling pixels 52..147 has its corners at 52 and 148, not at
+    51.5 and 147.5 (the integer-centre convention). Measured: 51.875 and
+    147.875 on this hard-edged image (docs/camera.md)."""
+    big = np.kron(tags.tag_image(3), np.ones((12, 12), np.uint8))
+    canvas = np.full((200, 200), 255, np.uint8)
+    canvas[40:160, 40:160] = big  # the black square: pixels 52..147
+    for decimate in (1.0, rendered.QUAD_DECIMATE):
+        (found,) = Detector(families="tag36h11",
+                            quad_decimate=decimate).detect(canvas)
+        edges = np.sort(np.unique(np.round(found.corners, 3)))
+        assert edges == pytest.approx([52.0, 148.0], abs=0.15), edges
+
+
 def test_the_family_has_its_published_size():
     assert tags.family_size() == tags.FAMILY_IDS == 587  # tag36h11
 
