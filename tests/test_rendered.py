@@ -8,12 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 from pupil_apriltags import Detector
 from pydrake.geometry import (
     Box,
     GeometryInstance,
     MakePhongIllustrationProperties,
     PerceptionProperties,
+    RenderLabel,
     Rgba,
     SceneGraph,
 )
@@ -207,8 +209,6 @@ def test_the_replay_scene_has_a_textured_tag_per_landmark():
         mtl = obj.with_suffix(".mtl").read_text()
         png = obj.parent / mtl.split("map_Kd ")[1].split()[0]
         assert png.is_file()
-        from PIL import Image
-
         assert Image.open(png).mode == "RGB"
 
 
@@ -222,8 +222,8 @@ def test_this_machine_renders():
 
 def _scene(config, landmarks=(), boxes=()):
     """A SceneGraph with the VTK renderer, ``landmarks``' tags and black
-    ``boxes`` ((size, X_WB)), and one camera of ``config`` at a pose set
-    by ``pose(X_WC)``; returns (render(X_WC) → rgba, label)."""
+    ``boxes`` ((size, X_WB)), and one camera of ``config``; returns
+    render(X_WC) → its h×w×4 colour image from camera pose X_WC."""
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
     scene_graph.AddRenderer(rendered.RENDERER, rendered.make_render_engine())
@@ -235,8 +235,6 @@ def _scene(config, landmarks=(), boxes=()):
             X_WB, Box(*size), f"box_{k}"))
         properties = PerceptionProperties()
         properties.AddProperty("phong", "diffuse", Rgba(0, 0, 0, 1))
-        from pydrake.geometry import RenderLabel
-
         properties.AddProperty("label", "id", RenderLabel(1))
         scene_graph.AssignRole(source, box, properties)
         scene_graph.AssignRole(source, box,
