@@ -393,9 +393,20 @@ def _stopped(signum):
     return 128 + signum
 
 
+def _one_line(text, limit=500):
+    """The first line of ``text`` cut to ``limit`` characters (as
+    ``validation.one_line``, which this module does not import: it would
+    bring numpy in before the signal handlers)."""
+    text = str(text).strip()
+    first = text.splitlines()[0] if text else ""
+    return (f"{first[:limit]}… ({len(first)} characters)"
+            if len(first) > limit else first)
+
+
 def main(argv=None):
-    parser = make_parser()
-    args = parser.parse_args(argv)
+    # The handlers come first: building the parser imports the sweep's
+    # module and with it pydrake (~0.7 s), and a signal then must not
+    # print pydrake's import traceback.
     handlers = {}
     for signum in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
         try:
@@ -404,31 +415,47 @@ def main(argv=None):
             pass
     _RECEIVED.clear()
     try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("drake-vio: interrupted; nothing written", file=sys.stderr)
+        return 130
+    except Terminated as e:
+        return _stopped(e.signum)
+    finally:
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
+
+
+def _main(argv):
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    try:
         args.func(args)
     except (ValueError, OSError, RuntimeError) as e:
         # A signal raised inside a Drake callback can come back as a
         # RuntimeError (the C++ frames in between do not keep its type).
         if _RECEIVED:
             return _stopped(_RECEIVED[0])
-        message = str(e).strip().splitlines()[0] if str(e).strip() else (
-            type(e).__name__)
+        message = _one_line(e) or type(e).__name__
         print(f"drake-vio: error: {message}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("drake-vio: interrupted; nothing written", file=sys.stderr)
-        return 130
-    except Terminated as e:
-        return _stopped(e.signum)
+    except SystemExit as e:
+        # pydrake raises a Drake assertion as SystemExit(message): one
+        # line and status 2 like any other error; the program's own
+        # exits (a status, or a "drake-vio …" line) pass.
+        if _RECEIVED:
+            return _stopped(_RECEIVED[0])
+        if isinstance(e.code, str) and not e.code.startswith("drake-vio"):
+            print(f"drake-vio: error: Drake assertion: "
+                  f"{_one_line(e.code)}", file=sys.stderr)
+            return 2
+        raise
     except Exception as e:  # Drake's own errors, or any other: one line
         if _RECEIVED:
             return _stopped(_RECEIVED[0])
-        text = str(e).strip()
-        print(f"drake-vio: error: {type(e).__name__}: "
-              f"{text.splitlines()[0] if text else ''}", file=sys.stderr)
+        print(f"drake-vio: error: {type(e).__name__}: {_one_line(e)}",
+              file=sys.stderr)
         return 2
-    finally:
-        for signum, handler in handlers.items():
-            signal.signal(signum, handler)
     return 0
 
 

@@ -65,6 +65,7 @@ from drake_vio.jib import (
     add_flexible_hydraulic_arm,
     compliance_for,
     jib_spring,
+    require_resolved,
     require_small_sag,
     static_sag,
     with_flex,
@@ -248,6 +249,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     if flexibility.enabled:
         jib = compliance_for(flexibility, trajectory.motion(0.0)[0],
                              _IK_GUESS)
+        require_resolved(jib, scenario.simulator.max_step_size)
         arm = add_flexible_hydraulic_arm(plant, jib)
     else:
         arm = add_hydraulic_arm(plant)

@@ -50,12 +50,23 @@ hinged 2L/3 from the tip matches both (docs/arm.md §5) [D]."""
 FLEX_RANGE_RAD = 0.5  # the joint's URDF range (not enforced) [A]
 # Bounds (docs/reliability.md): the range of frequencies the lumped model
 # and a 1 ms step resolve, and a sag the small-angle model still holds.
-MODE_HZ_RANGE = (0.5, 50.0)
+# The lowest mode is derived from the sag bound: the sag goes as 1/f², and
+# at 4 Hz it is 0.0086 rad (default position) to 0.018 rad (1.9 m, the
+# farthest) at the shipped start pose, so f >= 4·sqrt(0.018/0.1) = 1.7 Hz
+# keeps every position inside MAX_SAG_RAD there [D].
+MODE_HZ_RANGE = (2.0, 50.0)
 MAX_STIFFNESS_NM_PER_RAD = 1e9
 MAX_DAMPING_RATIO = 2.0
 MAX_DAMPING_NMS_PER_RAD = 1e8
 MAX_SAG_RAD = 0.1
 POSITION_RANGE_M = (0.1, JIB_LENGTH_M - 0.1)
+# What the scenario's step resolves (``require_resolved``, checked when the
+# loop is built, where the effective inertia I is known): ω·h of the mode
+# and (d/I)·h of its damping. Explicit steps lose stability near ω·h = 2
+# (semi-explicit Euler) and (d/I)·h = 2 (both shipped schemes); half and a
+# quarter of that keep a margin [D].
+MAX_MODE_STEP = 0.5
+MAX_DAMPING_STEP = 0.5
 
 
 @dataclass
@@ -348,6 +359,8 @@ def static_sag(plant, arm, q, stiffness, iterations=50):
         plant.SetPositions(context, q)
         new = float(plant.CalcGravityGeneralizedForces(context)[v]
                     / stiffness)
+        if not abs(new) <= 1.0:  # far outside the small-angle model (or
+            return new           # not finite): the caller refuses it
         if abs(new - theta) < 1e-15:
             return new
         theta = new
@@ -370,6 +383,29 @@ def deflection_positions(plant, arm, frame, states):
                                             frame).translation()
         out.append(float(np.linalg.norm(bent - rigid)))
     return np.array(out)
+
+
+def require_resolved(jib: JibCompliance, step_s, prefix="arm.flexibility"):
+    """Raises ValueError when the scenario's step ``step_s``
+    (``simulator.max_step_size``) cannot resolve the jib's mode or its
+    damping (``MAX_MODE_STEP``, ``MAX_DAMPING_STEP``)."""
+    omega = np.sqrt(jib.stiffness_nm_per_rad / jib.inertia_kgm2)
+    rate = jib.damping_nms_per_rad / jib.inertia_kgm2
+    if not omega * step_s <= MAX_MODE_STEP:
+        raise ValueError(
+            f"{prefix}: the jib's mode ({jib.mode_hz:.4g} Hz) is too fast "
+            f"for simulator.max_step_size = {step_s:g} s (ω·h = "
+            f"{omega * step_s:.3g} > {MAX_MODE_STEP:g}): lower mode_hz or "
+            f"stiffness_nm_per_rad to at most "
+            f"{MAX_MODE_STEP / step_s / (2 * np.pi):.3g} Hz, or the step")
+    if not rate * step_s <= MAX_DAMPING_STEP:
+        raise ValueError(
+            f"{prefix}: the jib's damping ({jib.damping_nms_per_rad:.4g} "
+            f"N·m·s/rad, d/I = {rate:.3g} /s) is too stiff for "
+            f"simulator.max_step_size = {step_s:g} s ((d/I)·h = "
+            f"{rate * step_s:.3g} > {MAX_DAMPING_STEP:g}): lower it to at "
+            f"most {MAX_DAMPING_STEP * jib.inertia_kgm2 / step_s:.3g} "
+            f"N·m·s/rad, or the step")
 
 
 def require_small_sag(theta):

@@ -31,14 +31,24 @@ cleanly (``EventStatus.ReachedTermination``) when
   the scenario's checks) makes the integrator crawl instead of failing;
   the watchdog ends such a run with a status instead of a hang.
 
+After the run, ``limits_exceeded`` (``limits_status``): a joint's speed or
+its torque demand was above ``LimitsConfig``'s tolerance of its limit for
+``for_s`` in all (judged on the logged samples: the run's figures are those
+of an arm the machine cannot be); a speed far beyond any motion of the
+machine (``DIVERGED_SPEED_FRACTION``) is ``diverged`` at once, in the
+monitor.
+
 After the run, ``not_engaged`` (``engagement_status``): the run reached
 the lap window, but the task-space controller never engaged, or was back
 in its joint-space hold when the lap window ended (the arm did not
 follow the path, whatever its other figures say).
 
 An exception raised inside the simulation (Drake's NaN checks, a block's
-own error) ends the run as ``diverged`` when it is about a non-finite
-value, else as ``error``; either way with its first line and the time.
+own error, Drake's assertions, which pydrake raises as ``SystemExit``,
+numpy's ``LinAlgError``, a division by zero, an overflow) ends the run as
+``diverged`` when it is numerical or about a non-finite value, else as
+``error``; either way with its first line (cut to ``MAX_REASON_CHARS``)
+and the time (``status_of_exception``: one door for every failure).
 """
 
 import time
@@ -48,14 +58,27 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import EventStatus
 
-from drake_vio.validation import require_positive
+from drake_vio.validation import (
+    one_line,
+    require_finite,
+    require_positive,
+)
 
 # A spool this close to ±1 is at its limit (the run monitor, and the
 # hydraulics metrics' spool_saturated_fraction).
 SPOOL_LIMIT = 0.99
 STATUSES = ("ok", "diverged", "lost_landmarks", "saturated", "stalled",
-            "not_engaged", "error")
-_NONFINITE_WORDS = ("nan", "not finite", "infinite", "non-finite")
+            "not_engaged", "limits_exceeded", "error")
+_NONFINITE_WORDS = ("nan", "not finite", "infinite", "non-finite",
+                    "allfinite", "overflow", "did not converge")
+# Exceptions that are numerical failures whatever their text.
+_NUMERICAL = (FloatingPointError, OverflowError, ZeroDivisionError,
+              np.linalg.LinAlgError)
+PACE_SLICE_S = 0.05
+DIVERGED_SPEED_FRACTION = 10.0
+"""A joint faster than this many times its URDF velocity limit is not a
+motion of the machine but a numerical blow-up: ``diverged`` at once [A]
+(the worst shipped case, the 4 Hz jib on ``hydraulic``, peaks at 2.8x)."""
 
 
 @dataclass
@@ -82,6 +105,94 @@ class FailureConfig:
                      "stall_window_s", "min_realtime_fraction"):
             require_positive(f"{prefix}.{name}", getattr(self, name))
         return self
+
+
+@dataclass
+class LimitsConfig:
+    """The scenario's ``limits``: when a run that reached its end still
+    fails (``limits_exceeded``, docs/reliability.md): a joint's speed above
+    ``speed_fraction`` x its velocity limit, or its torque demand above
+    ``demand_fraction`` x its effort limit, for ``for_s`` seconds of the
+    logged samples in all (0: a single sample).
+
+    The defaults leave the shipped scenarios (peaks 0.30x speed, 0.23x
+    demand) a factor of 3.7, and end the 4 Hz jib on ``hydraulic``
+    (issue 30: the wrist's speed above 1.1x for 0.45 s of its 4 s, peak
+    2.8x) [A]."""
+
+    speed_fraction: float = 1.1
+    demand_fraction: float = 1.1
+    for_s: float = 0.1
+
+    def validate(self, prefix="limits"):
+        for name in ("speed_fraction", "demand_fraction"):
+            value = require_positive(f"{prefix}.{name}", getattr(self, name))
+            if not 0.1 <= value <= MAX_LIMIT_FRACTION:
+                raise ValueError(
+                    f"{prefix}.{name} must be in [0.1, "
+                    f"{MAX_LIMIT_FRACTION:g}] (got {value:.6g})")
+        for_s = require_finite(f"{prefix}.for_s", self.for_s)
+        if not 0.0 <= float(for_s) <= 3600.0:
+            raise ValueError(f"{prefix}.for_s must be in [0, 3600] s (got "
+                             f"{float(for_s):.6g})")
+        return self
+
+
+MAX_LIMIT_FRACTION = DIVERGED_SPEED_FRACTION
+"""A tolerance beyond this is never reached (the monitor calls the run
+diverged first)."""
+
+
+def _time_above(t, flags):
+    """(the total time of the samples where ``flags`` holds, each counting
+    its interval to the next sample, and the cumulative time at each
+    sample)."""
+    t = np.asarray(t, dtype=float)
+    if len(t) < 2:
+        return 0.0, np.zeros(len(t))
+    dt = np.append(np.diff(t), t[-1] - t[-2])
+    cumulative = np.cumsum(np.where(flags, dt, 0.0))
+    return float(cumulative[-1]), cumulative
+
+
+def limits_status(config: LimitsConfig, t_state, v, speed_limit, names,
+                  t_torque, torque, effort):
+    """``limits_exceeded`` (a RunStatus naming the joint, the limit and
+    the time) when a logged joint speed ``v`` (rows at ``t_state``,
+    columns ``names`` with ``speed_limit``) or torque demand ``torque``
+    (rows at ``t_torque``, against ``effort``) spends ``config.for_s`` in
+    all above ``config``'s tolerance (a vibration crosses the limit
+    twice a period: the time above is summed, not required in one
+    piece); None otherwise. The status time is when that sum reached
+    ``for_s``."""
+    found = []
+    for what, t, values, limit, fraction, field in (
+            ("speed", t_state, v, speed_limit, config.speed_fraction,
+             "speed_fraction"),
+            ("torque demand", t_torque, torque, effort,
+             config.demand_fraction, "demand_fraction")):
+        values = np.abs(np.asarray(values, dtype=float))
+        if not values.size:
+            continue
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = values / np.asarray(limit, dtype=float)
+        for j, name in enumerate(names):
+            above = ratio[:, j] > fraction
+            total, cumulative = _time_above(t, above)
+            if not above.any() or total < config.for_s:
+                continue
+            k = int(np.argmax(cumulative >= config.for_s))
+            peak = float(np.nanmax(ratio[:, j]))
+            found.append((float(t[k]), (
+                f"the {name} joint's {what} was above limits.{field} = "
+                f"{fraction:g} x its limit ({float(limit[j]):g}) for "
+                f"{total:.3g} s in all, from t = "
+                f"{float(t[np.argmax(above)]):.4g} s (more than "
+                f"limits.for_s = {config.for_s:g}; peak {peak:.3g}x)")))
+    if not found:
+        return None
+    time_s, reason = min(found)
+    return RunStatus("limits_exceeded", reason, time_s)
 
 
 @dataclass
@@ -120,11 +231,24 @@ def engagement_status(mode_t, mode, lap_start_s, lap_end_s):
 
 
 def status_of_exception(error, time_s):
-    """The RunStatus of an exception raised inside ``AdvanceTo``."""
-    text = str(error).strip()
-    first = text.splitlines()[0] if text else type(error).__name__
-    nonfinite = any(word in text.lower() for word in _NONFINITE_WORDS)
-    return RunStatus("diverged" if nonfinite else "error", first, time_s)
+    """The RunStatus of an exception raised by a run (inside ``AdvanceTo``
+    or around it): ``diverged`` for a numerical failure or one about a
+    non-finite value, ``error`` otherwise; the reason is its first line,
+    cut to ``MAX_REASON_CHARS``. A pydrake assertion arrives as
+    ``SystemExit`` whose code is Drake's message."""
+    if isinstance(error, SystemExit):
+        text = str(error.code if error.code is not None else "")
+        name = "Drake assertion"
+    else:
+        text = str(error)
+        name = type(error).__name__
+    first = one_line(text) or name
+    if isinstance(error, (SystemExit, *_NUMERICAL)):
+        first = f"{name}: {first}" if first != name else name
+    numerical = isinstance(error, _NUMERICAL) or any(
+        word in text.lower() for word in _NONFINITE_WORDS)
+    return RunStatus("diverged" if numerical else "error", first,
+                     None if time_s is None else float(time_s))
 
 
 class RunMonitor:
@@ -138,10 +262,16 @@ class RunMonitor:
             False (proprioceptive feedback, the joint-space law) = the
             observer runs beside the loop for its figures only, so its
             losing the landmarks or drifting does not end the run.
+        realtime_rate: the scenario's ``simulator.target_realtime_rate``
+            (0: as fast as it goes). The monitor paces the run itself, in
+            Python, in sleeps of at most ``PACE_SLICE_S``, so that a
+            signal ends a paced run at once (Drake's own pacing sleeps in
+            C++ for as long as it takes); the watchdog leaves those
+            sleeps out.
     """
 
     def __init__(self, handles, config: FailureConfig, progress=None,
-                 estimate_in_loop=True):
+                 estimate_in_loop=True, realtime_rate=0.0):
         self._config = config
         self._estimate_in_loop = estimate_in_loop
         self._progress = progress
@@ -158,6 +288,11 @@ class RunMonitor:
             self._plant.get_joint_actuator(i).effort_limit()
             for i in self._plant.GetJointActuatorIndices(
                 self._arm.model_instance)])
+        nq = self._plant.num_positions()
+        self._speed_index = np.array([nq + j.velocity_start()
+                                      for j in self._arm.joints])
+        self._speed_limit = np.array([j.velocity_upper_limits()[0]
+                                      for j in self._arm.joints])
         self._cylinders = list(handles.cylinders)
         self._fault_since = {}
         self._next_check = 0.0
@@ -167,12 +302,33 @@ class RunMonitor:
         # tenth of its window.
         self._checkpoints = deque()
         self.status = RunStatus()
+        self._rate = float(realtime_rate)
+        self._paced_from = None
+        self._slept = 0.0
+
+    def _pace(self, t):
+        """Sleeps until the wall time since the first call reaches t /
+        rate, ``PACE_SLICE_S`` at a time (signals are handled between
+        slices, and a handler's exception ends the run)."""
+        now = time.perf_counter()
+        if self._paced_from is None:
+            self._paced_from = (now, t)
+        wall_0, t_0 = self._paced_from
+        due = wall_0 + (t - t_0) / self._rate
+        while now < due:
+            pause = min(PACE_SLICE_S, due - now)
+            time.sleep(pause)
+            after = time.perf_counter()
+            self._slept += after - now
+            now = after
 
     def __call__(self, root):
         if self._progress is not None:
             self._progress(root)
         t = root.get_time()
-        stall = self._stalled(t, time.perf_counter())
+        if self._rate > 0.0:
+            self._pace(t)
+        stall = self._stalled(t, time.perf_counter() - self._slept)
         if stall is not None:
             self.status = RunStatus("stalled", stall, t)
             return EventStatus.ReachedTermination(self._controller,
@@ -218,6 +374,14 @@ class RunMonitor:
         x = self._plant.GetPositionsAndVelocities(plant_context)
         if not np.all(np.isfinite(x)):
             return "diverged", "the arm's state became NaN or infinite"
+        speed = np.abs(x[self._speed_index]) / self._speed_limit
+        fastest = int(np.argmax(speed))
+        if speed[fastest] > DIVERGED_SPEED_FRACTION:
+            return "diverged", (
+                f"the {self._arm.joints[fastest].name()} joint moves at "
+                f"{speed[fastest]:.3g}x its velocity limit (more than "
+                f"{DIVERGED_SPEED_FRACTION:g}x: a numerical blow-up, not a "
+                f"motion of the arm)")
         if not self._estimate_in_loop:
             return self._check_tracking(root, t, plant_context)
         observer_context = self._observer.GetMyContextFromRoot(root)

@@ -30,12 +30,13 @@ from drake_vio.jib import FlexibilityConfig
 from drake_vio.landmarks import DEFAULT_LANDMARKS_W, validate_landmarks
 from drake_vio.loop import LoopConfig
 from drake_vio.observer.system import ObserverConfig
-from drake_vio.run_status import FailureConfig
+from drake_vio.run_status import FailureConfig, LimitsConfig
 from drake_vio.sensors.encoders import EncoderConfig
 from drake_vio.sensors.imu import ImuConfig
 from drake_vio.sensors.stereo import StereoConfig
 from drake_vio.trajectory import SquareConfig
 from drake_vio.validation import (
+    require_finite,
     require_positive,
     require_shape,
     scenario_errors,
@@ -46,6 +47,12 @@ SCENARIO_DIR = MODELS_DIR / "scenarios"
 MAX_RATE_HZ = 10_000.0
 MIN_PERIOD_S = 1e-4
 MAX_DURATION_S = 3600.0
+# The log period's upper bound: the monitor's and the metrics' resolution
+# (a settle time, a lost-landmark span) is the log's [A].
+MAX_LOG_PERIOD_S = 0.1
+# simulator.target_realtime_rate: 0 (as fast as it goes) or within these;
+# the slowest stays 5x above the watchdog's default rate (1 %) [A].
+REALTIME_RATE_RANGE = (0.05, 1000.0)
 
 
 @dataclass
@@ -87,6 +94,9 @@ class Scenario:
     # ideal torque (the default) or valves and cylinders.
     actuation: ActuationConfig = field(default_factory=ActuationConfig)
     failure: FailureConfig = field(default_factory=FailureConfig)
+    # When a run that reached its end still fails: joint speed or torque
+    # demand beyond its limit (run_status.LimitsConfig).
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
     # The loop's wiring: which estimator and controller, the feedback, the
     # forms of the hybrid blocks, the calibration errors (drake_vio.loop).
     loop: LoopConfig = field(default_factory=LoopConfig)
@@ -108,9 +118,10 @@ class Scenario:
             raise ValueError(f"seed must be a whole number in [0, 2^32) "
                              f"(Drake's RandomGenerator), got {self.seed!r}")
         require_positive("log_period_s", self.log_period_s)
-        if self.log_period_s < MIN_PERIOD_S:
-            raise ValueError(f"log_period_s must be >= {MIN_PERIOD_S:g} s "
-                             f"(got {self.log_period_s:g})")
+        if not MIN_PERIOD_S <= self.log_period_s <= MAX_LOG_PERIOD_S:
+            raise ValueError(f"log_period_s must be in [{MIN_PERIOD_S:g}, "
+                             f"{MAX_LOG_PERIOD_S:g}] s (got "
+                             f"{self.log_period_s:.6g})")
         for name, rate in (("imu.rate_hz", self.imu.rate_hz),
                            ("stereo.rate_hz", self.stereo.rate_hz),
                            ("encoders.rate_hz", self.encoders.rate_hz),
@@ -155,6 +166,14 @@ class Scenario:
                       self.arm.initial_joint_offset_deg, (6,))
         self.arm.flexibility.validate("arm.flexibility")
         self.failure.validate()
+        self.limits.validate()
+        rate = float(require_finite("simulator.target_realtime_rate",
+                                    self.simulator.target_realtime_rate))
+        low, high = REALTIME_RATE_RANGE
+        if rate != 0.0 and not low <= rate <= high:
+            raise ValueError(
+                f"simulator.target_realtime_rate must be 0 (as fast as it "
+                f"goes) or in [{low:g}, {high:g}] (got {rate:.6g})")
         require_positive("simulator.accuracy", self.simulator.accuracy)
         require_positive("simulator.max_step_size",
                          self.simulator.max_step_size)

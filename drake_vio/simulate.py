@@ -4,7 +4,6 @@
 writes them, the figures and the replay all at once or not at all.
 """
 
-import json
 import time
 from dataclasses import dataclass
 
@@ -33,7 +32,11 @@ from drake_vio.report.measures import (
     rise_times,
     settle_time,
 )
-from drake_vio.report.output import staged_output_dir
+from drake_vio.report.output import (
+    staged_output_dir,
+    strict_dumps,
+    with_null_reasons,
+)
 from drake_vio.report.progress import progress_monitor
 from drake_vio.report.provenance import provenance
 from drake_vio.report.tum import write_tum
@@ -42,6 +45,8 @@ from drake_vio.run_status import (
     RunMonitor,
     RunStatus,
     engagement_status,
+    limits_status,
+    one_line,
     status_of_exception,
 )
 from drake_vio.scenario import dump_scenario
@@ -55,7 +60,8 @@ class RunFailedError(RuntimeError):
 
     def __init__(self, metrics):
         super().__init__(
-            f"the run ended at t = {metrics['status_time_s']:.4g} s with "
+            f"the run ended at t = {metrics['status_time_s'] or 0.0:.4g} s "
+            f"with "
             f"status {metrics['status']}: {metrics['reason']}")
         self.metrics = metrics
 
@@ -102,7 +108,39 @@ def run_closed_loop(scenario, meshcat=None, progress=True, geometry=None,
             lambda builder, scene_graph: replay.add_visualizer(
                 builder, scene_graph, meshcat))
         handles = build_closed_loop(scenario, visualize, geometry=geometry)
-    simulator = start_simulator(scenario, handles)
+    monitor = RunMonitor(handles, scenario.failure, progress_monitor(
+        scenario.duration) if progress else None,
+        estimate_in_loop=handles.estimate_in_loop,
+        realtime_rate=scenario.simulator.target_realtime_rate)
+    simulator, status, started = None, None, []
+    try:  # one door: every failure of the run is a status
+        simulator = start_simulator(scenario, handles)
+        status = _advance(scenario, handles, simulator, monitor, started)
+    except (Exception, SystemExit) as error:
+        status = status_of_exception(error, simulator.get_context().get_time()
+                                     if simulator is not None else 0.0)
+    wall = time.perf_counter() - started[0] if started else 0.0
+    if status is None:
+        status = monitor.status
+    data = {}
+    for name, log in handles.logs.items():
+        if simulator is None:  # it never started: empty logs
+            width = log.get_input_port().size()
+            data[name] = (np.zeros(0), np.zeros((0, width)))
+            continue
+        entry = log.FindLog(simulator.get_context())
+        data[name] = (entry.sample_times().copy(), entry.data().T.copy())
+    if status.status == "ok":
+        status = _end_status(scenario, handles, data) or status
+    return ClosedLoopRun(handles, simulator, data, wall, status)
+
+
+def _advance(scenario, handles, simulator, monitor, started):
+    """Runs a started simulator to the scenario's duration under
+    ``monitor``; returns None (the monitor's status holds the outcome),
+    or ``lost_landmarks`` at t = 0 when the camera sees fewer than 3
+    landmarks from the start pose (the run is not started). Appends the
+    wall time at which the run started to ``started``."""
     context = simulator.get_mutable_context()
     # The initial estimate comes from the scenario, not from the diagram's
     # defaults, so that a diagram built for another sample can be reused.
@@ -111,42 +149,44 @@ def run_closed_loop(scenario, meshcat=None, progress=True, geometry=None,
         observer.GetMyMutableContextFromRoot(context),
         o.initial_rotation().matrix(), o.initial_velocity,
         o.initial_position)
-    estimate_in_loop = handles.estimate_in_loop
-    monitor = RunMonitor(handles, scenario.failure, progress_monitor(
-        scenario.duration) if progress else None,
-        estimate_in_loop=estimate_in_loop)
     simulator.set_monitor(monitor)
     if handles.visualizer is not None:
         handles.visualizer.StartRecording()
-    start = time.perf_counter()
-    status = None
+    started.append(time.perf_counter())
     seen = visible_landmarks(scenario, handles)
-    if sum(seen) < 3 and estimate_in_loop:  # rejected: nothing to run on
+    if sum(seen) < 3 and handles.estimate_in_loop:  # nothing to run on
         hidden = [i for i, v in enumerate(seen) if not v]
-        status = RunStatus(
+        simulator.Initialize()
+        return RunStatus(
             "lost_landmarks",
             f"from the start pose the camera sees {sum(seen)} of the "
             f"{len(seen)} landmarks (fewer than 3): landmarks {hidden} are "
             f"out of view", 0.0)
-        simulator.Initialize()
-    else:
-        try:
-            simulator.AdvanceTo(scenario.duration)
-        except RuntimeError as error:
-            status = status_of_exception(error, context.get_time())
-    wall = time.perf_counter() - start
-    if status is None:
-        status = monitor.status
-    data = {}
-    for name, log in handles.logs.items():
-        entry = log.FindLog(context)
-        data[name] = (entry.sample_times().copy(), entry.data().T.copy())
-    if status.status == "ok" and "controller_mode" in data:
+    simulator.AdvanceTo(scenario.duration)
+    return None
+
+
+def _end_status(scenario, handles, data):
+    """The status judged on the logs of a run that reached its end:
+    ``limits_exceeded`` (``run_status.limits_status``), then
+    ``not_engaged``; None when neither."""
+    arm, plant = handles.arm, handles.plant
+    n = len(arm.joints)
+    t_state, states = data["state"]
+    t_torque, torque = data["torque"]
+    effort = np.array([plant.get_joint_actuator(i).effort_limit()
+                       for i in plant.GetJointActuatorIndices(
+                           arm.model_instance)])
+    status = limits_status(
+        scenario.limits, t_state, states[:, n:2 * n],
+        [j.velocity_upper_limits()[0] for j in arm.joints],
+        [j.name() for j in arm.joints], t_torque, torque, effort)
+    if status is None and "controller_mode" in data:
         tr = scenario.trajectory
         status = engagement_status(
             *data["controller_mode"], tr.start_s,
-            tr.start_s + 4 * tr.seconds_per_side) or status
-    return ClosedLoopRun(handles, simulator, data, wall, status)
+            tr.start_s + 4 * tr.seconds_per_side)
+    return status
 
 
 def start_simulator(scenario, handles: ClosedLoop):
@@ -157,6 +197,9 @@ def start_simulator(scenario, handles: ClosedLoop):
     diagram, plant = handles.diagram, handles.plant
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
+    # The RunMonitor paces the run (in Python, so that signals end it):
+    # Drake's own pacing would sleep in C++ (docs/reliability.md).
+    simulator.set_target_realtime_rate(0.0)
     context = simulator.get_mutable_context()
     context.SetAccuracy(scenario.simulator.accuracy)
     diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
@@ -554,15 +597,78 @@ def write_results(scenario, out_dir, meshcat=None, progress=True,
             is still raised).
     """
     with staged_output_dir(out_dir) as stage:
-        handles, data, wall, status = simulate(scenario, meshcat, progress)
-        s = series(scenario, handles, data)
-        result = metrics(scenario, handles, data, wall, s, status)
+        run = None
+        try:
+            run = run_closed_loop(scenario, meshcat, progress)
+            status = run.status
+        except ValueError:  # a scenario the build refuses: one line
+            raise
+        except (Exception, SystemExit) as error:  # the build failed
+            status = status_of_exception(error, 0.0)
+        if run is None:
+            s, result = None, failed_metrics(scenario, status, 0.0)
+        else:
+            s, result = measure(scenario, run.loop, run.data, run.wall,
+                                status)
+            status = RunStatus(result["status"], result["reason"],
+                               result["status_time_s"])
         if status.status != "ok" and not keep_failed:
             raise RunFailedError(result)
-        np.savez_compressed(
-            stage / "log.npz",
-            **{f"{k}_t": v[0] for k, v in data.items()},
-            **{k: v[1] for k, v in data.items()},
+        kept = []
+        if run is not None:
+            kept = _write_outputs(scenario, run, s, result, stage, meshcat,
+                                  replay_file)
+        if kept:
+            result["warnings"].append(
+                f"--keep-failed: not written: {'; '.join(kept)}")
+        (stage / "scenario.yaml").write_text(dump_scenario(scenario))
+        (stage / "provenance.json").write_text(
+            strict_dumps(provenance(), indent=2))
+        (stage / "metrics.json").write_text(strict_dumps(result, indent=2))
+    if status.status != "ok":
+        raise RunFailedError(result)
+    return result
+
+
+def _write_outputs(scenario, run, s, result, stage, meshcat, replay_file):
+    """log.npz, the TUM files, the figures and the replay of ``run``; for
+    a failed run (``result``'s status not ok) each that cannot be made is
+    left out and named in the returned list (an ``ok`` run's failure
+    raises)."""
+    failed = result["status"] != "ok"
+    skipped = []
+    handles, data = run.loop, run.data
+    steps = [("log.npz", lambda: _write_log(stage, data, s))]
+    if s is not None:
+        steps += [
+            ("truth.tum, estimate.tum", lambda: (
+                write_tum(stage / "truth.tum", s["t"], s["X_WS"]),
+                write_tum(stage / "estimate.tum", s["t"], s["X_WS_hat"]))),
+            ("figures", lambda: figures.closed_loop_figures(
+                scenario, data, s, result, stage))]
+        if meshcat is not None and replay_file:
+            steps.append(("replay.html", lambda: (
+                _record_scene(meshcat, scenario, handles, s,
+                              plant_states(handles, data)),
+                replay.write_replay(meshcat, stage / "replay.html"))))
+    for name, step in steps:
+        if not failed:
+            step()
+            continue
+        try:
+            with np.errstate(all="ignore"):
+                step()
+        except Exception as error:
+            skipped.append(f"{name} ({one_line(error, 200)})")
+    return skipped
+
+
+def _write_log(stage, data, s):
+    """log.npz: the logs, and (when the series could be made) the tool's
+    poses and the errors."""
+    extra = {}
+    if s is not None:
+        extra = dict(
             true_tool_position=np.array([X.translation() for X in s["X_WT"]]),
             estimated_tool_position=np.array(
                 [X.translation() for X in s["X_WT_hat"]]),
@@ -577,19 +683,42 @@ def write_results(scenario, out_dir, meshcat=None, progress=True,
                                  "tracking_attitude_deg",
                                  "tracking_position_m",
                                  "tool_deflection_m") if k in s})
-        # The IMU frame's true and estimated poses, for evo and others.
-        write_tum(stage / "truth.tum", s["t"], s["X_WS"])
-        write_tum(stage / "estimate.tum", s["t"], s["X_WS_hat"])
-        figures.closed_loop_figures(scenario, data, s, result, stage)
-        if meshcat is not None and replay_file:
-            _record_scene(meshcat, scenario, handles, s,
-                          plant_states(handles, data))
-            replay.write_replay(meshcat, stage / "replay.html")
-        (stage / "scenario.yaml").write_text(dump_scenario(scenario))
-        with open(stage / "provenance.json", "w") as f:
-            json.dump(provenance(), f, indent=2)
-        with open(stage / "metrics.json", "w") as f:
-            json.dump(result, f, indent=2)
-    if status.status != "ok":
-        raise RunFailedError(result)
-    return result
+    np.savez_compressed(
+        stage / "log.npz",
+        **{f"{k}_t": v[0] for k, v in data.items()},
+        **{k: v[1] for k, v in data.items()}, **extra)
+
+
+def measure(scenario, handles, data, wall, status):
+    """(the series, metrics.json's content) of a run, never raising: when
+    the logs are too short or broken for the figures (a run that failed
+    at t = 0), the series is None and the metrics are ``failed_metrics``
+    with the run's status (an ``ok`` run whose metrics fail becomes
+    ``error``). NaN and infinite values are null (``with_null_reasons``).
+    """
+    try:
+        with np.errstate(all="ignore"):
+            s = series(scenario, handles, data)
+            result = metrics(scenario, handles, data, wall, s, status)
+    except Exception as error:
+        why = f"the metrics could not be computed ({one_line(error, 200)})"
+        if status.status == "ok":
+            status = RunStatus("error", why, scenario.duration)
+        return None, failed_metrics(scenario, status, wall, [why])
+    return s, with_null_reasons(result)
+
+
+def failed_metrics(scenario, status, wall, warnings=()):
+    """The metrics of a run that has no figures: its status, reason and
+    time, the warnings, and null for the rest."""
+    return with_null_reasons({
+        "status": status.status,
+        "reason": status.reason,
+        "status_time_s": status.time_s,
+        "scenario_duration_s": scenario.duration,
+        "wall_time_s": wall,
+        "realtime_factor": None,
+        "warnings": [*warnings, f"the run ended at t = "
+                     f"{status.time_s or 0.0:.4g} s with status "
+                     f"{status.status}: {status.reason}"],
+    })

@@ -75,6 +75,14 @@ def square_position(t, center, side, seconds_per_side, plane):
             dds / seconds_per_side**2 * delta)
 
 
+# Bounds (docs/reliability.md): a side's time that the time scaling's
+# divisions survive (its peak acceleration 5.77 side / T² stays below
+# 600 m/s² for a 1 m side: far beyond the arm, which ends limits_exceeded,
+# but finite) [D], and times within the longest run (1 h, --long aside).
+MIN_SECONDS_PER_SIDE = 0.1
+MAX_TIME_S = 3600.0
+
+
 @dataclass
 class SquareConfig:
     """The desired square: the scenario's ``trajectory`` section. The
@@ -101,9 +109,18 @@ class SquareConfig:
         require_shape(f"{prefix}.center", self.center, (3,))
         require_shape(f"{prefix}.rpy_deg", self.rpy_deg, (3,))
         require_positive(f"{prefix}.side", self.side)
-        require_positive(f"{prefix}.seconds_per_side", self.seconds_per_side)
-        require_nonnegative(f"{prefix}.start_s", require_shape(
+        seconds = require_positive(f"{prefix}.seconds_per_side",
+                                   self.seconds_per_side)
+        if not MIN_SECONDS_PER_SIDE <= seconds <= MAX_TIME_S:
+            raise ValueError(
+                f"{prefix}.seconds_per_side must be in "
+                f"[{MIN_SECONDS_PER_SIDE:g}, {MAX_TIME_S:g}] s (got "
+                f"{seconds:.6g})")
+        start = require_nonnegative(f"{prefix}.start_s", require_shape(
             f"{prefix}.start_s", self.start_s, ()))
+        if not float(start) <= MAX_TIME_S:
+            raise ValueError(f"{prefix}.start_s must be <= {MAX_TIME_S:g} s "
+                             f"(got {float(start):.6g})")
         if self.plane not in _PLANES:
             raise ValueError(f"{prefix}.plane must be one of "
                              f"{', '.join(_PLANES)} (got {self.plane!r})")

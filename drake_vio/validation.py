@@ -8,6 +8,20 @@ import contextlib
 
 import numpy as np
 
+MAX_REASON_CHARS = 500
+"""A reason (or any error line) is cut to this many characters: a huge
+value or a long message stays one readable line (docs/reliability.md)."""
+
+
+def one_line(text, limit=MAX_REASON_CHARS):
+    """The first line of ``text``, cut to ``limit`` characters (with an
+    ellipsis and the length it had)."""
+    text = str(text).strip()
+    first = text.splitlines()[0] if text else ""
+    if len(first) > limit:
+        first = f"{first[:limit]}… ({len(first)} characters)"
+    return first
+
 
 class ScenarioError(ValueError):
     """A bad scenario (or sweep) field: one line that names the field as
@@ -20,10 +34,10 @@ def scenario_errors():
     """Re-raises a ValueError from inside as a one-line ScenarioError."""
     try:
         yield
-    except ScenarioError:
-        raise
+    except ScenarioError as e:
+        raise ScenarioError(one_line(e)) from None
     except ValueError as e:
-        raise ScenarioError(str(e).strip().splitlines()[0]) from None
+        raise ScenarioError(one_line(e)) from None
 
 
 def require_finite(name, value):

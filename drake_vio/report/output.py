@@ -1,6 +1,8 @@
 """Writing a run's results all at once or not at all."""
 
 import contextlib
+import json
+import math
 import os
 import shutil
 import tempfile
@@ -79,3 +81,41 @@ def staged_output_dir(out, name="--out"):
         shutil.rmtree(old, ignore_errors=True)
         raise
     shutil.rmtree(old, ignore_errors=True)
+
+
+def json_ready(tree, prefix=""):
+    """(``tree`` with every NaN or infinite float replaced by None, the
+    dotted names of those replaced): strict JSON has no NaN or Infinity
+    (docs/reliability.md, "JSON"). Numpy scalars become Python numbers."""
+    names = []
+
+    def clean(value, name):
+        if isinstance(value, dict):
+            return {k: clean(v, f"{name}{k}.") for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [clean(v, f"{name}{i}.") for i, v in enumerate(value)]
+        if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+            value = value.item()  # a numpy scalar
+        if isinstance(value, float) and not math.isfinite(value):
+            names.append(name.rstrip("."))
+            return None
+        return value
+    return clean(tree, prefix), names
+
+
+def strict_dumps(tree, **kwargs):
+    """``json.dumps`` of ``tree`` made ``json_ready`` (raises on anything
+    that is still not strict JSON)."""
+    return json.dumps(json_ready(tree)[0], allow_nan=False, **kwargs)
+
+
+def with_null_reasons(metrics):
+    """``metrics`` made ``json_ready``, with ``non_finite`` (when any) the
+    dotted names of the values that were NaN or infinite and are null."""
+    clean, names = json_ready(metrics)
+    if names:
+        clean["non_finite"] = names
+        clean.setdefault("warnings", []).append(
+            f"{len(names)} value(s) were NaN or infinite and are null: "
+            f"{', '.join(names[:5])}{' …' if len(names) > 5 else ''}")
+    return clean
