@@ -459,7 +459,9 @@ if sys.argv[2] != "none":
     scenario.duration = float(sys.argv[2])
 _, _, wall, status = simulate(scenario, progress=False)
 print(json.dumps({"wall_s": wall, "simulated_s": scenario.duration,
-                  "status": status.status}))
+                  "status": status.status,
+                  "reason": getattr(status, "reason", None),
+                  "time_s": getattr(status, "time_s", None)}))
 """
 
 
@@ -473,7 +475,18 @@ def _loop_in_checkout(checkout, name, duration, text=None):
         tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
         raise RuntimeError(f"bench --against: the run in {checkout} "
                            f"failed: {tail}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    run = json.loads(done.stdout.strip().splitlines()[-1])
+    if run.get("status") != "ok":
+        raise RuntimeError(
+            f"bench --against: the {name} run in {checkout} ended with "
+            f"status {run.get('status')} at t = {run.get('time_s')} s "
+            f"({run.get('reason')}): only runs that end ok are timed")
+    return run
+
+
+# The files that make a source tree a drake-vio checkout.
+_CHECKOUT_FILES = ("drake_vio/__init__.py", "drake_vio/scenario.py",
+                   "drake_vio/simulate.py")
 
 
 # The loops --against times: paper and realistic, and hydraulic when both
@@ -508,12 +521,19 @@ def against(other, duration=None, repeat=3, text=None, loops=None):
                              f"{', '.join(AGAINST_LOOPS)}")
     here = Path(__file__).resolve().parent.parent
     other = Path(other).resolve()
-    if not (other / "drake_vio" / "__init__.py").is_file():
-        raise ValueError(f"--against: {other} has no drake_vio package; "
-                         f"give the root of a checkout (git worktree add)")
+    missing = [f for f in _CHECKOUT_FILES if not (other / f).is_file()]
+    if missing:
+        raise ValueError(f"--against: {other} is not a drake-vio checkout "
+                         f"(no {', '.join(missing)}); give the root of one "
+                         f"(git worktree add)")
     names = [name for name in AGAINST_LOOPS
              if (loops is None or name in loops)
              and _has_scenario(here, name) and _has_scenario(other, name)]
+    if not names:
+        raise ValueError(f"--against: {other} and this checkout share none "
+                         f"of the loops asked for "
+                         f"({', '.join(loops or AGAINST_LOOPS)}): nothing "
+                         f"to time")
     walls = {(side, name): [] for side in ("this", "other")
              for name in names}
     sides = [("this", here), ("other", other)]

@@ -9,7 +9,9 @@ the SHA-256 of that text in a comment, so a test can check that the
 committed ``diagrams/closed_loop.svg`` matches the code without Graphviz.
 """
 
+import contextlib
 import hashlib
+import os
 import re
 import shutil
 import subprocess
@@ -59,20 +61,52 @@ def svg_digest(svg_text):
 
 def write_block_diagram(out, scenario_name="realistic"):
     """Renders the closed loop of the built-in scenario ``scenario_name``
-    to ``out`` (SVG) with Graphviz's ``dot`` and writes the normalized DOT
-    text beside it."""
-    dot_binary = shutil.which("dot")
-    if dot_binary is None:
-        raise ValueError("drake-vio diagram needs Graphviz's dot program "
-                         "(apt-get install graphviz)")
+    in the format ``out``'s suffix names: ``.svg`` (Graphviz's ``dot``;
+    the normalized DOT text is written beside it, as the committed pairs
+    in diagrams/ are) or ``.dot`` (the DOT text alone). Each file is
+    written whole (a temporary file renamed over it) and never through a
+    symbolic link."""
     out = Path(out)
+    suffix = out.suffix.lower()
+    if suffix not in (".svg", ".dot"):
+        raise ValueError(f"--out: {out} must end in .svg (the rendered "
+                         f"diagram) or .dot (its Graphviz text)")
     if not out.resolve().parent.is_dir():
         raise ValueError(f"--out: the folder {out.resolve().parent} does "
                          f"not exist")
+    targets = [out] if suffix == ".dot" else [out, out.with_suffix(".dot")]
+    for target in targets:
+        if target.is_symlink():
+            raise ValueError(f"--out: {target} is a symbolic link; name the "
+                             f"file itself")
+        if target.exists() and not target.is_file():
+            raise ValueError(f"--out: {target} is not a file")
+    dot_binary = shutil.which("dot")
+    if suffix == ".svg" and dot_binary is None:
+        raise ValueError("drake-vio diagram needs Graphviz's dot program "
+                         "(apt-get install graphviz) for an SVG; --out "
+                         "x.dot writes the DOT text without it")
     dot = closed_loop_dot(load_scenario(name=scenario_name))
+    if suffix == ".dot":
+        _write_whole(out, dot)
+        return
     svg = subprocess.run([dot_binary, "-Tsvg"], input=dot, text=True,
                          capture_output=True, check=True).stdout
     marker = f"<!-- {_MARK}{dot_digest(dot)} -->\n"
     svg = svg.replace("<svg", marker + "<svg", 1)
-    out.write_text(svg, encoding="utf-8")
-    out.with_suffix(".dot").write_text(dot, encoding="utf-8")
+    _write_whole(out, svg)
+    _write_whole(out.with_suffix(".dot"), dot)
+
+
+def _write_whole(path, text):
+    """``path`` replaced by ``text`` at once: written beside it, then
+    renamed over it (a rename replaces a symbolic link, never its
+    target)."""
+    temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        temporary.write_text(text, encoding="utf-8")
+        os.replace(temporary, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            temporary.unlink()
+        raise

@@ -10,6 +10,7 @@ import json
 import os
 import signal
 import sys
+import warnings
 
 
 def _run_and_report(args, run, live=False):
@@ -77,7 +78,7 @@ def _simulate(args):
 def _writable_out(name):
     """The --out folder of a resumable run, checked writable."""
     from drake_vio.report.output import check_output_dir
-    out = check_output_dir(name)
+    out = check_output_dir(name, run=False)
     if out.exists() and not os.access(out, os.W_OK):
         raise ValueError(f"--out: {out} is not writable")
     if not os.access(out.resolve().parent, os.W_OK):
@@ -307,7 +308,8 @@ def make_parser():
     diagram = commands.add_parser(
         "diagram", help="render the closed-loop block diagram (Graphviz)")
     diagram.add_argument("--out", default="diagrams/closed_loop.svg",
-                         help="SVG file (default: %(default)s)")
+                         help="an .svg file (with its .dot text beside it) "
+                              "or a .dot file (default: %(default)s)")
     diagram.add_argument("--scenario-name", default="realistic",
                          choices=("realistic", "hydraulic"),
                          help="the loop of this built-in scenario (default: "
@@ -427,6 +429,9 @@ def main(argv=None):
 
 
 def _main(argv):
+    # numpy's RuntimeWarnings (an overflow in a diverging run) would break
+    # the one-line rule: the run's status says what happened.
+    warnings.simplefilter("ignore", RuntimeWarning)
     parser = make_parser()
     args = parser.parse_args(argv)
     try:

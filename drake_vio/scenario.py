@@ -14,6 +14,7 @@ named in messages as they were written (docs/reliability.md, "Bounds").
 """
 
 import dataclasses
+import os
 import types
 import typing
 from dataclasses import dataclass, field
@@ -276,13 +277,53 @@ def _check_value(value, kind, name, what="scenario field"):
                          f"{value!r})")
 
 
+# Size limits of YAML input (docs/reliability.md, "Size limits") [A]: far
+# above any scenario or spec (the largest shipped is ~4 kB, ~300 values).
+MAX_YAML_BYTES = 1_000_000
+MAX_YAML_VALUES = 100_000
+"""Values a document may expand to, every alias counted as often as it is
+used (an alias bomb of a few hundred bytes expands to billions)."""
+MAX_TEXT_CHARS = 10_000
+"""The longest text value (a name, a path)."""
+
+
+def _check_size(node):
+    """Raises ValueError when the composed YAML ``node`` expands to more
+    than MAX_YAML_VALUES values or holds a text longer than MAX_TEXT_CHARS
+    (aliases walked, within the budget, without building anything)."""
+    budget = MAX_YAML_VALUES
+    stack = [node]
+    while stack:
+        item = stack.pop()
+        budget -= 1
+        if budget < 0:
+            raise ValueError(
+                f"the YAML expands to more than {MAX_YAML_VALUES} values "
+                f"(YAML aliases count each time they are used); write it "
+                f"out plainly")
+        if isinstance(item, yaml.ScalarNode):
+            if len(item.value) > MAX_TEXT_CHARS:
+                raise ValueError(
+                    f"a value of {len(item.value)} characters at "
+                    f"line {item.start_mark.line + 1} (at most "
+                    f"{MAX_TEXT_CHARS})")
+        elif isinstance(item, yaml.SequenceNode):
+            stack.extend(item.value)
+        elif isinstance(item, yaml.MappingNode):
+            for key, value in item.value:
+                stack.extend((key, value))
+
+
 class _UniqueKeyLoader(yaml.SafeLoader):
     """A SafeLoader that rejects a key given twice in one mapping (plain
-    YAML keeps the last one silently)."""
+    YAML keeps the last one silently); merge keys (``<<: *base``) merge
+    as YAML says, the mapping's own keys winning."""
 
     def construct_mapping(self, node, deep=False):
         seen = set()
         for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
             key = self.construct_object(key_node, deep=deep)
             if key in seen:
                 raise ValueError(
@@ -293,10 +334,19 @@ class _UniqueKeyLoader(yaml.SafeLoader):
 
 
 def load_yaml(text, source):
-    """``text`` parsed as YAML (duplicate keys rejected); ValueError with
-    one line naming ``source`` otherwise."""
+    """``text`` parsed as YAML (duplicate keys rejected, the size limits
+    checked before anything is built); ValueError with one line naming
+    ``source`` otherwise."""
+    if len(text) > MAX_YAML_BYTES:
+        raise ValueError(f"{source}: {len(text)} characters of YAML (at "
+                         f"most {MAX_YAML_BYTES})")
+    loader = _UniqueKeyLoader(text)
     try:
-        return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_size(node)
+        return loader.construct_document(node)
     except ValueError as e:
         raise ValueError(f"{source}: {e}") from None
     except yaml.YAMLError as e:
@@ -304,6 +354,35 @@ def load_yaml(text, source):
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise ValueError(f"{source} is not valid YAML{where}: "
                          f"{getattr(e, 'problem', e)}") from None
+    except RecursionError:
+        raise ValueError(f"{source}: nested too deeply") from None
+    finally:
+        loader.dispose()
+
+
+def read_text_file(path, name="--scenario"):
+    """The UTF-8 text of the regular file ``path`` (a FIFO, a device or
+    a folder is refused before reading; at most MAX_YAML_BYTES)."""
+    import stat
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as e:
+        raise ValueError(f"{name}: cannot read {path}: {e.strerror}") from None
+    if not stat.S_ISREG(mode):
+        raise ValueError(f"{name}: {path} is not a regular file")
+    try:
+        with open(path, "rb") as f:
+            content = f.read(MAX_YAML_BYTES + 1)
+    except OSError as e:
+        raise ValueError(f"{name}: cannot read {path}: {e.strerror}") from None
+    if len(content) > MAX_YAML_BYTES:
+        raise ValueError(f"{name}: {path} is larger than {MAX_YAML_BYTES} "
+                         f"bytes")
+    try:
+        return content.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"{name}: {path} is not a text (UTF-8) YAML "
+                         f"file") from None
 
 
 # Fields that moved, by their old spelling (a path in the YAML) → their
@@ -469,14 +548,7 @@ def _load_scenario(filename, name, text, allow_long):
                          "both")
     path = Path(filename) if filename is not None else scenario_file(
         name or "paper")
-    try:
-        content = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise ValueError(f"--scenario: cannot read {path}: "
-                         f"{e.strerror}") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"--scenario: {path} is not a text (UTF-8) YAML "
-                         f"file") from None
+    content = read_text_file(path)
     if "\x00" in content:
         raise ValueError(f"--scenario: {path} is not a text YAML file")
     scenario = Scenario()

@@ -51,6 +51,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from drake_vio.report.output import LOCK_NAME, json_ready, strict_dumps
 from drake_vio.scenario import (
     RUNTIME,
     SCENARIO_DIR,
@@ -58,8 +59,10 @@ from drake_vio.scenario import (
     dump_scenario,
     load_scenario,
     load_yaml,
+    read_text_file,
     schema_fields,
 )
+from drake_vio.validation import one_line
 
 DISTRIBUTIONS = ("uniform_so3", "uniform_box", "integers", "uniform",
                  "choice", "random_signs")
@@ -111,7 +114,6 @@ FLEXIBILITY_METRICS = (
 # Fixed-length lists, flattened to name.0, name.1, ...
 LIST_METRICS = {"tracking.window_s": 2, "torque.peak_abs_nm": 6,
                 "torque.effort_limit_nm": 6}
-LOCK_NAME = ".drake-vio.lock"
 
 
 class SpecError(ValueError):
@@ -231,11 +233,7 @@ def read_yaml_file(path, what):
     SpecError naming the file and ``what`` it should be otherwise."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise SpecError(f"{path}: cannot read the {what}: "
-                        f"{getattr(e, 'strerror', None) or e}") from None
-    try:
+        text = read_text_file(path, what)
         return text, load_yaml(text, str(path))
     except ValueError as e:
         raise SpecError(str(e)) from None
@@ -335,8 +333,14 @@ def parse_spec(data, source="spec", samples=None, base=None,
         if not isinstance(name, str) or not name:
             raise SpecError(f"{source}: vary: a field name must be text, "
                             f"got {name!r}")
-        spec.vary[name] = _check_distribution(f"{source}: vary.{name}",
-                                              distribution)
+        for other in spec.vary:
+            if overlapping(name, other):
+                raise SpecError(
+                    f"{source}: vary.{other} and vary.{name} overlap (one "
+                    f"is inside the other, and a draw of one would "
+                    f"overwrite the other's): vary each field once")
+        spec.vary[name] = _check_distribution(
+            f"{source}: vary.{name}", copy.deepcopy(distribution))
     spec.success = _check_success(spec.success, source)
     # Every varied field must be a scenario field that takes the values:
     # the first sample is loaded now, then every choice and the ends of
@@ -347,6 +351,14 @@ def parse_spec(data, source="spec", samples=None, base=None,
         raise SpecError(f"{source}: sample 0: {e}") from None
     _check_draws(spec, source)
     return spec
+
+
+def overlapping(a, b):
+    """Whether the dotted field names ``a`` and ``b`` are the same field
+    or one holds the other (``controller`` and ``controller.k_d``)."""
+    a, b = a.split("."), b.split(".")
+    n = min(len(a), len(b))
+    return a[:n] == b[:n]
 
 
 def _check_success(success, source):
@@ -562,20 +574,29 @@ def sample_scenario(spec, index):
     return _load_values(spec, sample_values(spec, index))
 
 
+class InputChangedError(ValueError):
+    """The scenario file cannot be read or no longer holds the content the
+    spec was checked with: the row is an error now, and is run again by a
+    resume once the file is back (docs/sweep.md, "Resuming")."""
+
+
 def _load_values(spec, values):
-    """The scenario with the varied ``values`` set over the overrides."""
+    """The scenario with the varied ``values`` set over the overrides
+    (copied: loading never writes into the spec's own values)."""
     if spec.scenario_file:
         try:
             content = Path(spec.scenario_file).read_bytes()
         except OSError as e:
-            raise ValueError(f"scenario: cannot read {spec.scenario_file} "
-                             f"({e.strerror})") from None
+            raise InputChangedError(
+                f"scenario: cannot read {spec.scenario_file} "
+                f"({e.strerror})") from None
         if hashlib.sha256(content).hexdigest()[:16] != spec.scenario_sha:
-            raise ValueError(f"scenario: {spec.scenario_file} changed since "
-                             f"the sweep was checked; rerun the sweep")
+            raise InputChangedError(
+                f"scenario: {spec.scenario_file} changed since the sweep "
+                f"was checked; rerun the sweep")
     tree = {}
     for name, value in values.items():
-        _set_dotted(tree, name, value)
+        _set_dotted(tree, name, copy.deepcopy(value))
     text = yaml.safe_dump(merged(spec.overrides, tree))
     key = (spec.scenario, spec.scenario_sha, text, spec.allow_long)
     scenario = _LOADED.get(key)
@@ -690,7 +711,7 @@ def run_sample(spec, index, reuse=True):
         else:
             row[name] = value
     try:
-        from drake_vio.simulate import metrics, series, simulate
+        from drake_vio.simulate import measure, simulate
         if spec.code and spec.code != code_version():
             raise RuntimeError(f"this worker runs other drake-vio code "
                                f"({code_version()}) than the sweep's "
@@ -699,15 +720,22 @@ def run_sample(spec, index, reuse=True):
         handles = _handles_for(scenario) if reuse else None
         handles, data, wall, status = simulate(
             scenario, progress=False, handles=handles)
-        result = metrics(scenario, handles, data, wall,
-                         series(scenario, handles, data), status)
+        result = measure(scenario, handles, data, wall, status)[1]
         row.update(flatten(result))
         row["status"], row["reason"] = result["status"], result["reason"]
-    except Exception as error:  # a failure is a row, never a crash
-        text = str(error).strip()
+    # A failure is a row, never a crash: pydrake raises Drake's
+    # assertions as SystemExit, which is not an Exception.
+    except (Exception, SystemExit) as error:
         row["status"] = "error"
-        row["reason"] = (f"{type(error).__name__}: "
-                         f"{text.splitlines()[0] if text else ''}")
+        if isinstance(error, SystemExit):
+            row["reason"] = f"Drake assertion: {one_line(error.code)}"
+        else:
+            row["reason"] = f"{type(error).__name__}: {one_line(error)}"
+        if isinstance(error, InputChangedError):
+            row["input_changed"] = True  # rerun once the input is back
+    row, names = json_ready(row)
+    if names:
+        row["non_finite"] = "; ".join(names)
     row["success"] = succeeded(row, spec.success)
     row["sample_wall_s"] = time.perf_counter() - start
     return row
@@ -1054,7 +1082,7 @@ def write_table(spec, rows, out, summary):
     temporary = out / f".summary.png.tmp-{os.getpid()}.png"
     sweep_figure(rows, summary, temporary)
     os.replace(temporary, out / "summary.png")
-    _write_atomic(out / "summary.json", json.dumps(summary, indent=2))
+    _write_atomic(out / "summary.json", strict_dumps(summary, indent=2))
     _write_atomic(out / "runs.csv", buffer.getvalue())
 
 
@@ -1086,7 +1114,16 @@ class FolderLock:
         self._made = not self.folder.exists()
         self.folder.mkdir(parents=True, exist_ok=True)
         for _ in range(20):
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:  # never through a symbolic link (it would clobber its
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT  # target)
+                             | os.O_NOFOLLOW, 0o644)
+            except OSError as e:
+                if self.path.is_symlink():
+                    raise SpecError(
+                        f"--out: {self.path} is a symbolic link; remove it "
+                        f"(a lock is never opened through one)") from None
+                raise SpecError(f"--out: cannot open {self.path} "
+                                f"({e.strerror})") from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -1214,7 +1251,8 @@ def _run_locked(spec, out, jobs, scheduler, progress, progress_every, pool):
         except (OSError, ValueError):
             continue  # a half-written row from an interruption: rerun it
         if isinstance(row, dict) and isinstance(row.get("index"), int) \
-                and 0 <= row["index"] < spec.samples:
+                and 0 <= row["index"] < spec.samples \
+                and not row.get("input_changed"):  # else: run it again
             rows[row["index"]] = row
     todo_count = spec.samples - len(rows)
     todo = (i for i in range(spec.samples) if i not in rows)
@@ -1229,12 +1267,13 @@ def _run_locked(spec, out, jobs, scheduler, progress, progress_every, pool):
         for row in stream:
             if not marker.exists():  # the first row: nothing written before
                 rows_dir.mkdir(parents=True, exist_ok=True)
-                _write_atomic(rows_dir / "state.json", json.dumps(
+                _write_atomic(rows_dir / "state.json", strict_dumps(
                     {**spec.state(), "digest": digest,
                      "scenario_file": spec.scenario_file,
                      "spec_source": spec.source}, indent=2))
                 _write_atomic(marker, digest + "\n")
-            _write_atomic(rows_dir / f"{row['index']}.json", json.dumps(row))
+            _write_atomic(rows_dir / f"{row['index']}.json",
+                          strict_dumps(row))
             rows[row["index"]] = row
             failed += not row["success"]
             done_now += 1

@@ -9,10 +9,12 @@ import tempfile
 from pathlib import Path
 
 
-def check_output_dir(out, name="--out"):
+def check_output_dir(out, name="--out", run=True):
     """Returns ``out`` as a Path, or raises ValueError if it is empty, the
     root, the working directory itself, a symlink, a file, or its parent
-    folder does not exist (a results folder is replaced whole)."""
+    folder does not exist (a results folder is replaced whole); with
+    ``run`` (a run's folder, not a sweep's) also unless it is the run's own
+    (``check_own_folder``)."""
     if str(out).strip() == "":
         raise ValueError(f"{name}: give a folder name (got an empty one)")
     out = Path(out)
@@ -33,7 +35,42 @@ def check_output_dir(out, name="--out"):
             f"or choose another output folder")
     if out.exists() and not out.is_dir():
         raise ValueError(f"{name}: {out} is a file, not a folder")
+    if run:
+        check_own_folder(out, name)
     return out
+
+
+LOCK_NAME = ".drake-vio.lock"
+# What a sweep's or a comparison's folder holds (never a run's).
+_NOT_A_RUN = ("rows", "cells", "runs.csv", "summary.json", "table.csv",
+              LOCK_NAME)
+
+
+def check_own_folder(out, name="--out"):
+    """Raises ValueError unless ``out`` is missing, empty or a run's own
+    results (it holds metrics.json and nothing of a sweep or a comparison,
+    nor a lock): a run replaces its folder whole, and must not delete a
+    sweep's rows or a folder someone else wrote (docs/reliability.md)."""
+    out = Path(out)
+    if not out.is_dir():
+        return
+    try:
+        entries = {p.name for p in out.iterdir()}
+    except OSError as e:
+        raise ValueError(f"{name}: cannot read {out} ({e.strerror})") from None
+    if not entries:
+        return
+    held = sorted(entries.intersection(_NOT_A_RUN))
+    if held:
+        what = ("is in use or kept by a drake-vio sweep or comparison"
+                if LOCK_NAME in held else
+                "holds a drake-vio sweep or comparison")
+        raise ValueError(f"{name}: {out} {what} ({', '.join(held)}); a run "
+                         f"replaces its folder whole: choose another one")
+    if "metrics.json" not in entries:
+        raise ValueError(f"{name}: {out} holds files that no drake-vio run "
+                         f"wrote (no metrics.json); a run replaces its "
+                         f"folder whole: choose an empty or new folder")
 
 
 @contextlib.contextmanager
@@ -51,6 +88,11 @@ def staged_output_dir(out, name="--out"):
     try:
         yield stage
     except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    try:  # a sweep may have taken the folder meanwhile
+        check_own_folder(out, name)
+    except ValueError:
         shutil.rmtree(stage, ignore_errors=True)
         raise
     if not out.exists():
