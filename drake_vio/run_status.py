@@ -75,10 +75,13 @@ _NONFINITE_WORDS = ("nan", "not finite", "infinite", "non-finite",
 _NUMERICAL = (FloatingPointError, OverflowError, ZeroDivisionError,
               np.linalg.LinAlgError)
 PACE_SLICE_S = 0.05
-DIVERGED_SPEED_FRACTION = 10.0
+DIVERGED_SPEED_FRACTION = 100.0
 """A joint faster than this many times its URDF velocity limit is not a
-motion of the machine but a numerical blow-up: ``diverged`` at once [A]
-(the worst shipped case, the 4 Hz jib on ``hydraulic``, peaks at 2.8x)."""
+motion of the machine but a numerical blow-up: ``diverged`` at once [A].
+The fastest real motion seen: 12x, the law started 90° off with the
+torque clamped at the effort limits (``controller.startup: none``); the
+4 Hz jib on ``hydraulic`` peaks at 2.8x; the 4 Hz jib on ``paper`` (10 ms
+steps) passes 127x at 0.1 s on its way to 1e19x."""
 
 
 @dataclass
@@ -138,9 +141,8 @@ class LimitsConfig:
         return self
 
 
-MAX_LIMIT_FRACTION = DIVERGED_SPEED_FRACTION
-"""A tolerance beyond this is never reached (the monitor calls the run
-diverged first)."""
+MAX_LIMIT_FRACTION = 10.0
+"""The largest tolerance: beyond it the limit means nothing [A]."""
 
 
 def _time_above(t, flags):

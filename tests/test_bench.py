@@ -48,8 +48,35 @@ def test_estimator_costs_add_up_to_the_per_second_budget():
 
 
 def test_against_needs_a_checkout(tmp_path):
-    with pytest.raises(ValueError, match="has no drake_vio package"):
+    with pytest.raises(ValueError, match="is not a drake-vio checkout"):
         against(tmp_path, repeat=1)
+    # A tree with only the package's __init__.py is not one either
+    # (issue 32: it timed nothing and exited 0).
+    (tmp_path / "drake_vio").mkdir()
+    (tmp_path / "drake_vio" / "__init__.py").write_text("")
+    with pytest.raises(ValueError, match=r"not a drake-vio checkout \(no "
+                       r"drake_vio/scenario.py, drake_vio/simulate.py\)"):
+        against(tmp_path, repeat=1)
+
+
+def test_against_shares_a_loop_or_refuses(tmp_path):
+    for name in ("drake_vio/__init__.py", "drake_vio/scenario.py",
+                 "drake_vio/simulate.py"):
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text("")
+    with pytest.raises(ValueError, match="share none of the loops"):
+        against(tmp_path, repeat=1)
+
+
+@pytest.mark.slow
+def test_against_refuses_a_run_that_did_not_end_ok():
+    """Issue 32: with the estimate diverging at 0.05 s both sides were
+    timed as if they ran (127x against 224x real time, exit 0)."""
+    from drake_vio.bench import _loop_in_checkout
+    here = Path(__file__).resolve().parents[1]
+    with pytest.raises(RuntimeError, match=r"ended with status diverged "
+                       r"at t = 0.05 s .*only runs that end ok are timed"):
+        _loop_in_checkout(here, "paper", 0.5, "{observer: {k_p: 1e300}}")
 
 
 # The joint-space yardstick (issue 21): the scenario's own plant, friction,
@@ -155,10 +182,16 @@ def test_the_form_loops_time_the_other_forms():
                     or forms[name].sampled_controller)
 
 
+def _fake_checkout(root):
+    """The files ``against`` asks of a drake-vio checkout, empty."""
+    (root / "drake_vio").mkdir()
+    for name in ("__init__.py", "scenario.py", "simulate.py"):
+        (root / "drake_vio" / name).write_text("")
+
+
 def test_against_times_hydraulic_only_when_both_checkouts_have_it(
         tmp_path, monkeypatch):
-    (tmp_path / "drake_vio").mkdir()
-    (tmp_path / "drake_vio" / "__init__.py").write_text("")
+    _fake_checkout(tmp_path)
     scenarios = tmp_path / "models" / "scenarios"
     scenarios.mkdir(parents=True)
     for name in ("paper", "realistic"):
@@ -185,8 +218,7 @@ def test_against_times_hydraulic_only_when_both_checkouts_have_it(
 
 def test_against_passes_the_scenario_text_and_loop_choice(tmp_path,
                                                           monkeypatch):
-    (tmp_path / "drake_vio").mkdir()
-    (tmp_path / "drake_vio" / "__init__.py").write_text("")
+    _fake_checkout(tmp_path)
     (tmp_path / "models" / "scenarios").mkdir(parents=True)
     for name in AGAINST_LOOPS:
         (tmp_path / "models" / "scenarios" / f"{name}.yaml").write_text("")

@@ -20,7 +20,7 @@ CASES = [
     (["--scenario-text", "{stereo: {rate_hz: 1.0e+9}}"],
      "stereo.rate_hz must be <= 10000 Hz"),
     (["--scenario-text", "{log_period_s: 1.0e-9}"],
-     "log_period_s must be >= 0.0001 s"),
+     "log_period_s must be in [0.0001, 0.1] s"),
     (["--scenario-text", "{duration: 1e308}"], "pass --long"),
     (["--scenario-text", "{seed: -1}"], "seed must be a whole number in"),
     (["--scenario-text", "{seed: 1e23}"], "scenario field 'seed'"),
