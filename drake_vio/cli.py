@@ -434,6 +434,10 @@ def _main(argv):
     warnings.simplefilter("ignore", RuntimeWarning)
     parser = make_parser()
     args = parser.parse_args(argv)
+    if _RECEIVED:  # a signal while pydrake loaded, which an import swallowed
+        if _RECEIVED[0] == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise Terminated(_RECEIVED[0])
     try:
         args.func(args)
     except (ValueError, OSError, RuntimeError) as e:

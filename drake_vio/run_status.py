@@ -181,9 +181,10 @@ def limits_status(config: LimitsConfig, t_state, v, speed_limit, names,
         for j, name in enumerate(names):
             above = ratio[:, j] > fraction
             total, cumulative = _time_above(t, above)
-            if not above.any() or total < config.for_s:
+            reached = config.for_s - 1e-9  # (a sum of log periods)
+            if not above.any() or total < reached:
                 continue
-            k = int(np.argmax(cumulative >= config.for_s))
+            k = int(np.argmax(cumulative >= reached))
             peak = float(np.nanmax(ratio[:, j]))
             found.append((float(t[k]), (
                 f"the {name} joint's {what} was above limits.{field} = "

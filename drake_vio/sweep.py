@@ -723,19 +723,24 @@ def run_sample(spec, index, reuse=True):
         result = measure(scenario, handles, data, wall, status)[1]
         row.update(flatten(result))
         row["status"], row["reason"] = result["status"], result["reason"]
+        if result.get("non_finite"):  # null in the row, and why
+            row["non_finite"] = "; ".join(result["non_finite"])
     # A failure is a row, never a crash: pydrake raises Drake's
     # assertions as SystemExit, which is not an Exception.
     except (Exception, SystemExit) as error:
         row["status"] = "error"
-        if isinstance(error, SystemExit):
-            row["reason"] = f"Drake assertion: {one_line(error.code)}"
-        else:
-            row["reason"] = f"{type(error).__name__}: {one_line(error)}"
+        row["reason"] = f"{type(error).__name__}: {one_line(error)}"
+        if isinstance(error, (SystemExit, ArithmeticError,
+                              np.linalg.LinAlgError)):  # numerical
+            from drake_vio.run_status import status_of_exception
+            status = status_of_exception(error, None)
+            row["status"], row["reason"] = status.status, status.reason
         if isinstance(error, InputChangedError):
             row["input_changed"] = True  # rerun once the input is back
     row, names = json_ready(row)
     if names:
-        row["non_finite"] = "; ".join(names)
+        row["non_finite"] = "; ".join(
+            [row["non_finite"]] * ("non_finite" in row) + names)
     row["success"] = succeeded(row, spec.success)
     row["sample_wall_s"] = time.perf_counter() - start
     return row
