@@ -266,7 +266,12 @@ def _number(value, name, whole=False):
         raise SpecError(f"{name} must be a number, got {value!r}")
     if whole and not isinstance(value, int):
         raise SpecError(f"{name} must be a whole number, got {value!r}")
-    if not math.isfinite(value):
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # an int beyond any float
+        raise SpecError(f"{name} must be a finite number, got "
+                        f"{one_line(repr(value), 40)}") from None
+    if not finite:
         raise SpecError(f"{name} must be finite, got {value!r}")
     return value
 

@@ -5,6 +5,7 @@ one line that names a real field; any other exception fails."""
 
 import dataclasses
 import math
+import time
 import typing
 
 import pytest
@@ -13,7 +14,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from drake_vio.diagram import build_closed_loop
-from drake_vio.scenario import Scenario, load_scenario, schema_fields
+from drake_vio.scenario import (
+    MAX_YAML_VALUES,
+    Scenario,
+    load_scenario,
+    schema_fields,
+)
 from drake_vio.validation import ScenarioError
 
 
@@ -54,7 +60,10 @@ NAMES = sorted(FIELDS)
 EXTREME = [0, -1, 1, 0.5, -0.5, 1e-12, 1e300, -1e300, float("nan"),
            float("inf"), -float("inf"), 2**40, 2**32, True, False, None, "",
            "text", "1e-3", [], [1.0], [0.0, 0.0, 0.0], [[1, 2, 3]], {},
-           {"a": 1}]
+           {"a": 1},
+           # issue 32: every bound's far side, huge and tiny numbers, long
+           # text
+           1e308, -1e308, 5e-324, 1e-310, 10**400, "9" * 400, "x" * 20_000]
 
 
 def _plausible(kind):
@@ -118,19 +127,66 @@ def _names_a_field(message):
                                      "scenario must"))
 
 
+def _loads_or_fails_in_one_line(text, build):
+    try:
+        scenario = load_scenario(text=text)
+        if build:
+            scenario.duration = min(scenario.duration, 0.05)  # build only
+            build_closed_loop(scenario, log=False)
+    except ScenarioError as e:
+        message = str(e)
+        assert "\n" not in message.strip(), message
+        assert len(message) < 1200, len(message)  # cut: one readable line
+        assert _names_a_field(message), message
+
+
 @settings(max_examples=150, deadline=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(scenario_texts())
 @pytest.mark.slow
 def test_scenarios_load_or_fail_in_one_line(text):
-    try:
-        scenario = load_scenario(text=text)
-        scenario.duration = min(scenario.duration, 0.05)  # build only
-        build_closed_loop(scenario, log=False)
-    except ScenarioError as e:
-        message = str(e)
-        assert "\n" not in message.strip(), message
-        assert _names_a_field(message), message
+    _loads_or_fails_in_one_line(text, build=True)
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(scenario_texts())
+def test_scenarios_load_or_fail_in_one_line_quick(text):
+    """The quick suite's share of the fuzz: loading only (the slow test
+    above builds each loop too)."""
+    _loads_or_fails_in_one_line(text, build=False)
+
+
+@st.composite
+def alias_texts(draw):
+    """Scenario YAML whose value is a tower of aliases, ``depth`` levels
+    of ``width`` uses each (issue 32: an alias bomb), at a random field."""
+    depth, width = draw(st.integers(1, 12)), draw(st.integers(1, 12))
+    lines = [f"x0: &a0 [{', '.join(['1.0'] * width)}]"]
+    for k in range(1, depth):
+        lines.append(f"x{k}: &a{k} [{', '.join([f'*a{k - 1}'] * width)}]")
+    field = draw(st.sampled_from(["landmarks", "controller.k_c",
+                                  "observer.initial_position", "bogus"]))
+    head, _, last = field.rpartition(".")
+    body = f"{last}: *a{depth - 1}"
+    if head:
+        body = f"{head}: {{{body}}}"
+    return "\n".join(lines) + "\n" + body + "\n", width ** depth
+
+
+@settings(max_examples=30, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(alias_texts())
+def test_aliases_expand_within_a_budget(case):
+    text, values = case
+    started = time.perf_counter()
+    with pytest.raises(ScenarioError) as error:
+        load_scenario(text=text)  # the x0… keys are not fields anyway
+    message = str(error.value)
+    assert "\n" not in message and len(message) < 1200, len(message)
+    if values > MAX_YAML_VALUES:
+        assert "expands to more than" in message, message
+    assert time.perf_counter() - started < 5.0
 
 
 def test_the_fuzz_walks_the_loop_section_and_the_old_spellings():

@@ -5,6 +5,7 @@ method/condition names. Each spec is refused with one line naming a real
 field, or it is accepted and its first sample runs (a few are run: a
 build each; the rest are checked only)."""
 
+import copy
 import dataclasses
 from pathlib import Path
 
@@ -34,7 +35,9 @@ def _field_names(kind, prefix=""):
 SCENARIO_FIELDS = sorted(_field_names(Scenario))
 EXTREME = [0, -1, 1, 0.5, 1e-12, 1e300, -1e300, 1e308, float("nan"),
            float("inf"), 2**40, 2**63, 10**23, True, None, "", "text",
-           "1e-3", "3e0", [], [1.0], [0.0, 0.0, 0.0], {}, {"a": 1}]
+           "1e-3", "3e0", [], [1.0], [0.0, 0.0, 0.0], {}, {"a": 1},
+           # issue 32: the far side of every bound, long text
+           -1e308, 5e-324, 10**400, "x" * 20_000]
 NUMBER = st.one_of(st.integers(-10, 10), st.floats(-10, 10),
                    st.sampled_from(EXTREME))
 METRICS = (sweep.numeric_metrics() + list(sweep.TEXT_METRICS)
@@ -133,6 +136,32 @@ def test_sweep_specs_run_or_fail_in_one_line(data):
     # outside a joint's range) is an error row naming the field.
     if row["status"] == "error":
         _one_line_naming_a_field(row["reason"])
+
+
+# Field names one inside the other (issue 32: overlapping vary paths).
+NESTED = [(outer, inner) for outer in SCENARIO_FIELDS
+          for inner in SCENARIO_FIELDS if inner.startswith(outer + ".")]
+
+
+@settings(max_examples=30, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(NESTED), st.booleans(), _distribution(),
+       _distribution())
+def test_overlapping_vary_paths_are_refused(pair, inner_first, a, b):
+    """Whatever the distributions, a field varied beside one inside it is
+    refused in one line naming both (or the first bad distribution)."""
+    outer, inner = pair
+    names = [inner, outer] if inner_first else [outer, inner]
+    data = {"vary": {names[0]: a, names[1]: b}}
+    before = copy.deepcopy(data)
+    with pytest.raises((sweep.SpecError, ScenarioError)) as error:
+        sweep.parse_spec(yaml.safe_load(yaml.safe_dump(data,
+                                                       sort_keys=False)))
+    _one_line_naming_a_field(error.value)
+    message = str(error.value)
+    if f"vary.{names[0]} and vary.{names[1]} overlap" not in message:
+        assert f"vary.{names[0]}" in message, message  # a bad first one
+    assert data == before
 
 
 NAMES = st.one_of(st.sampled_from(["vi", "a__b", "../x", ".h", "ok-1",
