@@ -11,7 +11,6 @@ Three observers share the diagram:
   the potential) to show why the jumps are there.
 """
 
-import json
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,7 +22,7 @@ from drake_vio.lie import rodrigues
 from drake_vio.observer.ports import INPUTS
 from drake_vio.observer.system import HybridObserver, ObserverConfig
 from drake_vio.report import figures, measures, replay
-from drake_vio.report.output import staged_output_dir
+from drake_vio.report.output import staged_output_dir, strict_dumps
 
 
 @dataclass
@@ -241,6 +240,5 @@ def run(config, out_dir, meshcat=None, progress=True):
         if meshcat is not None:
             _record_scene(meshcat, config, handles, data)
             replay.write_replay(meshcat, stage / "replay.html")
-        with open(stage / "metrics.json", "w") as f:
-            json.dump(metrics, f, indent=2)
+        (stage / "metrics.json").write_text(strict_dumps(metrics, indent=2))
     return metrics

@@ -5,7 +5,6 @@ Each sensor is built twice, noisy and ideal, so that the measurement errors
 can be shown against exact values taken at the same instants.
 """
 
-import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,7 +13,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from drake_vio.demos import rig
 from drake_vio.report import figures, measures, replay
-from drake_vio.report.output import staged_output_dir
+from drake_vio.report.output import staged_output_dir, strict_dumps
 
 
 @dataclass
@@ -122,6 +121,5 @@ def run(config, out_dir, meshcat=None, progress=True):
         if meshcat is not None:
             _record_scene(meshcat, config, handles, data)
             replay.write_replay(meshcat, stage / "replay.html")
-        with open(stage / "metrics.json", "w") as f:
-            json.dump(metrics, f, indent=2)
+        (stage / "metrics.json").write_text(strict_dumps(metrics, indent=2))
     return metrics
