@@ -118,10 +118,10 @@ class LimitsConfig:
     ``demand_fraction`` x its effort limit, for ``for_s`` seconds of the
     logged samples in all (0: a single sample).
 
-    The defaults leave the shipped scenarios (peaks 0.30x speed, 0.23x
-    demand) a factor of 3.7, and end the 4 Hz jib on ``hydraulic``
-    (issue 30: the wrist's speed above 1.1x for 0.45 s of its 4 s, peak
-    2.8x) [A]."""
+    The defaults leave the shipped scenarios (24 s peaks 0.34x-0.43x
+    speed, 0.26x-0.29x demand) a factor of 2.6 or more, and end the 4 Hz
+    jib on ``hydraulic`` (issue 30: the wrist's speed above 1.1x for
+    0.45 s of its 4 s, peak 2.8x) [A]."""
 
     speed_fraction: float = 1.1
     demand_fraction: float = 1.1
