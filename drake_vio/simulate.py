@@ -61,8 +61,7 @@ class RunFailedError(RuntimeError):
     def __init__(self, metrics):
         super().__init__(
             f"the run ended at t = {metrics['status_time_s'] or 0.0:.4g} s "
-            f"with "
-            f"status {metrics['status']}: {metrics['reason']}")
+            f"with status {metrics['status']}: {metrics['reason']}")
         self.metrics = metrics
 
 
