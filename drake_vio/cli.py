@@ -405,7 +405,12 @@ def _one_line(text, limit=500):
             if len(first) > limit else first)
 
 
-def main(argv=None):
+def main(argv=None, exiting=False):
+    """Runs the command ``argv``; returns its exit status. ``exiting``
+    (the ``drake-vio`` command itself): after an interruption the
+    signals stay ignored instead of getting their old handlers back, so
+    that a further one cannot kill the process with the signal instead
+    of the status chosen here."""
     # The handlers come first: building the parser imports the sweep's
     # module and with it pydrake (~0.7 s), and a signal then must not
     # print pydrake's import traceback.
@@ -418,6 +423,10 @@ def main(argv=None):
     _RECEIVED.clear()
     try:
         return _main(argv)
+    except SystemExit as e:
+        if _RECEIVED and isinstance(e.code, int):  # an interruption's
+            return e.code
+        raise
     except KeyboardInterrupt:
         print("drake-vio: interrupted; nothing written", file=sys.stderr)
         return 130
@@ -425,7 +434,8 @@ def main(argv=None):
         return _stopped(e.signum)
     finally:
         for signum, handler in handlers.items():
-            signal.signal(signum, handler)
+            signal.signal(signum, signal.SIG_IGN if exiting and _RECEIVED
+                          else handler)
 
 
 def _main(argv):
@@ -452,13 +462,13 @@ def _main(argv):
         # pydrake raises a Drake assertion as SystemExit(message): one
         # line and status 2 like any other error; the program's own
         # exits (a status, or a "drake-vio …" line) pass.
-        if _RECEIVED:
-            return _stopped(_RECEIVED[0])
         if isinstance(e.code, str) and not e.code.startswith("drake-vio"):
+            if _RECEIVED:
+                return _stopped(_RECEIVED[0])
             print(f"drake-vio: error: Drake assertion: "
                   f"{_one_line(e.code)}", file=sys.stderr)
             return 2
-        raise
+        raise  # an exit status chosen here (an interruption's, 128 + n)
     except Exception as e:  # Drake's own errors, or any other: one line
         if _RECEIVED:
             return _stopped(_RECEIVED[0])
@@ -474,7 +484,7 @@ def entry_point():
     from here on: one arriving while the interpreter shuts down (its
     handlers already restored to the defaults) would otherwise kill it
     with the signal instead of the status ``main`` chose."""
-    status = main()
+    status = main(exiting=True)
     if _RECEIVED:
         for signum in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
             signal.signal(signum, signal.SIG_IGN)
