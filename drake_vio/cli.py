@@ -10,6 +10,7 @@ import json
 import os
 import signal
 import sys
+import warnings
 
 
 def _run_and_report(args, run, live=False):
@@ -77,7 +78,7 @@ def _simulate(args):
 def _writable_out(name):
     """The --out folder of a resumable run, checked writable."""
     from drake_vio.report.output import check_output_dir
-    out = check_output_dir(name)
+    out = check_output_dir(name, run=False)
     if out.exists() and not os.access(out, os.W_OK):
         raise ValueError(f"--out: {out} is not writable")
     if not os.access(out.resolve().parent, os.W_OK):
@@ -336,7 +337,8 @@ def make_parser():
     diagram = commands.add_parser(
         "diagram", help="render the closed-loop block diagram (Graphviz)")
     diagram.add_argument("--out", default="diagrams/closed_loop.svg",
-                         help="SVG file (default: %(default)s)")
+                         help="an .svg file (with its .dot text beside it) "
+                              "or a .dot file (default: %(default)s)")
     diagram.add_argument("--scenario-name", default="realistic",
                          choices=("realistic", "hydraulic"),
                          help="the loop of this built-in scenario (default: "
@@ -422,9 +424,25 @@ def _stopped(signum):
     return 128 + signum
 
 
-def main(argv=None):
-    parser = make_parser()
-    args = parser.parse_args(argv)
+def _one_line(text, limit=500):
+    """The first line of ``text`` cut to ``limit`` characters (as
+    ``validation.one_line``, which this module does not import: it would
+    bring numpy in before the signal handlers)."""
+    text = str(text).strip()
+    first = text.splitlines()[0] if text else ""
+    return (f"{first[:limit]}… ({len(first)} characters)"
+            if len(first) > limit else first)
+
+
+def main(argv=None, exiting=False):
+    """Runs the command ``argv``; returns its exit status. ``exiting``
+    (the ``drake-vio`` command itself): after an interruption the
+    signals stay ignored instead of getting their old handlers back, so
+    that a further one cannot kill the process with the signal instead
+    of the status chosen here."""
+    # The handlers come first: building the parser imports the sweep's
+    # module and with it pydrake (~0.7 s), and a signal then must not
+    # print pydrake's import traceback.
     handlers = {}
     for signum in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
         try:
@@ -433,31 +451,59 @@ def main(argv=None):
             pass
     _RECEIVED.clear()
     try:
+        return _main(argv)
+    except SystemExit as e:
+        if _RECEIVED and isinstance(e.code, int):  # an interruption's
+            return e.code
+        raise
+    except KeyboardInterrupt:
+        print("drake-vio: interrupted; nothing written", file=sys.stderr)
+        return 130
+    except Terminated as e:
+        return _stopped(e.signum)
+    finally:
+        for signum, handler in handlers.items():
+            signal.signal(signum, signal.SIG_IGN if exiting and _RECEIVED
+                          else handler)
+
+
+def _main(argv):
+    # numpy's RuntimeWarnings (an overflow in a diverging run) would break
+    # the one-line rule: the run's status says what happened.
+    warnings.simplefilter("ignore", RuntimeWarning)
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    if _RECEIVED:  # a signal while pydrake loaded, which an import swallowed
+        if _RECEIVED[0] == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise Terminated(_RECEIVED[0])
+    try:
         args.func(args)
     except (ValueError, OSError, RuntimeError) as e:
         # A signal raised inside a Drake callback can come back as a
         # RuntimeError (the C++ frames in between do not keep its type).
         if _RECEIVED:
             return _stopped(_RECEIVED[0])
-        message = str(e).strip().splitlines()[0] if str(e).strip() else (
-            type(e).__name__)
+        message = _one_line(e) or type(e).__name__
         print(f"drake-vio: error: {message}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("drake-vio: interrupted; nothing written", file=sys.stderr)
-        return 130
-    except Terminated as e:
-        return _stopped(e.signum)
+    except SystemExit as e:
+        # pydrake raises a Drake assertion as SystemExit(message): one
+        # line and status 2 like any other error; the program's own
+        # exits (a status, or a "drake-vio …" line) pass.
+        if isinstance(e.code, str) and not e.code.startswith("drake-vio"):
+            if _RECEIVED:
+                return _stopped(_RECEIVED[0])
+            print(f"drake-vio: error: Drake assertion: "
+                  f"{_one_line(e.code)}", file=sys.stderr)
+            return 2
+        raise  # an exit status chosen here (an interruption's, 128 + n)
     except Exception as e:  # Drake's own errors, or any other: one line
         if _RECEIVED:
             return _stopped(_RECEIVED[0])
-        text = str(e).strip()
-        print(f"drake-vio: error: {type(e).__name__}: "
-              f"{text.splitlines()[0] if text else ''}", file=sys.stderr)
+        print(f"drake-vio: error: {type(e).__name__}: {_one_line(e)}",
+              file=sys.stderr)
         return 2
-    finally:
-        for signum, handler in handlers.items():
-            signal.signal(signum, handler)
     return 0
 
 
@@ -467,7 +513,7 @@ def entry_point():
     from here on: one arriving while the interpreter shuts down (its
     handlers already restored to the defaults) would otherwise kill it
     with the signal instead of the status ``main`` chose."""
-    status = main()
+    status = main(exiting=True)
     if _RECEIVED:
         for signum in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
             signal.signal(signum, signal.SIG_IGN)
