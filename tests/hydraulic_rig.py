@@ -29,10 +29,11 @@ from drake_vio.friction import Friction, FrictionParams
 Q_SQUARE = np.array([0.0, 0.95, -1.35, 0.0, 1.18, 0.0])
 
 
-def hydraulic_config(coulomb=4000.0, viscous=3000.0, **fields):
+def hydraulic_config(coulomb=4000.0, viscous=3000.0,
+                     friction_model="zhu_piedboeuf", **fields):
     config = ActuationConfig(kind="hydraulic", **fields)
-    config.friction = replace(CylinderFriction(), coulomb_n=coulomb,
-                              viscous_n_s_per_m=viscous)
+    config.friction = replace(CylinderFriction(), model=friction_model,
+                              coulomb_n=coulomb, viscous_n_s_per_m=viscous)
     return config.validate()
 
 

@@ -220,7 +220,10 @@ def test_static_hold_the_settled_pressures_give_the_gravity_torque():
     """Spools closed, started off balance (both chambers at 80 bar): the
     arm moves, rings on its oil columns and settles where the cylinder
     forces carry gravity through the lever arms (Drake's gravity)."""
-    config = hydraulic_config(coulomb=0.0, viscous=3e5)
+    # tanh's viscous term damps down to rest (Zhu–Piedboeuf's fades out
+    # below ~30 µm/s).
+    config = hydraulic_config(coulomb=0.0, viscous=3e5,
+                              friction_model="tanh")
     diagram, plant, arm, cylinders, logs = build_rig(config)
     simulator = start(diagram, plant, arm, cylinders,
                       pressures=[(80e5, 80e5), (80e5, 80e5)],

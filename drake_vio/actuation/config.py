@@ -15,6 +15,7 @@ from drake_vio.validation import (
 )
 
 KINDS = ("torque", "hydraulic")
+MAKEUP_SOURCES = ("return_line", "cavitation_floor")
 BAR = 1e5  # Pa
 CYLINDER_JOINTS = ("lift", "tilt")
 ROTARY_JOINTS = ("slew", "wrist_roll", "wrist_pitch", "tool_roll")
@@ -134,21 +135,69 @@ def _tilt_cylinder():
                           loop_offset_rad=loop_offset("tilt"))
 
 
+FRICTION_MODELS = ("zhu_piedboeuf", "tanh")
+
+
 @dataclass
 class CylinderFriction:
-    """Cylinder friction F = F_C·tanh(ẋ/ε) + b·ẋ (initializeFrictionData.m
-    [S] for F_C and b; ε [A], docs/hydraulics.md §2)."""
+    """Cylinder friction (docs/hydraulics.md §2).
 
+    ``zhu_piedboeuf`` (the default, Petrović & Mattila's model, [S]
+    initializeFrictionData.m and the Simulink model's friction regressor):
+    a bristle state z with ż = v − |v|·z/z_ss, a fade-in of the sliding
+    friction L = 1/(1 + (δ₁·v̄)³) on v̄, the piston speed's magnitude
+    through a first-order lag, and
+
+        F = (1 − L)·(F_C·clip(z/z_ss, ±1) + φ_v·b·v).
+
+    ``tanh``: F = F_C·tanh(v/ε) + b·v, no state (ε [A]).
+
+    Attributes:
+        model: ``zhu_piedboeuf`` or ``tanh``.
+        coulomb_n: F_C.
+        viscous_n_s_per_m: b.
+        velocity_scale_m_s: ε of ``tanh``.
+        bristle_m: z_ss of ``zhu_piedboeuf``.
+        fade_s_per_m: δ₁.
+        viscous_gain: φ_v (the regressor multiplies b by it).
+        fade_filter_rad_s: the lag's bandwidth on |v|.
+    """
+
+    model: str = "zhu_piedboeuf"
     coulomb_n: float = 4000.0
     viscous_n_s_per_m: float = 3000.0
     velocity_scale_m_s: float = 0.005
+    bristle_m: float = 0.0005
+    fade_s_per_m: float = 3.0e4
+    viscous_gain: float = 5.0
+    fade_filter_rad_s: float = 10.0
 
     def validate(self, prefix):
+        if self.model not in FRICTION_MODELS:
+            raise ValueError(f"{prefix}.model must be one of "
+                             f"{', '.join(FRICTION_MODELS)} (got "
+                             f"{self.model!r})")
         require_nonnegative(f"{prefix}.coulomb_n", self.coulomb_n)
         require_nonnegative(f"{prefix}.viscous_n_s_per_m",
                             self.viscous_n_s_per_m)
-        require_positive(f"{prefix}.velocity_scale_m_s",
-                         self.velocity_scale_m_s)
+        require_nonnegative(f"{prefix}.viscous_gain", self.viscous_gain)
+        for name in ("velocity_scale_m_s", "bristle_m", "fade_s_per_m",
+                     "fade_filter_rad_s"):
+            require_positive(f"{prefix}.{name}", getattr(self, name))
+        # The bristle's rate |v|/z_ss and the lag stay inside a 1 ms
+        # explicit step up to piston speeds of 1 m/s (docs/hydraulics.md
+        # §2).
+        if self.bristle_m < 1e-4:
+            raise ValueError(f"{prefix}.bristle_m must be at least 1e-4 m "
+                             f"(got {self.bristle_m:g})")
+        if self.fade_filter_rad_s > 500.0:
+            raise ValueError(f"{prefix}.fade_filter_rad_s must be at most "
+                             f"500 (got {self.fade_filter_rad_s:g})")
+
+    @property
+    def stateful(self):
+        """Whether the model carries the state (z, v̄)."""
+        return self.model == "zhu_piedboeuf"
 
 
 @dataclass
@@ -188,8 +237,14 @@ class ActuationConfig:
             [A].
         relief_flow_l_min_per_bar: its flow per bar of overpressure [A].
         cavitation_pressure_bar: the floor below which a chamber's oil
-            cavitates; an anti-cavitation check valve from the return line
-            holds it there [A].
+            cavitates (a run whose chamber sits there fails) [A].
+        makeup: where each chamber's make-up check valve opens:
+            ``return_line`` (below the return pressure less
+            ``makeup_cracking_bar``, fed from the return line, the
+            default) or ``cavitation_floor`` (below
+            ``cavitation_pressure_bar``).
+        makeup_cracking_bar: the make-up check valve's cracking pressure
+            [A].
         bulk_modulus_pa: β of the oil [S].
         valve, lift, tilt, friction, force_loop: the parts (above).
         rotary_bandwidth_hz: the first-order torque lag of the slew and
@@ -202,6 +257,8 @@ class ActuationConfig:
     relief_pressure_bar: float = 220.0
     relief_flow_l_min_per_bar: float = 10.0
     cavitation_pressure_bar: float = 1.0
+    makeup: str = "return_line"
+    makeup_cracking_bar: float = 0.5
     bulk_modulus_pa: float = 8.0e8
     valve: ValveParams = field(default_factory=ValveParams)
     lift: CylinderParams = field(default_factory=CylinderParams)
@@ -229,6 +286,20 @@ class ActuationConfig:
                 f"{self.return_pressure_bar:g}, "
                 f"{self.supply_pressure_bar:g}, "
                 f"{self.relief_pressure_bar:g})")
+        if self.makeup not in MAKEUP_SOURCES:
+            raise ValueError(f"{prefix}.makeup must be one of "
+                             f"{', '.join(MAKEUP_SOURCES)} (got "
+                             f"{self.makeup!r})")
+        require_nonnegative(f"{prefix}.makeup_cracking_bar",
+                            self.makeup_cracking_bar)
+        if not (self.return_pressure_bar - self.makeup_cracking_bar
+                > self.cavitation_pressure_bar):
+            raise ValueError(
+                f"{prefix}.makeup_cracking_bar must leave the make-up "
+                f"valve's opening above cavitation_pressure_bar (got "
+                f"{self.return_pressure_bar:g} - "
+                f"{self.makeup_cracking_bar:g} <= "
+                f"{self.cavitation_pressure_bar:g})")
         self.valve.validate(f"{prefix}.valve")
         self.lift.validate(f"{prefix}.lift")
         self.tilt.validate(f"{prefix}.tilt")

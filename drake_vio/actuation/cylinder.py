@@ -4,8 +4,9 @@
 ``HydraulicCylinder`` is the block. Its continuous state is [u, u̇, p_A,
 p_B]: the normalised spool position and speed, and the two chamber
 pressures in bar (bar, so that the state's entries have the size of the
-arm's and an error-controlled integrator weighs them alike). Its ports
-speak SI units (Pa, m, N).
+arm's and an error-controlled integrator weighs them alike), and with the
+Zhu–Piedboeuf friction [z/z_ss, v̄ in mm/s], its bristle state and
+filtered speed. Its ports speak SI units (Pa, m, N).
 
 The equations (``CylinderModel``, on plain floats; the block's hot path):
 
@@ -14,13 +15,18 @@ The equations (``CylinderModel``, on plain floats; the block's hot path):
 * orifices, per edge: Q = c·u·f(Δp), f(Δp) = Δp/(Δp² + Δp_L²)^¼ (√Δp
   turbulent flow, linear below Δp_L); for u ≥ 0 supply → A and B → return,
   for u < 0 supply → B and A → return;
-* relief (chamber → return) above p_relief and anti-cavitation make-up
-  (return → chamber) below p_cav, each k·(overpressure);
+* relief (chamber → return) above p_relief and make-up (return →
+  chamber): a check valve from the return line that opens below p_R −
+  Δp_crack (``makeup: return_line``, the default) or the old floor at
+  p_cav (``makeup: cavitation_floor``), each k·(overpressure);
 * chambers: ṗ_A = β/V_A·(Q_A − A_A ẋ), ṗ_B = β/V_B·(Q_B + A_B ẋ), V_A =
   V0_A + A_A x, V_B = V0_B + A_B (s − x);
-* piston: F = p_A A_A − p_B A_B − F_C tanh(ẋ/ε) − b ẋ + F_stop, with the
-  stroke x(q) and ẋ = ∂x/∂q·q̇ from the loop (``geometry``); the joint
-  receives τ = F·∂x/∂q.
+* piston: F = p_A A_A − p_B A_B − F_f + F_stop, with the stroke x(q) and
+  ẋ = ∂x/∂q·q̇ from the loop (``geometry``); the joint receives τ =
+  F·∂x/∂q;
+* friction F_f (``config.CylinderFriction``): Zhu–Piedboeuf, (1 − L)·(F_C
+  clip(z/z_ss, ±1) + φ_v b ẋ) with ż = ẋ − |ẋ| z/z_ss, L = 1/(1 +
+  (δ₁v̄)³), dv̄/dt = ω_f(|ẋ| − v̄); or F_C tanh(ẋ/ε) + b ẋ.
 """
 
 import math
@@ -66,6 +72,9 @@ class CylinderModel:
         self.p_r = config.return_pressure_bar * BAR
         self.p_relief = config.relief_pressure_bar * BAR
         self.p_cav = config.cavitation_pressure_bar * BAR
+        self.p_makeup = (
+            self.p_r - config.makeup_cracking_bar * BAR
+            if config.makeup == "return_line" else self.p_cav)
         self.k_check = config.relief_flow_l_min_per_bar / 60e3 / BAR
         self.c = valve.orifice_coefficient()
         self.laminar = valve.laminar_pressure_drop_bar * BAR
@@ -76,6 +85,11 @@ class CylinderModel:
         self.f_c = float(friction.coulomb_n)
         self.f_v = float(friction.viscous_n_s_per_m)
         self.eps = float(friction.velocity_scale_m_s)
+        self.stateful_friction = friction.stateful
+        self.z_ss = float(friction.bristle_m)
+        self.delta1 = float(friction.fade_s_per_m)
+        self.phi_v = float(friction.viscous_gain)
+        self.omega_f = float(friction.fade_filter_rad_s)
 
     # The loop.
     def stroke(self, q):
@@ -122,7 +136,20 @@ class CylinderModel:
     def check_valves(self, p):
         """(relief flow out, make-up flow in) [m³/s] of a chamber at p."""
         return (self.k_check * max(p - self.p_relief, 0.0),
-                self.k_check * max(self.p_cav - p, 0.0))
+                self.k_check * max(self.p_makeup - p, 0.0))
+
+    def port_flows(self, u, p_a, p_b):
+        """The flows through each path [m³/s], as the valve and check
+        valves pass them: [P→A, P→B, A→T, B→T, relief A, relief B, make-up
+        A, make-up B] (the chamber equations' flows, for metering)."""
+        q_a, q_b, q_in, q_out, _ = self.flows(u, p_a, p_b)
+        relief_a, makeup_a = self.check_valves(p_a)
+        relief_b, makeup_b = self.check_valves(p_b)
+        if u >= 0.0:
+            edges = [q_in, 0.0, 0.0, q_out]
+        else:
+            edges = [0.0, q_in, q_out, 0.0]
+        return edges + [relief_a, relief_b, makeup_a, makeup_b]
 
     def pressure_rates(self, u, p_a, p_b, x, xdot):
         """(ṗ_A, ṗ_B) [Pa/s]."""
@@ -136,9 +163,36 @@ class CylinderModel:
                                    + self.area_b * xdot))
 
     # The piston.
-    def friction(self, xdot):
-        """F_C·tanh(ẋ/ε) + b·ẋ [N], the sign of ẋ."""
-        return self.f_c * math.tanh(xdot / self.eps) + self.f_v * xdot
+    def friction(self, xdot, bristle=None, speed=None):
+        """F_f [N], the sign of ẋ. ``tanh``: F_C·tanh(ẋ/ε) + b·ẋ.
+        ``zhu_piedboeuf``: at the bristle state ``bristle`` = z/z_ss and
+        the filtered speed ``speed`` = v̄ [m/s]; without them, at their
+        steady state for a constant ẋ (z/z_ss = sign ẋ, v̄ = |ẋ|)."""
+        if not self.stateful_friction:
+            return self.f_c * math.tanh(xdot / self.eps) + self.f_v * xdot
+        if bristle is None:
+            bristle = math.copysign(1.0, xdot) if xdot != 0.0 else 0.0
+        if speed is None:
+            speed = abs(xdot)
+        fade = self.delta1 * speed
+        sliding = 1.0 - 1.0 / (1.0 + fade * fade * fade)
+        return sliding * (self.f_c * min(max(bristle, -1.0), 1.0)
+                          + self.phi_v * self.f_v * xdot)
+
+    def friction_rates(self, xdot, bristle, speed):
+        """(d(z/z_ss)/dt, dv̄/dt [m/s²]) of the Zhu–Piedboeuf state."""
+        return ((xdot - abs(xdot) * bristle) / self.z_ss,
+                self.omega_f * (abs(xdot) - speed))
+
+    def friction_step(self, xdot, bristle, speed, dt):
+        """The Zhu–Piedboeuf state (z/z_ss, v̄) after ``dt`` at a constant
+        ẋ: the exact solution of ``friction_rates``."""
+        target = math.copysign(1.0, xdot) if xdot != 0.0 else 0.0
+        bristle = target + (bristle - target) * math.exp(
+            -abs(xdot) * dt / self.z_ss)
+        speed = abs(xdot) + (speed - abs(xdot)) * math.exp(
+            -self.omega_f * dt)
+        return bristle, speed
 
     def stop_force(self, x, xdot):
         """The end stops' force on the piston [N] (0 inside the stroke)."""
@@ -151,9 +205,11 @@ class CylinderModel:
     def pressure_force(self, p_a, p_b):
         return p_a * self.area_a - p_b * self.area_b
 
-    def force(self, p_a, p_b, x, xdot):
-        """F [N], the force the cylinder applies along its axis."""
-        return (self.pressure_force(p_a, p_b) - self.friction(xdot)
+    def force(self, p_a, p_b, x, xdot, bristle=None, speed=None):
+        """F [N], the force the cylinder applies along its axis (the
+        friction state as in ``friction``)."""
+        return (self.pressure_force(p_a, p_b)
+                - self.friction(xdot, bristle, speed)
                 + self.stop_force(x, xdot))
 
     def hold_pressures(self, force):
@@ -179,6 +235,9 @@ class HydraulicCylinder(LeafSystem):
         stroke (1): x [m].
         force (1): F [N].
         spool (1): u.
+        flows (8): ``CylinderModel.port_flows`` [m³/s], the flows the
+            chamber equations integrate, at the valve's and check valves'
+            ports.
     """
 
     def __init__(self, config: ActuationConfig, joint, joint_index, nq):
@@ -189,8 +248,10 @@ class HydraulicCylinder(LeafSystem):
         self._command = self.DeclareVectorInputPort("spool_command", 1)
         self._state = self.DeclareVectorInputPort("state", 2 * int(nq))
         hold = self.model.hold_pressures(0.0)
+        self._friction_state = self.model.stateful_friction
         self.DeclareContinuousState(BasicVector(
-            [0.0, 0.0, hold[0] / BAR, hold[1] / BAR]))
+            [0.0, 0.0, hold[0] / BAR, hold[1] / BAR]
+            + ([0.0, 0.0] if self._friction_state else [])))
         state_only = {self.xc_ticket()}
         both = {self.xc_ticket(), self._state.ticket()}
         self.DeclareVectorOutputPort("joint_torque", 1, self._calc_torque,
@@ -204,11 +265,15 @@ class HydraulicCylinder(LeafSystem):
                                      prerequisites_of_calc=both)
         self.DeclareVectorOutputPort("spool", 1, self._calc_spool,
                                      prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("flows", 8, self._calc_flows,
+                                     prerequisites_of_calc=state_only)
 
     def set_state(self, context, spool, pressures_pa):
-        """Sets the spool (at rest) and the chamber pressures [Pa]."""
+        """Sets the spool (at rest), the chamber pressures [Pa] and the
+        friction state (if any) at rest."""
         context.SetContinuousState(
-            [spool, 0.0, pressures_pa[0] / BAR, pressures_pa[1] / BAR])
+            [spool, 0.0, pressures_pa[0] / BAR, pressures_pa[1] / BAR]
+            + ([0.0, 0.0] if self._friction_state else []))
 
     def _joint(self, context):
         x = self._state.Eval(context)
@@ -223,6 +288,12 @@ class HydraulicCylinder(LeafSystem):
         x, lever = self.model.loop(q)
         return x, lever * qdot, lever, xc[2] * BAR, xc[3] * BAR
 
+    def _friction_of(self, xc):
+        """(z/z_ss, v̄ [m/s]) of the state, or (None, None) for tanh."""
+        if not self._friction_state:
+            return None, None
+        return xc[4], xc[5] * 1e-3
+
     def DoCalcTimeDerivatives(self, context, derivatives):
         xc = context.get_continuous_state_vector().CopyToVector().tolist()
         m = self.model
@@ -230,16 +301,24 @@ class HydraulicCylinder(LeafSystem):
                                float(self._command.Eval(context)[0]))
         x, xdot, _, p_a, p_b = self._piston(context, xc)
         dp_a, dp_b = m.pressure_rates(xc[0], p_a, p_b, x, xdot)
-        derivatives.get_mutable_vector().SetFromVector(
-            [du, dw, dp_a / BAR, dp_b / BAR])
+        rates = [du, dw, dp_a / BAR, dp_b / BAR]
+        if self._friction_state:
+            dz, dv = m.friction_rates(xdot, xc[4], xc[5] * 1e-3)
+            rates += [dz, dv * 1e3]
+        derivatives.get_mutable_vector().SetFromVector(rates)
+
+    def _force(self, context):
+        xc = context.get_continuous_state_vector().CopyToVector().tolist()
+        x, xdot, lever, p_a, p_b = self._piston(context, xc)
+        return self.model.force(p_a, p_b, x, xdot,
+                                *self._friction_of(xc)), lever
 
     def _calc_torque(self, context, output):
-        x, xdot, lever, p_a, p_b = self._piston(context)
-        output.SetAtIndex(0, self.model.force(p_a, p_b, x, xdot) * lever)
+        force, lever = self._force(context)
+        output.SetAtIndex(0, force * lever)
 
     def _calc_force(self, context, output):
-        x, xdot, _, p_a, p_b = self._piston(context)
-        output.SetAtIndex(0, self.model.force(p_a, p_b, x, xdot))
+        output.SetAtIndex(0, self._force(context)[0])
 
     def _calc_pressures(self, context, output):
         xc = context.get_continuous_state_vector()
@@ -252,3 +331,9 @@ class HydraulicCylinder(LeafSystem):
     def _calc_spool(self, context, output):
         output.SetAtIndex(
             0, context.get_continuous_state_vector().GetAtIndex(0))
+
+    def _calc_flows(self, context, output):
+        xc = context.get_continuous_state_vector()
+        output.SetFromVector(self.model.port_flows(
+            xc.GetAtIndex(0), xc.GetAtIndex(2) * BAR,
+            xc.GetAtIndex(3) * BAR))

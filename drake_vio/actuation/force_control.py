@@ -4,7 +4,10 @@ docs/hydraulics.md §5).
 At the control rate, for each cylinder:
 
 1. the force demand F_d = τ_d/(∂x/∂q) of the law's joint torque τ_d, plus
-   the cylinder friction model at the measured piston speed;
+   the cylinder friction model at the measured piston speed (with the
+   Zhu–Piedboeuf model, at the controller's own bristle state and
+   filtered speed, stepped at the tick from the measured speed, as
+   Petrović & Mattila's controller runs its own regressor's states);
 2. the pressure force F_p = p_A A_A − p_B A_B from the chamber pressure
    sensors;
 3. the valve command that makes the pressure force's rate, by the chamber
@@ -69,8 +72,9 @@ class ActuatorController(LeafSystem):
             asked to apply [N] (the valves are asked for F_d plus the
             friction model's share).
 
-    Its discrete state is [u_lift, u_tilt, F_d lift, F_d tilt], updated
-    every ``period_s`` (from t = 0).
+    Its discrete state is [u_lift, u_tilt, F_d lift, F_d tilt] and, with
+    the Zhu–Piedboeuf friction, [z/z_ss lift, tilt, v̄ lift, tilt [m/s]],
+    updated every ``period_s`` (from t = 0).
     """
 
     def __init__(self, config: ActuationConfig, joint_indices, nq,
@@ -83,11 +87,14 @@ class ActuatorController(LeafSystem):
         loop = config.force_loop
         self._bandwidth = float(loop.bandwidth_rad_s)
         self._compensate = bool(loop.compensate_friction)
+        self._period = float(period_s)
+        self._friction_state = self._models[0].stateful_friction
         self._torque = self.DeclareVectorInputPort("torque_demand", nq)
         self._joint_state = self.DeclareVectorInputPort("joint_state",
                                                         2 * nq)
         self._pressures = self.DeclareVectorInputPort("pressures", 4)
-        self._xd = self.DeclareDiscreteState(4)
+        self._xd = self.DeclareDiscreteState(
+            8 if self._friction_state else 4)
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         state_only = {self.xd_ticket()}
         self.DeclareVectorOutputPort(
@@ -98,13 +105,17 @@ class ActuatorController(LeafSystem):
             prerequisites_of_calc=state_only)
 
     def set_state(self, context, force_demand):
-        """Sets the spools' command to 0 and the held force demand."""
+        """Sets the spools' command to 0, the held force demand and the
+        friction state (if any) at rest."""
         context.SetDiscreteState(
-            self._xd, [0.0, 0.0, force_demand[0], force_demand[1]])
+            self._xd, [0.0, 0.0, force_demand[0], force_demand[1]]
+            + ([0.0] * 4 if self._friction_state else []))
 
-    def command(self, tau, joint_state, pressures):
+    def command(self, tau, joint_state, pressures, friction_state=None):
         """([u_lift, u_tilt] clipped, [F_d lift, F_d tilt]) of the inputs'
-        values (numpy arrays)."""
+        values (numpy arrays); with the Zhu–Piedboeuf friction, the list
+        ``friction_state`` [z/z_ss lift, tilt, v̄ lift, tilt] is stepped
+        over one period in place and compensated at."""
         spools, forces = [], []
         joint_state = joint_state.tolist()
         pressures = pressures.tolist()
@@ -114,7 +125,13 @@ class ActuatorController(LeafSystem):
             lever = max(lever, _MIN_LEVER)
             xdot = lever * joint_state[self._nq + j]
             force = float(tau[j]) / lever
-            pressure_force = force + (model.friction(xdot)
+            bristle = speed = None
+            if friction_state is not None:
+                bristle, speed = model.friction_step(
+                    xdot, friction_state[k], friction_state[2 + k],
+                    self._period)
+                friction_state[k], friction_state[2 + k] = bristle, speed
+            pressure_force = force + (model.friction(xdot, bristle, speed)
                                       if self._compensate else 0.0)
             u = valve_command(model, pressure_force, pressures[2 * k],
                               pressures[2 * k + 1], x, xdot,
@@ -124,11 +141,15 @@ class ActuatorController(LeafSystem):
         return spools, forces
 
     def _update(self, context, discrete_state):
+        friction = None
+        if self._friction_state:
+            friction = context.get_discrete_state(
+                self._xd).get_value()[4:].tolist()
         spools, forces = self.command(
             self._torque.Eval(context), self._joint_state.Eval(context),
-            self._pressures.Eval(context))
+            self._pressures.Eval(context), friction)
         discrete_state.get_mutable_vector(self._xd).SetFromVector(
-            spools + forces)
+            spools + forces + (friction or []))
 
     def _calc_spool_command(self, context, output):
         output.SetFromVector(
@@ -136,4 +157,4 @@ class ActuatorController(LeafSystem):
 
     def _calc_force_demand(self, context, output):
         output.SetFromVector(
-            context.get_discrete_state(self._xd).get_value()[2:])
+            context.get_discrete_state(self._xd).get_value()[2:4])
