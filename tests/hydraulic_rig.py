@@ -38,9 +38,13 @@ def hydraulic_config(coulomb=4000.0, viscous=3000.0,
 
 
 def build_rig(config, commands=(0.0, 0.0), log_period=1e-3,
-              spool_source=None, joint_friction_on=True):
+              spool_source=None, joint_friction_on=True,
+              cylinder_type=HydraulicCylinder, extra=None):
     """(diagram, plant, arm, cylinders, logs). ``spool_source``: None
-    (constant ``commands``) or a system with one output of size 2."""
+    (constant ``commands``) or a system with one output of size 2;
+    ``cylinder_type``: the cylinder block's class; ``extra``: None or
+    ``extra(builder, plant, state, cylinders)``, which adds and wires more
+    blocks (its return value lands in ``logs["extra"]``)."""
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("plant", MultibodyPlant(0.0))
     arm = add_hydraulic_arm(plant)
@@ -62,7 +66,7 @@ def build_rig(config, commands=(0.0, 0.0), log_period=1e-3,
     cylinders = []
     for k, (name, index) in enumerate((("lift", 1), ("tilt", 2))):
         cylinder = builder.AddNamedSystem(
-            f"{name}_cylinder", HydraulicCylinder(config, name, index, 6))
+            f"{name}_cylinder", cylinder_type(config, name, index, 6))
         builder.Connect(state, cylinder.GetInputPort("state"))
         builder.Connect(split.get_output_port(k),
                         cylinder.GetInputPort("spool_command"))
@@ -78,6 +82,8 @@ def build_rig(config, commands=(0.0, 0.0), log_period=1e-3,
         for port in ("pressures", "spool", "stroke", "force"):
             logs[f"{name}_{port}"] = LogVectorOutput(
                 cylinder.GetOutputPort(port), builder, log_period)
+    if extra is not None:
+        logs["extra"] = extra(builder, plant, state, cylinders)
     return builder.Build(), plant, arm, cylinders, logs
 
 
@@ -119,6 +125,8 @@ def logged(logs, simulator):
     context = simulator.get_context()
     out = {}
     for name, log in logs.items():
+        if name == "extra":
+            continue
         entry = log.FindLog(context)
         out[name] = (entry.sample_times().copy(), entry.data().T.copy())
     return out

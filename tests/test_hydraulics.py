@@ -260,68 +260,163 @@ def _trapezoid(t, y):
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
 
 
-@pytest.mark.slow
-def test_energy_balance_over_a_run():
-    """Supply power = throttling + relief and make-up losses + cylinder
-    friction + the oil's stored energy + the arm's mechanical energy (from
-    Drake's plant), to 2 %; and the chambers' port power alone closes to
-    2 % too (it is not hidden by the throttling losses)."""
+# The energies the meter integrates, in kJ (so that they weigh like the
+# arm's state in the integrator's error norm).
+_METERED = ("supply", "throttle", "checks", "friction", "work", "relief",
+            "makeup")
+
+
+class _PowerMeter(LeafSystem):
+    """Integrates, from the cylinders' ports and the plant's state, the
+    power the supply delivers (p_S·Q_P − p_R·Q_T at the valve's ports),
+    the throttling and check-valve losses (each path's flow times its
+    pressure drop), the friction (p_A A_A − p_B A_B minus the applied
+    force, times ẋ) and the pressure force's work, with the relief and
+    make-up volumes [L]. Areas and pressures are the config's numbers,
+    not the cylinder model's."""
+
+    def __init__(self, config, levers):
+        super().__init__()
+        self._p_s = config.supply_pressure_bar * 1e5
+        self._p_r = config.return_pressure_bar * 1e5
+        self._areas = []
+        for joint in CYLINDER_JOINTS:
+            c = config.cylinder(joint)
+            self._areas.append((math.pi * c.bore_m ** 2 / 4,
+                                math.pi * (c.bore_m ** 2 - c.rod_m ** 2)
+                                / 4))
+        self._levers = levers
+        self._ports = [(self.DeclareVectorInputPort(f"{j}_flows", 8),
+                        self.DeclareVectorInputPort(f"{j}_pressures", 2),
+                        self.DeclareVectorInputPort(f"{j}_force", 1))
+                       for j in CYLINDER_JOINTS]
+        self._state = self.DeclareVectorInputPort("state", 12)
+        self.DeclareContinuousState(len(_METERED))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        state = self._state.Eval(context)
+        rates = np.zeros(len(_METERED))
+        p_s, p_r = self._p_s, self._p_r
+        for k, (flows, pressures, force) in enumerate(self._ports):
+            q = flows.Eval(context)
+            p_a, p_b = pressures.Eval(context)
+            i = (1, 2)[k]
+            xdot = self._levers[k](state[i]) * state[6 + i]
+            area_a, area_b = self._areas[k]
+            pressure_force = p_a * area_a - p_b * area_b
+            rates += [
+                p_s * (q[0] + q[1]) - p_r * (q[2] + q[3] + q[4] + q[5]
+                                             - q[6] - q[7]),
+                (p_s - p_a) * q[0] + (p_s - p_b) * q[1]
+                + (p_a - p_r) * q[2] + (p_b - p_r) * q[3],
+                (p_a - p_r) * q[4] + (p_b - p_r) * q[5]
+                + (p_r - p_a) * q[6] + (p_r - p_b) * q[7],
+                (pressure_force - force.Eval(context)[0]) * xdot,
+                pressure_force * xdot,
+                (q[4] + q[5]) * 1e6, (q[6] + q[7]) * 1e6]
+        rates[:5] *= 1e-3
+        derivatives.get_mutable_vector().SetFromVector(rates)
+
+
+def _add_meter(config):
+    def add(builder, plant, state, cylinders):
+        meter = builder.AddSystem(_PowerMeter(
+            config, [c.model.lever for c in cylinders]))
+        builder.Connect(state, meter.GetInputPort("state"))
+        for cylinder in cylinders:
+            j = cylinder.model.joint
+            for port in ("flows", "pressures", "force"):
+                builder.Connect(cylinder.GetOutputPort(port),
+                                meter.GetInputPort(f"{j}_{port}"))
+        return meter
+    return add
+
+
+class _MisscaledCylinder(HydraulicCylinder):
+    """A cylinder whose force map is 1 % off: the joint receives 1.01·F·∂x/∂q
+    while its force port says F."""
+
+    def _calc_torque(self, context, output):
+        force, lever = self._force(context)
+        output.SetAtIndex(0, 1.01 * force * lever)
+
+
+def _energy_balance(cylinder_type=HydraulicCylinder, duration=1.0,
+                    accuracy=1e-6):
+    """The run and its balance: (energies by name [J], the arm's
+    mechanical energy change [J] from Drake's plant). Lift rising, tilt to
+    and fro; the lift starts with both chambers above the relief
+    pressure, the tilt's rod side below the make-up valve's opening."""
     config = hydraulic_config()
-    # Lift rising, tilt to and fro.
     diagram, plant, arm, cylinders, logs = build_rig(
-        config, spool_source=_LiftAndSwing(), log_period=5e-4)
-    simulator = start(diagram, plant, arm, cylinders, max_step=5e-4,
-                      accuracy=1e-7)
-    plant_context = plant.GetMyContextFromRoot(simulator.get_context())
+        config, spool_source=_LiftAndSwing(), log_period=5e-4,
+        cylinder_type=cylinder_type, extra=_add_meter(config))
+    lift, tilt = cylinders
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, Q_SQUARE)
+    hold = -plant.CalcGravityGeneralizedForces(context)
+    tilt_force = hold[2] / tilt.model.lever(Q_SQUARE[2])
+    p_b = 3e5
+    pressures = [(225e5, 250e5), ((tilt_force + p_b * tilt.model.area_b)
+                                  / tilt.model.area_a, p_b)]
+    simulator = start(diagram, plant, arm, cylinders, pressures=pressures,
+                      max_step=1e-3, accuracy=accuracy)
+    root = simulator.get_context()
+    plant_context = plant.GetMyContextFromRoot(root)
 
     def mechanical():
         return (plant.CalcKineticEnergy(plant_context)
                 + plant.CalcPotentialEnergy(plant_context))
 
     e0 = mechanical()
-    simulator.AdvanceTo(2.0)
+    simulator.AdvanceTo(duration)
     e_mech = mechanical() - e0
+    meter = logs["extra"]
+    energies = dict(zip(_METERED, meter.GetMyContextFromRoot(
+        root).get_continuous_state_vector().CopyToVector(), strict=True))
+    for name in _METERED[:5]:
+        energies[name] *= 1e3
     data = logged(logs, simulator)
-    t, x = data["state"]
-    supply = throttle = checks = friction = oil = ports = 0.0
-    for k, cylinder in enumerate(cylinders):
-        m = cylinder.model
-        i = (1, 2)[k]
+    oil = 0.0
+    for cylinder in cylinders:
+        m, c = cylinder.model, config.cylinder(cylinder.model.joint)
         p = data[f"{m.joint}_pressures"][1]
-        u = data[f"{m.joint}_spool"][1][:, 0]
-        q, qdot = x[:, i], x[:, 6 + i]
-        xs = np.array([m.stroke(a) for a in q])
-        xdot = np.array([m.lever(a) for a in q]) * qdot
-        rows = [m.flows(*row) for row in zip(u, p[:, 0], p[:, 1],
-                                             strict=True)]
-        q_a, q_b, q_s, q_r, loss = (np.array(c) for c in zip(*rows,
-                                                             strict=True))
-        valves = [(m.check_valves(a), m.check_valves(b))
-                  for a, b in p]
-        rel_a, mk_a = (np.array(c) for c in zip(*[v[0] for v in valves],
-                                               strict=True))
-        rel_b, mk_b = (np.array(c) for c in zip(*[v[1] for v in valves],
-                                               strict=True))
-        supply += _trapezoid(t, m.p_s * q_s - m.p_r * (
-            q_r + rel_a + rel_b - mk_a - mk_b))
-        throttle += _trapezoid(t, loss)
-        checks += _trapezoid(t, (p[:, 0] - m.p_r) * rel_a
-                             + (p[:, 1] - m.p_r) * rel_b
-                             + (m.p_r - p[:, 0]) * mk_a
-                             + (m.p_r - p[:, 1]) * mk_b)
-        friction += _trapezoid(t, np.array([m.friction(v) for v in xdot])
-                               * xdot)
-        volumes = np.array([m.volumes(s) for s in xs])
+        x = data[f"{m.joint}_stroke"][1][:, 0]
+        assert 0.0 < x.min() and x.max() < c.stroke_m  # no end stop
+        volumes = np.stack([c.dead_volume_a_m3 + math.pi / 4 * c.bore_m ** 2
+                            * x, c.dead_volume_b_m3 + math.pi / 4 * (
+                                c.bore_m ** 2 - c.rod_m ** 2)
+                            * (c.stroke_m - x)], axis=1)
         for j in range(2):
-            p_mid = 0.5 * (p[1:, j] + p[:-1, j])
-            v_mid = 0.5 * (volumes[1:, j] + volumes[:-1, j])
-            oil += float(np.sum(p_mid * v_mid * np.diff(p[:, j]))) / m.beta
-        ports += _trapezoid(t, p[:, 0] * (q_a - rel_a + mk_a)
-                            + p[:, 1] * (q_b - rel_b + mk_b))
-    assert abs(e_mech) > 0.05 * supply  # the arm did real work
-    total = throttle + checks + friction + oil + e_mech
-    assert total == pytest.approx(supply, rel=0.02)
-    assert friction + oil + e_mech == pytest.approx(ports, rel=0.02)
+            # ∫ p V dp / β, the oil's stored energy, midpoint rule.
+            oil += float(np.sum(0.5 * (p[1:, j] + p[:-1, j])
+                                * 0.5 * (volumes[1:, j] + volumes[:-1, j])
+                                * np.diff(p[:, j]))) / config.bulk_modulus_pa
+    energies["oil"] = oil
+    return energies, e_mech
+
+
+def _residual(energies, e_mech):
+    """(supply − losses − oil − mechanical) / the pressure force's work."""
+    e = energies
+    return ((e["supply"] - e["throttle"] - e["checks"] - e["friction"]
+             - e["oil"] - e_mech) / e["work"])
+
+
+@pytest.mark.slow
+def test_energy_balance_over_a_run():
+    """The supply's power at the valve's ports = throttling + relief and
+    make-up losses + cylinder friction + the oil's stored energy + the
+    arm's mechanical energy (Drake's plant), to 0.1 % of the pistons'
+    work, with the relief and make-up valves open in the run; the same
+    balance misses by ~1 % when the force map is 1 % off."""
+    energies, e_mech = _energy_balance()
+    assert energies["relief"] > 1e-3 and energies["makeup"] > 1e-3  # [L]
+    assert energies["checks"] > 0.0 and energies["friction"] > 0.0
+    assert e_mech > 0.5 * energies["work"]  # the arm took most of it
+    assert abs(_residual(energies, e_mech)) < 1e-3
+    wrong, wrong_mech = _energy_balance(_MisscaledCylinder)
+    assert abs(_residual(wrong, wrong_mech)) > 5e-3
 
 
 def _oil_column_frequency(model, plant, q, joint_index):
