@@ -74,6 +74,15 @@ def _simulate(args):
         replay_file=not args.no_replay), live=args.meshcat)
 
 
+def _modes(args):
+    from drake_vio.modes import coupled_modes, format_modes
+    from drake_vio.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.scenario_name,
+                             args.scenario_text)
+    print(format_modes(coupled_modes(scenario)))
+
+
 def _writable_out(name):
     """The --out folder of a resumable run, checked writable."""
     from drake_vio.report.output import check_output_dir
@@ -268,6 +277,18 @@ def make_parser():
                      help="write the partial results of a run that fails "
                           "(it still exits non-zero)")
     sim.set_defaults(func=_simulate)
+
+    modes = commands.add_parser(
+        "modes",
+        help="the plant's coupled modes at the start pose, no controller "
+             "(oil columns, jib): Hz, damping, shapes by joint")
+    modes.add_argument("--scenario", default=None, metavar="FILE",
+                       help="scenario YAML file")
+    modes.add_argument("--scenario-name", default=None, metavar="NAME",
+                       help="built-in scenario (default: paper)")
+    modes.add_argument("--scenario-text", default=None, metavar="YAML",
+                       help="YAML merged over the scenario")
+    modes.set_defaults(func=_modes)
 
     sweep = commands.add_parser(
         "sweep", help="run the samples of a sweep spec (many closed loops) "

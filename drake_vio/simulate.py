@@ -23,6 +23,7 @@ from drake_vio.diagram import (
 )
 from drake_vio.jib import deflection_positions
 from drake_vio.lie import orthonormality_error, rotation_angle
+from drake_vio.modes import modes_hz
 from drake_vio.report import figures, replay
 from drake_vio.report.measures import (
     estimated_poses,
@@ -351,8 +352,12 @@ def metrics(scenario, handles, data, wall, s, status=None):
 
     hydraulics = ({"hydraulics": hydraulic_metrics(scenario, data, lap_of)}
                   if "chamber_pressure_pa" in data else {})
-    flexible = ({"arm": jib_metrics(handles, data, s, lap)}
-                if "tool_deflection_m" in s else {})
+    arm = (jib_metrics(handles, data, s, lap)
+           if "tool_deflection_m" in s else {})
+    if scenario.actuation.hydraulic or scenario.arm.flexibility.enabled:
+        # The plant's coupled modes at the start (drake_vio/modes.py).
+        arm["modes_hz"] = modes_hz(scenario)
+    flexible = {"arm": arm} if arm else {}
     return {
         "status": status.status,
         "reason": status.reason,
