@@ -25,7 +25,10 @@ from drake_vio.actuation.cylinder import (
     HydraulicCylinder,
     orifice,
 )
-from drake_vio.actuation.force_control import valve_command
+from drake_vio.actuation.force_control import (
+    ActuatorController,
+    valve_command,
+)
 from drake_vio.actuation.geometry import (
     joint_angle_at_stroke,
     mounts,
@@ -117,15 +120,33 @@ def test_the_spool_step_has_the_overshoot_and_frequency_of_its_model():
     assert omega_measured == pytest.approx(omega, rel=0.02)
 
 
-def test_a_large_spool_step_is_slew_limited_and_stays_within_its_range():
-    # From −1 to a command of 5 (clipped to 1): unlimited, the spool's
-    # speed would peak at ~0.92·ω·(2) = 173 1/s.
+def test_a_large_spool_step_stays_within_its_stops():
+    # From −1 to a command of 5 (clipped to 1): the filter overshoots, the
+    # spool (its opening) stops at 1.
     t, u = _spool_step(5.0, duration=0.08, spool=-1.0)
-    rate = np.diff(u) / np.diff(t)
-    assert rate.max() <= CONFIG.valve.slew_rate_per_s * (1 + 1e-6)
-    assert rate.max() >= 0.95 * CONFIG.valve.slew_rate_per_s
-    assert u.max() <= 1.0 + 1e-9
+    assert u.max() == 1.0
     assert u[-1] == pytest.approx(1.0, abs=1e-3)
+
+
+def test_the_command_is_limited_in_range_and_rate_before_the_filter():
+    """The force loop's command to a demand far beyond the valve: ±1, and
+    at most slew·period from the last tick's (Petrović & Mattila's
+    saturation and rate limiter before the spool's filter)."""
+    period = 1e-3
+    control = ActuatorController(CONFIG, [1, 2], 6, period)
+    state = np.concatenate([Q_SQUARE, np.zeros(6)])
+    pressures = np.array([80e5, 60e5, 70e5, 60e5])
+    step = CONFIG.valve.slew_rate_per_s * period
+    for tau, last, expected in (
+            (1e6, [-1.0, -1.0], [-1.0 + step, -1.0 + step]),
+            (-1e6, [0.3, 0.95], [0.3 - step, 0.95 - step]),
+            (1e6, [0.95, 0.999], [1.0, 1.0])):
+        spools, _ = control.command(np.full(6, tau), state, pressures,
+                                    None, last)
+        assert spools == pytest.approx(expected, abs=1e-12)
+    # No last command: the range alone.
+    spools, _ = control.command(np.full(6, 1e6), state, pressures)
+    assert spools == [1.0, 1.0]
 
 
 @pytest.mark.parametrize("joint", CYLINDER_JOINTS)

@@ -24,16 +24,38 @@ ROTARY_JOINTS = ("slew", "wrist_roll", "wrist_pitch", "tool_roll")
 @dataclass
 class ValveParams:
     """A proportional 4/3 valve (initializeValvesData.m [S]; the laminar
-    region [A], docs/hydraulics.md §3).
+    region [A], docs/hydraulics.md §3) and the options of a mobile valve
+    circuit, all off by default (Petrović & Mattila's circuit;
+    docs/hydraulics.md §3a).
 
     Attributes:
         natural_frequency_hz: the spool's second-order natural frequency.
         damping_ratio: its damping ratio.
-        slew_rate_per_s: |du/dt| limit of the normalised spool.
+        slew_rate_per_s: |du/dt| limit of the normalised spool command,
+            applied with the ±1 limit before the spool's filter.
         nominal_flow_l_min: Q_N through one edge at full opening…
         nominal_pressure_drop_bar: …and this pressure drop Δp_N.
         laminar_pressure_drop_bar: Δp_L, below which the orifice law turns
             from √Δp to linear.
+        deadband: the spool's overlap, a share of its stroke: no flow for
+            |u| ≤ deadband, full opening at |u| = 1 (the force loop
+            compensates it).
+        pressure_compensated: the meter-in edge's drop held at
+            ``compensator_margin_bar`` by a compensator (when the supply
+            gives more).
+        compensator_margin_bar: that drop.
+        counterbalance: a counterbalance (load-holding) valve on each
+            cylinder's piston side, the side that carries the load: it
+            passes flow out of the chamber only when p_A +
+            ``counterbalance_pilot_ratio``·p_B exceeds
+            ``counterbalance_setting_bar``, fully open
+            ``counterbalance_span_bar`` above; flow in passes its check
+            valve freely.
+        counterbalance_setting_bar, counterbalance_pilot_ratio,
+        counterbalance_span_bar: its setting, pilot ratio and span.
+        pump_flow_l_min: the flow the pump can give this valve (its share
+            of the pump); None: unlimited. The meter-in flow saturates
+            smoothly at it.
     """
 
     natural_frequency_hz: float = 30.0
@@ -42,12 +64,23 @@ class ValveParams:
     nominal_flow_l_min: float = 100.0
     nominal_pressure_drop_bar: float = 70.0
     laminar_pressure_drop_bar: float = 1.0
+    deadband: float = 0.0
+    pressure_compensated: bool = False
+    compensator_margin_bar: float = 14.0
+    counterbalance: bool = False
+    counterbalance_setting_bar: float = 210.0
+    counterbalance_pilot_ratio: float = 3.0
+    counterbalance_span_bar: float = 20.0
+    pump_flow_l_min: float | None = None
 
     def validate(self, prefix):
         for name in ("natural_frequency_hz", "damping_ratio",
                      "slew_rate_per_s", "nominal_flow_l_min",
                      "nominal_pressure_drop_bar",
-                     "laminar_pressure_drop_bar"):
+                     "laminar_pressure_drop_bar", "compensator_margin_bar",
+                     "counterbalance_setting_bar",
+                     "counterbalance_pilot_ratio",
+                     "counterbalance_span_bar"):
             require_positive(f"{prefix}.{name}", getattr(self, name))
         if self.laminar_pressure_drop_bar >= self.nominal_pressure_drop_bar:
             raise ValueError(
@@ -55,6 +88,16 @@ class ValveParams:
                 f"{prefix}.nominal_pressure_drop_bar (got "
                 f"{self.laminar_pressure_drop_bar:g} >= "
                 f"{self.nominal_pressure_drop_bar:g})")
+        require_nonnegative(f"{prefix}.deadband", self.deadband)
+        if not self.deadband <= 0.5:
+            raise ValueError(f"{prefix}.deadband must be at most 0.5 (got "
+                             f"{self.deadband:g})")
+        for name in ("pressure_compensated", "counterbalance"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{prefix}.{name} must be true or false")
+        if self.pump_flow_l_min is not None:
+            require_positive(f"{prefix}.pump_flow_l_min",
+                             self.pump_flow_l_min)
 
     def orifice_coefficient(self):
         """c = Q_N / √Δp_N [m³/s/√Pa]."""

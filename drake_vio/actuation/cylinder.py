@@ -10,11 +10,16 @@ filtered speed. Its ports speak SI units (Pa, m, N).
 
 The equations (``CylinderModel``, on plain floats; the block's hot path):
 
-* spool: ü = ω²(u_c − u) − 2ζω·u̇ with u_c = clip(u_cmd, ±1), the rate
-  clipped to the slew limit and the position to ±1;
+* spool: ü = ω²(u_c − u) − 2ζω·u̇ with u_c = clip(u_cmd, ±1), a linear
+  filter of the command, which the force loop limits in range and rate
+  before it (as Petrović & Mattila's saturation and rate limiter before
+  the spool's transfer function); the spool's opening is u clipped at its
+  stops, ±1, less the overlap (``valve.deadband``);
 * orifices, per edge: Q = c·u·f(Δp), f(Δp) = Δp/(Δp² + Δp_L²)^¼ (√Δp
   turbulent flow, linear below Δp_L); for u ≥ 0 supply → A and B → return,
-  for u < 0 supply → B and A → return;
+  for u < 0 supply → B and A → return; options (docs/hydraulics.md §3a):
+  the meter-in drop held at a compensator's margin, a counterbalance valve
+  gating the flow out of A, a pump flow limit on the meter-in flow;
 * relief (chamber → return) above p_relief and make-up (return →
   chamber): a check valve from the return line that opens below p_R −
   Δp_crack (``makeup: return_line``, the default) or the old floor at
@@ -81,6 +86,15 @@ class CylinderModel:
         self.omega = 2.0 * math.pi * valve.natural_frequency_hz
         self.zeta = float(valve.damping_ratio)
         self.slew = float(valve.slew_rate_per_s)
+        self.deadband = float(valve.deadband)
+        self.margin = (valve.compensator_margin_bar * BAR
+                       if valve.pressure_compensated else None)
+        self.counterbalance = bool(valve.counterbalance)
+        self.cb_setting = valve.counterbalance_setting_bar * BAR
+        self.cb_ratio = float(valve.counterbalance_pilot_ratio)
+        self.cb_span = valve.counterbalance_span_bar * BAR
+        self.q_pump = (None if valve.pump_flow_l_min is None
+                       else valve.pump_flow_l_min / 60e3)
         friction = config.friction
         self.f_c = float(friction.coulomb_n)
         self.f_v = float(friction.viscous_n_s_per_m)
@@ -110,27 +124,59 @@ class CylinderModel:
 
     # The valve.
     def spool_rates(self, u, w, command):
-        """(u̇, ẅ): the spool's second-order response to ``command``."""
+        """(u̇, ẅ): the spool's second-order response to ``command``
+        (clipped to ±1)."""
         command = min(max(command, -1.0), 1.0)
         dw = self.omega * (self.omega * (command - u) - 2.0 * self.zeta * w)
-        du = min(max(w, -self.slew), self.slew)
-        if (u >= 1.0 and du > 0.0) or (u <= -1.0 and du < 0.0):
-            du = 0.0
-        return du, dw
+        return w, dw
+
+    def opening(self, u):
+        """The spool's opening in [−1, 1]: u at its stops, less the
+        overlap."""
+        u = min(max(u, -1.0), 1.0)
+        if self.deadband == 0.0:
+            return u
+        open_ = max(abs(u) - self.deadband, 0.0) / (1.0 - self.deadband)
+        return math.copysign(open_, u)
+
+    def meter_in(self, dp):
+        """f of the meter-in edge: the orifice's, at the compensator's
+        margin when there is one and the supply gives more."""
+        if self.margin is not None and dp > self.margin:
+            dp = self.margin
+        return orifice(dp, self.laminar)
+
+    def counterbalance_opening(self, p_a, p_b):
+        """The counterbalance valve's opening in [0, 1] (1 without one)."""
+        if not self.counterbalance:
+            return 1.0
+        return min(max((p_a + self.cb_ratio * p_b - self.cb_setting)
+                       / self.cb_span, 0.0), 1.0)
+
+    def _pump(self, q):
+        """The meter-in flow, saturated at the pump's share."""
+        if self.q_pump is None:
+            return q
+        return self.q_pump * math.tanh(q / self.q_pump)
 
     def flows(self, u, p_a, p_b):
         """The valve's flows [m³/s]: (into A, into B, from supply, to
         return, throttling loss [W]), spool at ``u``."""
         c, lam = self.c, self.laminar
+        u = self.opening(u)
         if u >= 0.0:
             dp_in, dp_out = self.p_s - p_a, p_b - self.p_r
-            q_in = c * u * orifice(dp_in, lam)
+            q_in = self._pump(c * u * self.meter_in(dp_in))
+            if q_in < 0.0:  # out of A, back to the supply
+                q_in *= self.counterbalance_opening(p_a, p_b)
             q_out = c * u * orifice(dp_out, lam)
             return (q_in, -q_out, q_in, q_out,
                     dp_in * q_in + dp_out * q_out)
         dp_in, dp_out = self.p_s - p_b, p_a - self.p_r
-        q_in = -c * u * orifice(dp_in, lam)
+        q_in = self._pump(-c * u * self.meter_in(dp_in))
         q_out = -c * u * orifice(dp_out, lam)
+        if q_out > 0.0:  # out of A
+            q_out *= self.counterbalance_opening(p_a, p_b)
         return (-q_out, q_in, q_in, q_out, dp_in * q_in + dp_out * q_out)
 
     def check_valves(self, p):
@@ -234,7 +280,7 @@ class HydraulicCylinder(LeafSystem):
         pressures (2): [p_A, p_B] [Pa].
         stroke (1): x [m].
         force (1): F [N].
-        spool (1): u.
+        spool (1): u at its stops (clipped to ±1).
         flows (8): ``CylinderModel.port_flows`` [m³/s], the flows the
             chamber equations integrate, at the valve's and check valves'
             ports.
@@ -329,8 +375,8 @@ class HydraulicCylinder(LeafSystem):
         output.SetAtIndex(0, self.model.stroke(self._joint(context)[0]))
 
     def _calc_spool(self, context, output):
-        output.SetAtIndex(
-            0, context.get_continuous_state_vector().GetAtIndex(0))
+        u = context.get_continuous_state_vector().GetAtIndex(0)
+        output.SetAtIndex(0, min(max(u, -1.0), 1.0))
 
     def _calc_flows(self, context, output):
         xc = context.get_continuous_state_vector()

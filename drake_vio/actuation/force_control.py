@@ -10,8 +10,11 @@ At the control rate, for each cylinder:
    Petrović & Mattila's controller runs its own regressor's states);
 2. the pressure force F_p = p_A A_A − p_B A_B from the chamber pressure
    sensors;
-3. the valve command that makes the pressure force's rate, by the chamber
-   equations, Ḟ_p = λ·(F_d − F_p):
+3. the valve opening that makes the pressure force's rate, by the chamber
+   equations, Ḟ_p = λ·(F_d − F_p), turned into a command by adding the
+   valve's overlap, then limited to ±1 and, from the last tick's command,
+   to the valve's slew rate (before the spool's filter, as Petrović &
+   Mattila's saturation and rate limiter):
 
        u = (λ(F_d − F_p)/β + (A_A²/V_A + A_B²/V_B)·ẋ) / (c·G),
        G = A_A/V_A·f(p_S − p_A) + A_B/V_B·f(p_B − p_R)   (u ≥ 0),
@@ -27,6 +30,8 @@ The block is sampled: it updates at the tick from the inputs' values then
 (the held torque demand, the encoders' and pressure sensors' samples), so
 the valves see the demand one tick later, as a digital controller's would.
 """
+
+import math
 
 from pydrake.systems.framework import LeafSystem
 
@@ -50,12 +55,21 @@ def valve_command(model: CylinderModel, force_demand, p_a, p_b, x, xdot,
             + (ka * model.area_a + kb * model.area_b) * xdot)
     lam = model.laminar
     if need >= 0.0:
-        gain = (ka * orifice(model.p_s - p_a, lam)
+        gain = (ka * model.meter_in(model.p_s - p_a)
                 + kb * orifice(p_b - model.p_r, lam))
     else:
         gain = (ka * orifice(p_a - model.p_r, lam)
-                + kb * orifice(model.p_s - p_b, lam))
+                + kb * model.meter_in(model.p_s - p_b))
     return need / (model.c * max(gain, _MIN_GAIN))
+
+
+def with_deadband(model: CylinderModel, u):
+    """The command whose opening (``CylinderModel.opening``) is ``u``:
+    the overlap added (0 stays 0)."""
+    if model.deadband == 0.0 or u == 0.0:
+        return u
+    return math.copysign(model.deadband + (1.0 - model.deadband) * abs(u),
+                         u)
 
 
 class ActuatorController(LeafSystem):
@@ -111,11 +125,13 @@ class ActuatorController(LeafSystem):
             self._xd, [0.0, 0.0, force_demand[0], force_demand[1]]
             + ([0.0] * 4 if self._friction_state else []))
 
-    def command(self, tau, joint_state, pressures, friction_state=None):
-        """([u_lift, u_tilt] clipped, [F_d lift, F_d tilt]) of the inputs'
+    def command(self, tau, joint_state, pressures, friction_state=None,
+                last=None):
+        """([u_lift, u_tilt] limited, [F_d lift, F_d tilt]) of the inputs'
         values (numpy arrays); with the Zhu–Piedboeuf friction, the list
         ``friction_state`` [z/z_ss lift, tilt, v̄ lift, tilt] is stepped
-        over one period in place and compensated at."""
+        over one period in place and compensated at; ``last``: the last
+        tick's commands, for the slew limit (None: no limit)."""
         spools, forces = [], []
         joint_state = joint_state.tolist()
         pressures = pressures.tolist()
@@ -136,18 +152,20 @@ class ActuatorController(LeafSystem):
             u = valve_command(model, pressure_force, pressures[2 * k],
                               pressures[2 * k + 1], x, xdot,
                               self._bandwidth)
-            spools.append(min(max(u, -1.0), 1.0))
+            u = min(max(with_deadband(model, u), -1.0), 1.0)
+            if last is not None:
+                step = model.slew * self._period
+                u = min(max(u, last[k] - step), last[k] + step)
+            spools.append(u)
             forces.append(force)
         return spools, forces
 
     def _update(self, context, discrete_state):
-        friction = None
-        if self._friction_state:
-            friction = context.get_discrete_state(
-                self._xd).get_value()[4:].tolist()
+        held = context.get_discrete_state(self._xd).get_value()
+        friction = held[4:].tolist() if self._friction_state else None
         spools, forces = self.command(
             self._torque.Eval(context), self._joint_state.Eval(context),
-            self._pressures.Eval(context), friction)
+            self._pressures.Eval(context), friction, held[:2].tolist())
         discrete_state.get_mutable_vector(self._xd).SetFromVector(
             spools + forces + (friction or []))
 
