@@ -11,7 +11,7 @@ of length x + x_0 (x the stroke from fully retracted). With the loop angle
 
 and by virtual work a cylinder force F gives the joint torque τ = F·∂x/∂q.
 ``loop_offset`` composes the offsets of Petrović & Mattila's loop angle
-(their q1 = Θ1 − 2.0733, q2 = Θ2 − 0.4115) with the map from their joint
+(their q1 = Θ1 − 2.0735, q2 = Θ2 − 0.4116) with the map from their joint
 angles Θ to this project's (docs/hydraulics.md §1, "Joint angles").
 """
 
