@@ -642,8 +642,8 @@ def _handles_for(scenario):
 
 def flatten(tree, prefix=""):
     """Nested metrics → {dotted name: scalar}; fixed lists of numbers get
-    .0, .1, … and variable-length lists (jump times, warnings) are left
-    out, except warnings, joined."""
+    .0, .1, … and variable-length lists (jump times, the modes, warnings)
+    are left out, except warnings, joined."""
     out = {}
     for key, value in tree.items():
         name = f"{prefix}{key}"
@@ -652,7 +652,8 @@ def flatten(tree, prefix=""):
         elif key == "warnings":
             out[name] = "; ".join(value)
         elif isinstance(value, list):
-            if key.endswith("_times_s") or key == "engagement_times_s":
+            if (key.endswith("_times_s") or key == "engagement_times_s"
+                    or key == "modes_hz"):  # as many as the free joints
                 continue
             for i, item in enumerate(value):
                 if isinstance(item, (int, float)) or item is None:

@@ -77,6 +77,7 @@ def _plausible(kind):
                                 "invariant_ekf", "hybrid_task_space",
                                 "joint_space_ik", "visual_inertial",
                                 "proprioceptive", "zhu_piedboeuf", "tanh",
+                                "return_line", "cavitation_floor",
                                 "bogus", ""])
     if origin is list:
         (item,) = typing.get_args(kind)
@@ -149,6 +150,23 @@ def test_the_fuzz_walks_the_loop_section_and_the_old_spellings():
                  "controller.model_errors", "observer.kind",
                  "observer.extrinsic_error", "observer.landmark_map_error_m"):
         assert gone not in _field_tree(Scenario), gone
+
+
+def test_the_fuzz_walks_the_friction_and_valve_circuit_fields():
+    for name in ("actuation.friction.model", "actuation.friction.bristle_m",
+                 "actuation.friction.fade_s_per_m",
+                 "actuation.friction.viscous_gain",
+                 "actuation.friction.fade_filter_rad_s",
+                 "actuation.valve.deadband",
+                 "actuation.valve.pressure_compensated",
+                 "actuation.valve.compensator_margin_bar",
+                 "actuation.valve.counterbalance",
+                 "actuation.valve.counterbalance_setting_bar",
+                 "actuation.valve.counterbalance_pilot_ratio",
+                 "actuation.valve.counterbalance_span_bar",
+                 "actuation.valve.pump_flow_l_min", "actuation.makeup",
+                 "actuation.makeup_cracking_bar"):
+        assert name in NAMES, name
 
 
 def test_the_paper_defaults_form_a_scenario():
