@@ -151,3 +151,13 @@ def test_the_modes_command_prints_them(capsys):
 def test_the_cylinder_joints_are_the_free_ones():
     loop = build_open_loop(load_scenario(name="hydraulic"))
     assert [j.name() for j in loop.free] == list(CYLINDER_JOINTS)
+
+
+@pytest.mark.slow
+def test_metrics_carry_the_modes():
+    from scenario_runs import run_metrics
+    m = run_metrics("{duration: 0.3}", name="hydraulic")
+    expected = [mode.frequency_hz for mode in modes_of(build_open_loop(
+        load_scenario(name="hydraulic")))]
+    assert m["arm"]["modes_hz"] == pytest.approx(expected, rel=1e-12)
+    assert len(m["arm"]["modes_hz"]) == 2
