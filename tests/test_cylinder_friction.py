@@ -161,7 +161,7 @@ def test_bad_friction_fields_name_the_field():
              "actuation.friction.model"),
             ("{actuation: {friction: {bristle_m: 0}}}",
              "actuation.friction.bristle_m"),
-            ("{actuation: {friction: {bristle_m: 1e-6}}}",
+            ("{actuation: {friction: {bristle_m: 2e-4}}}",
              "actuation.friction.bristle_m"),
             ("{actuation: {friction: {fade_s_per_m: -1}}}",
              "actuation.friction.fade_s_per_m"),

@@ -227,11 +227,11 @@ class CylinderFriction:
         for name in ("velocity_scale_m_s", "bristle_m", "fade_s_per_m",
                      "fade_filter_rad_s"):
             require_positive(f"{prefix}.{name}", getattr(self, name))
-        # The bristle's rate |v|/z_ss and the lag stay inside a 1 ms
-        # explicit step up to piston speeds of 1 m/s (docs/hydraulics.md
-        # §2).
-        if self.bristle_m < 1e-4:
-            raise ValueError(f"{prefix}.bristle_m must be at least 1e-4 m "
+        # The bristle's rate |v|/z_ss stays inside a 1 ms explicit step
+        # up to piston speeds of 2·z_ss/1 ms: 0.5 m/s at this bound
+        # (docs/hydraulics.md §2).
+        if self.bristle_m < 2.5e-4:
+            raise ValueError(f"{prefix}.bristle_m must be at least 2.5e-4 m "
                              f"(got {self.bristle_m:g})")
         if self.fade_filter_rad_s > 500.0:
             raise ValueError(f"{prefix}.fade_filter_rad_s must be at most "
