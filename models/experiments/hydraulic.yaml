@@ -34,6 +34,9 @@ conditions:
   hydraulic_rigid:
     group: machine
     level: 1.0
+  # The jib at 4 Hz with every other joint held; with the oil columns the
+  # coupled lift / tilt / jib modes are 2.2, 6.3 and 46 Hz (drake-vio
+  # modes, docs/hydraulics.md section 10).
   hydraulic_flexible:
     group: machine
     level: 2.0
