@@ -363,12 +363,14 @@ class _MisscaledCylinder(HydraulicCylinder):
 
 
 def _energy_balance(cylinder_type=HydraulicCylinder, duration=1.0,
-                    accuracy=1e-6):
+                    accuracy=1e-6, valve=None):
     """The run and its balance: (energies by name [J], the arm's
     mechanical energy change [J] from Drake's plant). Lift rising, tilt to
     and fro; the lift starts with both chambers above the relief
     pressure, the tilt's rod side below the make-up valve's opening."""
     config = hydraulic_config()
+    if valve is not None:
+        config.valve = replace(config.valve, **valve)
     diagram, plant, arm, cylinders, logs = build_rig(
         config, spool_source=_LiftAndSwing(), log_period=5e-4,
         cylinder_type=cylinder_type, extra=_add_meter(config))
@@ -438,6 +440,18 @@ def test_energy_balance_over_a_run():
     assert abs(_residual(energies, e_mech)) < 1e-3
     wrong, wrong_mech = _energy_balance(_MisscaledCylinder)
     assert abs(_residual(wrong, wrong_mech)) > 5e-3
+
+
+@pytest.mark.slow
+def test_energy_balance_with_the_mobile_valve_options():
+    """The same balance with the overlap, the compensator, the
+    counterbalance valves and the pump limit on (docs/hydraulics.md
+    §3a): each passes its flows to the chambers it meters."""
+    energies, e_mech = _energy_balance(valve={
+        "deadband": 0.01, "pressure_compensated": True,
+        "counterbalance": True, "pump_flow_l_min": 40.0})
+    assert energies["relief"] > 1e-3 and energies["makeup"] > 1e-3
+    assert abs(_residual(energies, e_mech)) < 1e-3
 
 
 def _oil_column_frequency(model, plant, q, joint_index):

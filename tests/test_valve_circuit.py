@@ -172,3 +172,16 @@ def test_flows_are_finite_over_the_whole_range():
         for p_a in (0.0, 50e5, 250e5):
             for p_b in (0.0, 120e5, 230e5):
                 assert np.all(np.isfinite(model.flows(u, p_a, p_b)))
+
+
+@pytest.mark.slow
+def test_the_mobile_scenario_tracks_its_lap():
+    """hydraulic_mobile in closed loop, 5 s (lap window 3-5 s): ok, within
+    the hydraulic sweep's bounds, the spools travelling through their
+    overlap."""
+    from scenario_runs import run_metrics
+    m = run_metrics("{duration: 5.0}", name="hydraulic_mobile")
+    assert m["status"] == "ok", m["reason"]
+    assert m["tracking"]["rms_position_error_m"] < 0.005
+    assert m["hydraulics"]["relief_open_fraction"] == 0.0
+    assert m["hydraulics"]["min_pressure_bar"] > 9.0
