@@ -14,7 +14,7 @@ BASE = {"lie", "lie_floats", "arm", "jib", "validation", "scratch",
         "landmarks", "calibration"}
 BLOCKS = {"actuation", "friction", "sensors", "observer", "controller",
           "trajectory", "run_status"}
-WIRING = {"scenario", "diagram", "closed_loop", "loop"}
+WIRING = {"scenario", "diagram", "closed_loop", "loop", "modes"}
 RUNS = {"simulate", "sweep", "bench", "block_diagram", "demos", "compare",
         "jib_margin"}
 LAYERS = {**{m: 0 for m in BASE}, **{m: 1 for m in BLOCKS},
