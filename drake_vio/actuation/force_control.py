@@ -4,11 +4,17 @@ docs/hydraulics.md §5).
 At the control rate, for each cylinder:
 
 1. the force demand F_d = τ_d/(∂x/∂q) of the law's joint torque τ_d, plus
-   the cylinder friction model at the measured piston speed;
+   the cylinder friction model at the measured piston speed (with the
+   Zhu–Piedboeuf model, at the controller's own bristle state and
+   filtered speed, stepped at the tick from the measured speed, as
+   Petrović & Mattila's controller runs its own regressor's states);
 2. the pressure force F_p = p_A A_A − p_B A_B from the chamber pressure
    sensors;
-3. the valve command that makes the pressure force's rate, by the chamber
-   equations, Ḟ_p = λ·(F_d − F_p):
+3. the valve opening that makes the pressure force's rate, by the chamber
+   equations, Ḟ_p = λ·(F_d − F_p), turned into a command by adding the
+   valve's overlap, then limited to ±1 and, from the last tick's command,
+   to the valve's slew rate (before the spool's filter, as Petrović &
+   Mattila's saturation and rate limiter):
 
        u = (λ(F_d − F_p)/β + (A_A²/V_A + A_B²/V_B)·ẋ) / (c·G),
        G = A_A/V_A·f(p_S − p_A) + A_B/V_B·f(p_B − p_R)   (u ≥ 0),
@@ -24,6 +30,8 @@ The block is sampled: it updates at the tick from the inputs' values then
 (the held torque demand, the encoders' and pressure sensors' samples), so
 the valves see the demand one tick later, as a digital controller's would.
 """
+
+import math
 
 from pydrake.systems.framework import LeafSystem
 
@@ -47,12 +55,21 @@ def valve_command(model: CylinderModel, force_demand, p_a, p_b, x, xdot,
             + (ka * model.area_a + kb * model.area_b) * xdot)
     lam = model.laminar
     if need >= 0.0:
-        gain = (ka * orifice(model.p_s - p_a, lam)
+        gain = (ka * model.meter_in(model.p_s - p_a)
                 + kb * orifice(p_b - model.p_r, lam))
     else:
         gain = (ka * orifice(p_a - model.p_r, lam)
-                + kb * orifice(model.p_s - p_b, lam))
+                + kb * model.meter_in(model.p_s - p_b))
     return need / (model.c * max(gain, _MIN_GAIN))
+
+
+def with_deadband(model: CylinderModel, u):
+    """The command whose opening (``CylinderModel.opening``) is ``u``:
+    the overlap added (0 stays 0)."""
+    if model.deadband == 0.0 or u == 0.0:
+        return u
+    return math.copysign(model.deadband + (1.0 - model.deadband) * abs(u),
+                         u)
 
 
 class ActuatorController(LeafSystem):
@@ -69,8 +86,9 @@ class ActuatorController(LeafSystem):
             asked to apply [N] (the valves are asked for F_d plus the
             friction model's share).
 
-    Its discrete state is [u_lift, u_tilt, F_d lift, F_d tilt], updated
-    every ``period_s`` (from t = 0).
+    Its discrete state is [u_lift, u_tilt, F_d lift, F_d tilt] and, with
+    the Zhu–Piedboeuf friction, [z/z_ss lift, tilt, v̄ lift, tilt [m/s]],
+    updated every ``period_s`` (from t = 0).
     """
 
     def __init__(self, config: ActuationConfig, joint_indices, nq,
@@ -83,11 +101,14 @@ class ActuatorController(LeafSystem):
         loop = config.force_loop
         self._bandwidth = float(loop.bandwidth_rad_s)
         self._compensate = bool(loop.compensate_friction)
+        self._period = float(period_s)
+        self._friction_state = self._models[0].stateful_friction
         self._torque = self.DeclareVectorInputPort("torque_demand", nq)
         self._joint_state = self.DeclareVectorInputPort("joint_state",
                                                         2 * nq)
         self._pressures = self.DeclareVectorInputPort("pressures", 4)
-        self._xd = self.DeclareDiscreteState(4)
+        self._xd = self.DeclareDiscreteState(
+            8 if self._friction_state else 4)
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         state_only = {self.xd_ticket()}
         self.DeclareVectorOutputPort(
@@ -98,13 +119,19 @@ class ActuatorController(LeafSystem):
             prerequisites_of_calc=state_only)
 
     def set_state(self, context, force_demand):
-        """Sets the spools' command to 0 and the held force demand."""
+        """Sets the spools' command to 0, the held force demand and the
+        friction state (if any) at rest."""
         context.SetDiscreteState(
-            self._xd, [0.0, 0.0, force_demand[0], force_demand[1]])
+            self._xd, [0.0, 0.0, force_demand[0], force_demand[1]]
+            + ([0.0] * 4 if self._friction_state else []))
 
-    def command(self, tau, joint_state, pressures):
-        """([u_lift, u_tilt] clipped, [F_d lift, F_d tilt]) of the inputs'
-        values (numpy arrays)."""
+    def command(self, tau, joint_state, pressures, friction_state=None,
+                last=None):
+        """([u_lift, u_tilt] limited, [F_d lift, F_d tilt]) of the inputs'
+        values (numpy arrays); with the Zhu–Piedboeuf friction, the list
+        ``friction_state`` [z/z_ss lift, tilt, v̄ lift, tilt] is stepped
+        over one period in place and compensated at; ``last``: the last
+        tick's commands, for the slew limit (None: no limit)."""
         spools, forces = [], []
         joint_state = joint_state.tolist()
         pressures = pressures.tolist()
@@ -114,21 +141,33 @@ class ActuatorController(LeafSystem):
             lever = max(lever, _MIN_LEVER)
             xdot = lever * joint_state[self._nq + j]
             force = float(tau[j]) / lever
-            pressure_force = force + (model.friction(xdot)
+            bristle = speed = None
+            if friction_state is not None:
+                bristle, speed = model.friction_step(
+                    xdot, friction_state[k], friction_state[2 + k],
+                    self._period)
+                friction_state[k], friction_state[2 + k] = bristle, speed
+            pressure_force = force + (model.friction(xdot, bristle, speed)
                                       if self._compensate else 0.0)
             u = valve_command(model, pressure_force, pressures[2 * k],
                               pressures[2 * k + 1], x, xdot,
                               self._bandwidth)
-            spools.append(min(max(u, -1.0), 1.0))
+            u = min(max(with_deadband(model, u), -1.0), 1.0)
+            if last is not None:
+                step = model.slew * self._period
+                u = min(max(u, last[k] - step), last[k] + step)
+            spools.append(u)
             forces.append(force)
         return spools, forces
 
     def _update(self, context, discrete_state):
+        held = context.get_discrete_state(self._xd).get_value()
+        friction = held[4:].tolist() if self._friction_state else None
         spools, forces = self.command(
             self._torque.Eval(context), self._joint_state.Eval(context),
-            self._pressures.Eval(context))
+            self._pressures.Eval(context), friction, held[:2].tolist())
         discrete_state.get_mutable_vector(self._xd).SetFromVector(
-            spools + forces)
+            spools + forces + (friction or []))
 
     def _calc_spool_command(self, context, output):
         output.SetFromVector(
@@ -136,4 +175,4 @@ class ActuatorController(LeafSystem):
 
     def _calc_force_demand(self, context, output):
         output.SetFromVector(
-            context.get_discrete_state(self._xd).get_value()[2:])
+            context.get_discrete_state(self._xd).get_value()[2:4])
