@@ -421,6 +421,7 @@ class Terminated(BaseException):
 
 
 _RECEIVED = []  # the signals received, in order
+_DEFERRED = [False]  # True while pydrake loads: a signal is only noted
 
 
 def _terminate(signum, frame):
@@ -429,7 +430,7 @@ def _terminate(signum, frame):
     clean-up, which is bounded, runs; a third ends the process at once
     (pool workers exit by themselves when their parent is gone)."""
     _RECEIVED.append(signum)
-    if len(_RECEIVED) == 1:
+    if len(_RECEIVED) == 1 and not _DEFERRED[0]:
         if signum == signal.SIGINT:
             raise KeyboardInterrupt
         raise Terminated(signum)
@@ -482,6 +483,16 @@ def main(argv=None, exiting=False):
         return 130
     except Terminated as e:
         return _stopped(e.signum)
+    except Exception:
+        # A signal inside a C++ module's initialisation comes back as
+        # that import's error (pydrake: "ImportError: initialization
+        # failed"), not as the exception the handler raised.
+        if not _RECEIVED:
+            raise
+        if _RECEIVED[0] == signal.SIGINT:
+            print("drake-vio: interrupted; nothing written", file=sys.stderr)
+            return 130
+        return _stopped(_RECEIVED[0])
     finally:
         for signum, handler in handlers.items():
             signal.signal(signum, signal.SIG_IGN if exiting and _RECEIVED
@@ -492,9 +503,16 @@ def _main(argv):
     # numpy's RuntimeWarnings (an overflow in a diverging run) would break
     # the one-line rule: the run's status says what happened.
     warnings.simplefilter("ignore", RuntimeWarning)
-    parser = make_parser()
+    # An exception raised inside pydrake's C++ initialisation makes Drake
+    # log a critical line and fail the import: while the parser's imports
+    # load pydrake a signal is only noted, and acted on right after.
+    _DEFERRED[0] = True
+    try:
+        parser = make_parser()
+    finally:
+        _DEFERRED[0] = False
     args = parser.parse_args(argv)
-    if _RECEIVED:  # a signal while pydrake loaded, which an import swallowed
+    if _RECEIVED:  # a signal while pydrake loaded
         if _RECEIVED[0] == signal.SIGINT:
             raise KeyboardInterrupt
         raise Terminated(_RECEIVED[0])

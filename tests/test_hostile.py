@@ -258,7 +258,13 @@ def test_ctrl_c_while_pydrake_loads_is_one_line(tmp_path):
         [sys.executable, "-m", "drake_vio.cli", "simulate", "--no-replay",
          "--out", "X"], cwd=tmp_path, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True)
-    time.sleep(0.5)  # past the interpreter's own start (~0.15 s)
+    # Wait until the process is loading Drake's library (past the
+    # interpreter's own start, which a loaded machine makes slow).
+    maps = Path(f"/proc/{process.pid}/maps")
+    deadline = time.monotonic() + 60
+    while ("drake" not in maps.read_text()
+           and time.monotonic() < deadline and process.poll() is None):
+        time.sleep(0.01)
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 130
