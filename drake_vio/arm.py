@@ -15,12 +15,12 @@ Typical use::
     arm = add_hydraulic_arm(plant)
     plant.Finalize()
 
-Its joint friction is the ``friction`` module's ``Friction`` block.
+Its joint friction is the ``friction`` module's ``Friction`` block. A
+payload at the tool (``PayloadConfig``, the scenario's ``arm.payload``) is
+a rigid body welded to T (``add_payload``; docs/arm.md §6).
 """
 
-from __future__ import annotations
-
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -34,8 +34,12 @@ from pydrake.multibody.tree import (
     JacobianWrtVariable,
     ModelInstanceIndex,
     RevoluteJoint,
+    RotationalInertia,
+    SpatialInertia,
 )
 from pydrake.solvers import Solve
+
+from drake_vio.validation import require_nonnegative, require_shape
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 MODELS_DIR = (_PACKAGE_DIR / "models" if (_PACKAGE_DIR / "models").is_dir()
@@ -167,6 +171,83 @@ def add_hydraulic_arm(plant: MultibodyPlant,
         gripper_body=plant.GetBodyByName(GRIPPER_LINK, model),
         joints=joints,
     )
+
+
+PAYLOAD_BODY = "payload"
+MAX_PAYLOAD_KG = 1.0e4
+"""The schema's cap on ``arm.payload.mass_kg``, which keeps the plant's
+numbers in range [A]. The bound that matters is what the actuators can
+hold at the start pose (the cylinders at supply pressure, the other joints
+at their effort limits), which the diagram checks when it builds the loop
+(``diagram.check_payload``; docs/arm.md §6) [D]."""
+MAX_PAYLOAD_COM_M = 2.0
+"""The largest |com_m|: a load hanging at most 2 m from the tool [A]."""
+MAX_PAYLOAD_INERTIA_KGM2 = 1.0e4
+"""The largest principal moment: 10 t at 1 m [A]."""
+
+
+@dataclass
+class PayloadConfig:
+    """A load carried at the tool (the scenario's ``arm.payload``;
+    docs/arm.md §6): a rigid body welded to T, in the plant; the
+    controller's model and the encoders' schemes know of it only with
+    ``loop.calibration.payload_known``.
+
+    Attributes:
+        mass_kg: its mass; 0 = no payload (the default).
+        com_m: p_TPcm, its centre of mass in the tool frame T [m].
+        inertia: its principal moments of inertia about the centre of
+            mass, along T's axes [kg·m²] (zeros: a point mass).
+    """
+
+    mass_kg: float = 0.0
+    com_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    inertia: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    @property
+    def enabled(self):
+        return float(self.mass_kg) > 0.0
+
+    def validate(self, prefix="arm.payload"):
+        """Raises ValueError naming the first bad field; returns ``self``."""
+        mass = float(require_nonnegative(f"{prefix}.mass_kg", require_shape(
+            f"{prefix}.mass_kg", self.mass_kg, ())))
+        if mass > MAX_PAYLOAD_KG:
+            raise ValueError(f"{prefix}.mass_kg must be <= "
+                             f"{MAX_PAYLOAD_KG:g} kg (got {self.mass_kg!r})")
+        com = require_shape(f"{prefix}.com_m", self.com_m, (3,))
+        if np.linalg.norm(com) > MAX_PAYLOAD_COM_M:
+            raise ValueError(f"{prefix}.com_m must be within "
+                             f"{MAX_PAYLOAD_COM_M:g} m of the tool (got "
+                             f"{self.com_m!r})")
+        moments = require_nonnegative(f"{prefix}.inertia", require_shape(
+            f"{prefix}.inertia", self.inertia, (3,)))
+        if moments.max() > MAX_PAYLOAD_INERTIA_KGM2:
+            raise ValueError(f"{prefix}.inertia must be <= "
+                             f"{MAX_PAYLOAD_INERTIA_KGM2:g} kg·m² (got "
+                             f"{self.inertia!r})")
+        if 2.0 * moments.max() > moments.sum() * (1.0 + 1e-12):
+            raise ValueError(f"{prefix}.inertia: no rigid body has these "
+                             f"moments (each must be at most the sum of the "
+                             f"other two; got {self.inertia!r})")
+        if mass == 0.0 and moments.any():
+            raise ValueError(f"{prefix}.inertia needs {prefix}.mass_kg > 0")
+        return self
+
+
+def add_payload(plant: MultibodyPlant, arm: Arm,
+                payload: PayloadConfig | None):
+    """Welds ``payload`` (if it has a mass) to the tool frame T of ``arm``
+    as the body ``payload`` of the arm's model instance. Does not finalize
+    the plant. Returns the body, or None."""
+    if payload is None or not payload.enabled:
+        return None
+    inertia = SpatialInertia.MakeFromCentralInertia(
+        float(payload.mass_kg), np.asarray(payload.com_m, dtype=float),
+        RotationalInertia(*(float(i) for i in payload.inertia)))
+    body = plant.AddRigidBody(PAYLOAD_BODY, arm.model_instance, inertia)
+    plant.WeldFrames(arm.tool_frame, body.body_frame(), RigidTransform())
+    return body
 
 
 class UnreachablePoseError(RuntimeError):

@@ -18,6 +18,7 @@ from pydrake.systems.primitives import (
 from drake_vio.actuation.cylinder import HydraulicCylinder
 from drake_vio.actuation.force_control import ActuatorController
 from drake_vio.arm import Arm
+from drake_vio.controller.deflection import CompensatedEncoderPose
 from drake_vio.controller.encoder_pose import EncoderPose
 from drake_vio.controller.integral import TaskSpaceIntegral
 from drake_vio.controller.joint_space import JointSpaceIkController
@@ -86,6 +87,11 @@ class ClosedLoop:
             actuation.
         rotary_actuators: The rotary joints' first-order actuators, or None
             with torque actuation.
+        effort_limit_nm: The law's torque bounds, the URDF's effort limits
+            (per actuator); with hydraulic actuation the plant's own lift
+            and tilt limits are lifted (docs/hydraulics.md §9).
+        pressure_filter: The compensated encoder scheme's filter of the
+            tilt pressures, or None (docs/arm.md §7).
     """
 
     diagram: Diagram
@@ -106,13 +112,15 @@ class ClosedLoop:
     trajectory: SquareTrajectory
     controller: HybridTaskSpaceController | JointSpaceIkController
     control_hold: ZeroOrderHold | None
-    encoder_pose: EncoderPose | None
+    encoder_pose: EncoderPose | CompensatedEncoderPose | None
     integral: TaskSpaceIntegral | None
     estimate_in_loop: bool
     lift_cylinder: HydraulicCylinder | None
     tilt_cylinder: HydraulicCylinder | None
     actuator_controller: ActuatorController | None
     rotary_actuators: FirstOrderLowPassFilter | None
+    effort_limit_nm: np.ndarray | None = None
+    pressure_filter: FirstOrderLowPassFilter | None = None
 
     @property
     def cylinders(self) -> tuple[HydraulicCylinder, ...]:

@@ -14,7 +14,10 @@ errors; README, "How the loop is put together")::
 
 With ``loop.feedback: proprioceptive`` the controller's X̂_WS comes from
 ``encoder_pose`` (the encoders through the controller's model) instead of
-the observer, which then runs beside the loop.
+the observer, which then runs beside the loop; with
+``proprioceptive_compensated`` on a flexible hydraulic arm from
+``CompensatedEncoderPose`` (the encoders and the jib's deflection from the
+tilt cylinder's pressures, docs/arm.md §7).
 """
 
 from dataclasses import replace
@@ -25,6 +28,7 @@ from pydrake.multibody.plant import (
     AddMultibodyPlantSceneGraph,
     MultibodyPlant,
 )
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     Adder,
@@ -43,16 +47,26 @@ from drake_vio.actuation.config import (
     CYLINDER_JOINTS,
     ROTARY_JOINTS,
 )
-from drake_vio.actuation.cylinder import HydraulicCylinder
+from drake_vio.actuation.cylinder import CylinderModel, HydraulicCylinder
 from drake_vio.actuation.force_control import ActuatorController
+from drake_vio.actuation.limits import (
+    actuator_effort_limits,
+    force_capacity,
+    release_cylinder_joints,
+)
 from drake_vio.arm import (
     JOINT_NAMES,
     UnreachablePoseError,
     add_hydraulic_arm,
+    add_payload,
     solve_tool_pose_ik,
 )
 from drake_vio.calibration import perturbed_landmarks
 from drake_vio.closed_loop import ClosedLoop
+from drake_vio.controller.deflection import (
+    PRESSURE_FILTER_S,
+    CompensatedEncoderPose,
+)
 from drake_vio.controller.encoder_pose import EncoderPose
 from drake_vio.controller.integral import TaskSpaceIntegral
 from drake_vio.controller.joint_space import JointSpaceIkController
@@ -251,6 +265,13 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         arm = add_flexible_hydraulic_arm(plant, jib)
     else:
         arm = add_hydraulic_arm(plant)
+    add_payload(plant, arm, scenario.arm.payload)
+    # The law's torque bounds are the URDF's; with hydraulic actuation
+    # the plant passes on every torque a cylinder makes (docs/hydraulics.md
+    # §9).
+    effort_limits = (release_cylinder_joints(plant, arm.model_instance)
+                     if scenario.actuation.hydraulic else
+                     actuator_effort_limits(plant, arm.model_instance))
     plant.Finalize()
     gravity = plant.gravity_field().gravity_vector()
     state = plant.get_state_output_port(arm.model_instance)
@@ -301,9 +322,11 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     builder.AddNamedSystem("trajectory", trajectory)
 
     errors = calibration.model_errors
+    known_payload = (scenario.arm.payload if calibration.payload_known
+                     else None)
     controller_plant, controller_arm = make_controller_plant(
         mass_scale=1.0 + errors.mass_error,
-        link_scales=errors.link_scales())
+        link_scales=errors.link_scales(), payload=known_payload)
     joint_offsets = np.radians(errors.joint_offset_deg)
     X_ST = arm.pose_in_gripper(plant, arm.imu_frame).InvertAndCompose(
         arm.pose_in_gripper(plant, arm.tool_frame))
@@ -355,8 +378,12 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
             # Proprioceptive: the pose is the controller's model's forward
             # kinematics of the encoders; the controller engages at their
             # first sample, and the observer runs beside the loop.
+            compensated = (wiring.feedback == "proprioceptive_compensated"
+                           and jib is not None)
             encoder_pose = builder.AddNamedSystem(
-                "encoder_pose", EncoderPose(
+                "encoder_pose", _compensated_encoder_pose(
+                    scenario, jib, X_ST_model, joint_offsets, known_payload)
+                if compensated else EncoderPose(
                     controller_plant, controller_arm, X_ST_model,
                     joint_offsets=joint_offsets))
             builder.Connect(encoders.GetOutputPort("joint_state"),
@@ -382,11 +409,15 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         demand = hold.get_output_port()
     hydraulic_logs = {}
     lift_cylinder = tilt_cylinder = actuator_controller = None
-    rotary_actuators = None
+    rotary_actuators = pressure_filter = None
     if scenario.actuation.hydraulic:
         (hydraulic_logs, (lift_cylinder, tilt_cylinder), actuator_controller,
-         rotary_actuators) = _add_hydraulic_actuation(
+         rotary_actuators, measured) = _add_hydraulic_actuation(
             builder, scenario, plant, state, demand, encoders)
+        if isinstance(encoder_pose, CompensatedEncoderPose):
+            pressure_filter = _filtered_tilt_pressures(builder, measured)
+            builder.Connect(pressure_filter.get_output_port(),
+                            encoder_pose.GetInputPort("pressures"))
     else:
         builder.Connect(demand, plant.get_actuation_input_port())
 
@@ -412,6 +443,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     diagram = builder.Build()
     diagram.set_name("drake_vio_closed_loop")
     q0 = start_configuration(scenario, plant, arm, trajectory)
+    check_payload(scenario, plant, arm, q0, effort_limits)
     return ClosedLoop(
         diagram=diagram, plant=plant, arm=arm, q0=q0, X_ST=X_ST, logs=logs,
         visualizer=visualizer, jib=jib, scene_graph=scene_graph,
@@ -420,7 +452,8 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         control_hold=hold, encoder_pose=encoder_pose, integral=integral,
         estimate_in_loop=estimate_in_loop, lift_cylinder=lift_cylinder,
         tilt_cylinder=tilt_cylinder, actuator_controller=actuator_controller,
-        rotary_actuators=rotary_actuators)
+        rotary_actuators=rotary_actuators, effort_limit_nm=effort_limits,
+        pressure_filter=pressure_filter)
 
 
 def _split_state(builder, plant, arm, state):
@@ -482,7 +515,7 @@ def _add_hydraulic_actuation(builder, scenario, plant, state, demand,
 
     Returns (the ports to log by log name, the cylinders in
     ``CYLINDER_JOINTS`` order, the actuator controller, the rotary
-    actuators)."""
+    actuators, the measured chamber pressures' port)."""
     actuation = scenario.actuation
     # ``state`` holds the six actuated joints' [q; v] (in JOINT_NAMES order,
     # also on a flexible arm).
@@ -561,7 +594,7 @@ def _add_hydraulic_actuation(builder, scenario, plant, state, demand,
         logs[name] = both.get_output_port()
     logs["chamber_pressure_pa"] = pressures.get_output_port()
     logs["force_demand_n"] = control.GetOutputPort("force_demand")
-    return logs, tuple(cylinders), control, rotary
+    return logs, tuple(cylinders), control, rotary, measured
 
 
 def set_actuation_state(scenario, loop: ClosedLoop, root_context, q0):
@@ -591,6 +624,110 @@ def set_actuation_state(scenario, loop: ClosedLoop, root_context, q0):
     control = loop.actuator_controller
     control.set_state(control.GetMyMutableContextFromRoot(root_context),
                       forces)
+    if loop.pressure_filter is not None:
+        tilt = loop.cylinders[CYLINDER_JOINTS.index("tilt")]
+        loop.pressure_filter.set_initial_output_value(
+            loop.pressure_filter.GetMyMutableContextFromRoot(root_context),
+            tilt.model.hold_pressures(forces[CYLINDER_JOINTS.index(
+                "tilt")]))
+
+
+def _compensated_encoder_pose(scenario, jib, X_ST_model, joint_offsets,
+                              known_payload):
+    """The CompensatedEncoderPose of ``loop.feedback:
+    proprioceptive_compensated`` on the flexible arm (docs/arm.md §7): the
+    controller's model split at the jib's hinge, the compliance of the
+    one-time calibration (the jib's, × (1 + ``loop.calibration.
+    jib_compliance_error``))."""
+    if not scenario.actuation.hydraulic:
+        raise ValueError(
+            "loop.feedback: proprioceptive_compensated on a flexible jib "
+            "reads the tilt cylinder's pressures: set actuation.kind: "
+            "hydraulic (or use proprioceptive)")
+    calibration = scenario.loop.calibration
+    errors = calibration.model_errors
+    model, model_arm = make_controller_plant(
+        mass_scale=1.0 + errors.mass_error,
+        link_scales=errors.link_scales(), payload=known_payload,
+        flex_at=jib.position_m)
+    compliance = ((1.0 + calibration.jib_compliance_error)
+                  / jib.stiffness_nm_per_rad)
+    return CompensatedEncoderPose(
+        model, model_arm, X_ST_model,
+        CylinderModel(scenario.actuation, "tilt"), compliance,
+        joint_offsets=joint_offsets)
+
+
+def _filtered_tilt_pressures(builder, measured):
+    """The tilt cylinder's two measured pressures through the compensated
+    scheme's low-pass filter (``deflection.PRESSURE_FILTER_S``)."""
+    k = 2 * CYLINDER_JOINTS.index("tilt")
+    select = np.zeros((2, 4))
+    select[[0, 1], [k, k + 1]] = 1.0
+    tilt = builder.AddNamedSystem("tilt_pressures", MatrixGain(select))
+    builder.Connect(measured, tilt.get_input_port())
+    filtered = builder.AddNamedSystem(
+        "deflection_pressure_filter",
+        FirstOrderLowPassFilter(PRESSURE_FILTER_S, 2))
+    builder.Connect(tilt.get_output_port(), filtered.get_input_port())
+    return filtered
+
+
+def hold_torques(plant, arm, q):
+    """(the torques that hold the arm still at the plant positions ``q``,
+    the same per kilogram at the tool) in ``arm.joints`` order [N·m,
+    N·m/kg]: −τ_g(q) from Drake's plant, and −J_Tᵀ·g of the tool point."""
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    v = [j.velocity_start() for j in arm.joints]
+    hold = -plant.CalcGravityGeneralizedForces(context)[v]
+    J = plant.CalcJacobianTranslationalVelocity(
+        context, JacobianWrtVariable.kV, arm.tool_frame, np.zeros(3),
+        plant.world_frame(), plant.world_frame())
+    per_kg = -(plant.gravity_field().gravity_vector() @ J)[v]
+    return hold, per_kg
+
+
+def payload_hold_limit(scenario, plant, arm, q, effort_limits):
+    """The heaviest load at the tool that the actuators can hold still at
+    ``q`` beside the plant's own (its payload included) [kg]: lift and
+    tilt (hydraulic) at their cylinders' force capacity at supply pressure
+    (``limits.force_capacity``), the other joints (all, with torque
+    actuation) at their effort limits (docs/arm.md §6)."""
+    hold, per_kg = hold_torques(plant, arm, q)
+    lows, highs = -np.asarray(effort_limits), np.asarray(effort_limits)
+    if scenario.actuation.hydraulic:
+        for joint in CYLINDER_JOINTS:
+            i = JOINT_NAMES.index(joint)
+            model = CylinderModel(scenario.actuation, joint)
+            lever = model.lever(q[arm.joints[i].position_start()])
+            extend, retract = force_capacity(model)
+            lows[i], highs[i] = -retract * lever, extend * lever
+    limit = np.inf
+    for a, b, low, high in zip(hold, per_kg, lows, highs, strict=True):
+        if b > 0.0:
+            limit = min(limit, (high - a) / b)
+        elif b < 0.0:
+            limit = min(limit, (a - low) / -b)
+    return float(limit), hold, lows, highs
+
+
+def check_payload(scenario, plant, arm, q0, effort_limits):
+    """Raises ValueError naming ``arm.payload.mass_kg`` when the actuators
+    cannot hold the arm and its payload still at the start pose."""
+    payload = scenario.arm.payload
+    if not payload.enabled:
+        return
+    spare, hold, lows, highs = payload_hold_limit(scenario, plant, arm, q0,
+                                                  effort_limits)
+    if spare >= 0.0 and np.all((lows <= hold) & (hold <= highs)):
+        return
+    most = float(payload.mass_kg) + spare
+    raise ValueError(
+        f"arm.payload.mass_kg: the actuators cannot hold "
+        f"{float(payload.mass_kg):g} kg at the tool at the start pose (the "
+        f"cylinders at supply pressure, the other joints at their effort "
+        f"limits); at most {max(most, 0.0):.0f} kg there")
 
 
 def _add_integral(builder, scenario, trajectory, controller, pose, X_ST):

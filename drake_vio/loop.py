@@ -35,7 +35,14 @@ diagram decided (a constructor argument, a port connection).
   (``controller.encoder_pose.EncoderPose``, wired into the controller's
   ``estimated_pose`` input in place of the estimate; the estimator runs
   beside the loop for the estimate's figures only, and the controller
-  engages as soon as the encoders have a sample). Was
+  engages as soon as the encoders have a sample);
+  ``proprioceptive_compensated`` = the same with the jib's
+  load-dependent deflection compensated from the tilt cylinder's chamber
+  pressures, as crane makers ship it
+  (``controller.deflection.CompensatedEncoderPose``, docs/arm.md §7; on
+  a rigid arm there is nothing to compensate and it is
+  ``proprioceptive``; a flexible jib needs ``actuation.kind:
+  hydraulic``, whose pressure sensors it reads). Was
   ``controller.feedback`` (docs/controller.md, "Model errors and
   feedback").
 * ``controller_form``: ``continuous`` = the HybridTaskSpaceController,
@@ -55,7 +62,12 @@ diagram decided (a constructor argument, a port connection).
   of the measurements and to the controller's IMU-to-tool transform; was
   ``observer.extrinsic_error``) and ``landmark_map_error_m`` (the RMS of a
   seeded error of the map the estimator is given, ``calibration.
-  perturbed_landmarks``; was ``observer.landmark_map_error_m``). They are
+  perturbed_landmarks``; was ``observer.landmark_map_error_m``),
+  ``payload_known`` (the controller's model, and with it the encoders'
+  schemes, carries the scenario's ``arm.payload``; by default they do
+  not, docs/arm.md §6) and ``jib_compliance_error`` (the compensated
+  scheme's jib compliance, from its one-time calibration, × (1 + value),
+  > -1; docs/arm.md §7). They are
   not any one block's parameter: each is the gap between what one block
   believes and what another (the plant, a sensor) holds true.
 
@@ -77,6 +89,10 @@ from drake_vio.controller.model import ModelErrors
 from drake_vio.validation import require_nonnegative, require_shape
 
 FORMS = ("continuous", "sampled")
+# The compensated scheme's calibrated compliance is at most this fraction
+# too large (ten times the truth): beyond, the small-angle sag it computes
+# leaves the lumped model (docs/reliability.md, "Bounds") [A].
+MAX_COMPLIANCE_ERROR = 9.0
 # The estimators: the hybrid observer, its flow alone (no jumps), and the
 # right-invariant EKF (``observer.ekf_system``).
 ESTIMATORS = ("hybrid", "flow_only", "invariant_ekf")
@@ -84,7 +100,8 @@ ESTIMATORS = ("hybrid", "flow_only", "invariant_ekf")
 # the joint-space baseline.
 CONTROLLER_LAWS = ("hybrid_task_space", "joint_space_ik")
 # Where the pose the task-space law acts on comes from.
-FEEDBACKS = ("visual_inertial", "proprioceptive")
+FEEDBACKS = ("visual_inertial", "proprioceptive",
+             "proprioceptive_compensated")
 
 
 @dataclass
@@ -95,6 +112,8 @@ class Calibration:
     model_errors: ModelErrors = field(default_factory=ModelErrors)
     extrinsic_error: ExtrinsicError = field(default_factory=ExtrinsicError)
     landmark_map_error_m: float = 0.0
+    payload_known: bool = False
+    jib_compliance_error: float = 0.0
 
     def validate(self, prefix="loop.calibration"):
         """Raises ValueError naming the first bad field; returns ``self``."""
@@ -106,6 +125,17 @@ class Calibration:
         name = f"{prefix}.landmark_map_error_m"
         require_nonnegative(name, require_shape(
             name, self.landmark_map_error_m, ()))
+        if not isinstance(self.payload_known, bool):
+            raise ValueError(f"{prefix}.payload_known must be true or false "
+                             f"(got {self.payload_known!r})")
+        name = f"{prefix}.jib_compliance_error"
+        if not float(require_shape(name, self.jib_compliance_error,
+                                   ())) > -1.0:
+            raise ValueError(f"{name} must be > -1 (got "
+                             f"{self.jib_compliance_error!r})")
+        if self.jib_compliance_error > MAX_COMPLIANCE_ERROR:
+            raise ValueError(f"{name} must be <= {MAX_COMPLIANCE_ERROR:g} "
+                             f"(got {self.jib_compliance_error!r})")
         return self
 
 

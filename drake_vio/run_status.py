@@ -154,10 +154,14 @@ class RunMonitor:
                         if handles.control_hold is not None else
                         self._controller.GetOutputPort("torque"))
         self._X_ST = handles.X_ST
-        self._effort = np.array([
-            self._plant.get_joint_actuator(i).effort_limit()
-            for i in self._plant.GetJointActuatorIndices(
-                self._arm.model_instance)])
+        # The law's torque bounds (the URDF's: with hydraulic actuation the
+        # plant's own lift and tilt limits are lifted).
+        self._effort = (np.asarray(handles.effort_limit_nm)
+                        if handles.effort_limit_nm is not None else
+                        np.array([
+                            self._plant.get_joint_actuator(i).effort_limit()
+                            for i in self._plant.GetJointActuatorIndices(
+                                self._arm.model_instance)]))
         self._cylinders = list(handles.cylinders)
         self._fault_since = {}
         self._next_check = 0.0

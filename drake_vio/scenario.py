@@ -24,7 +24,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from drake_vio.actuation.config import ActuationConfig
-from drake_vio.arm import MODELS_DIR
+from drake_vio.arm import MODELS_DIR, PayloadConfig
 from drake_vio.controller.system import ControllerConfig
 from drake_vio.jib import FlexibilityConfig
 from drake_vio.landmarks import DEFAULT_LANDMARKS_W, validate_landmarks
@@ -53,11 +53,13 @@ class ArmScenario:
     """The arm's start: ``initial_joint_offset_deg`` (6 numbers) is added
     to the IK solution of the path's first pose (zeros = start on the
     path). ``flexibility``: the jib's compliant joint (docs/arm.md §5),
-    off by default."""
+    off by default. ``payload``: a load at the tool (docs/arm.md §6), none
+    by default."""
 
     initial_joint_offset_deg: list[float] = field(
         default_factory=lambda: [0.0] * 6)
     flexibility: FlexibilityConfig = field(default_factory=FlexibilityConfig)
+    payload: PayloadConfig = field(default_factory=PayloadConfig)
 
 
 @dataclass
@@ -154,6 +156,7 @@ class Scenario:
         require_shape("arm.initial_joint_offset_deg",
                       self.arm.initial_joint_offset_deg, (6,))
         self.arm.flexibility.validate("arm.flexibility")
+        self.arm.payload.validate("arm.payload")
         self.failure.validate()
         require_positive("simulator.accuracy", self.simulator.accuracy)
         require_positive("simulator.max_step_size",

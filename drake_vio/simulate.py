@@ -13,7 +13,9 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_vio.actuation.config import BAR, CYLINDER_JOINTS
+from drake_vio.actuation.cylinder import CylinderModel
 from drake_vio.actuation.geometry import mounts
+from drake_vio.actuation.limits import force_demand_metrics
 from drake_vio.arm import JOINT_NAMES
 from drake_vio.closed_loop import ClosedLoop
 from drake_vio.diagram import (
@@ -271,7 +273,8 @@ def metrics(scenario, handles, data, wall, s, status=None):
     lap = lap_of(t)
     torque_t, torque = data["torque"]
     warnings, limits = limit_metrics(handles.plant, handles.arm,
-                                     data["state"][1], torque)
+                                     data["state"][1], torque,
+                                     handles.effort_limit_nm)
     effort = np.array(limits["torque"]["effort_limit_nm"])
     saturated = np.any(np.abs(torque) > effort, axis=1)
     limits["torque"]["saturated_fraction"] = (float(saturated.mean())
@@ -453,7 +456,9 @@ def hydraulic_metrics(scenario, data, lap_of):
     the run, the smallest distance of a piston from its stroke ends, and
     over the lap the share of samples with a spool at its limit or a
     relief valve open, and the RMS of the cylinder force against its
-    demand (docs/hydraulics.md §8)."""
+    demand (docs/hydraulics.md §8); over the run the force demand against
+    each cylinder's capacity (``limits.force_demand_metrics``,
+    docs/hydraulics.md §9)."""
     actuation = scenario.actuation
     t, pressure = data["chamber_pressure_pa"]
     stroke = data["cylinder_stroke_m"][1]
@@ -480,6 +485,8 @@ def hydraulic_metrics(scenario, data, lap_of):
             if lap.any() else None),
         "min_stroke_margin_m": float(margin.min()),
         "relief_open_fraction": fraction(relief_open),
+        **force_demand_metrics([CylinderModel(actuation, j)
+                                for j in CYLINDER_JOINTS], demand),
     }
 
 

@@ -26,13 +26,21 @@ adds them to the encoder angles it reads.
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_vio.arm import MODELS_DIR, PACKAGE_NAME, Arm, add_hydraulic_arm
+from drake_vio.arm import (
+    MODELS_DIR,
+    PACKAGE_NAME,
+    Arm,
+    PayloadConfig,
+    add_hydraulic_arm,
+    add_payload,
+)
+from drake_vio.jib import FLEX_JOINT, flexible_urdf
 from drake_vio.validation import require_finite, require_positive, require_shape
 
 _URDF_NAME = "hydraulic_arm.urdf"
@@ -95,7 +103,10 @@ class ModelErrors:
 
 def make_controller_plant(mass_scale: float = 1.0,
                           inertia_scale: float | None = None,
-                          link_scales=None) -> tuple[MultibodyPlant, Arm]:
+                          link_scales=None,
+                          payload: PayloadConfig | None = None,
+                          flex_at: float | None = None,
+                          ) -> tuple[MultibodyPlant, Arm]:
     """Builds the controller's model: a finalized continuous plant of the
     arm alone (docs/math.md §4).
 
@@ -109,6 +120,11 @@ def make_controller_plant(mass_scale: float = 1.0,
             ``mass_scale``.
         link_scales: None, or a factor (> 0) on each joint-to-joint
             offset of ``LINK_OFFSET_JOINTS`` (``ModelErrors.link_scales``).
+        payload: None, or the payload the model carries at its tool
+            (``loop.calibration.payload_known``; docs/arm.md §6).
+        flex_at: None (the rigid arm), or where the model's jib is split
+            by a free compliant joint (``jib.flexible_urdf``; no spring:
+            the compensated encoder scheme's model, docs/arm.md §7).
 
     Returns:
         ``(plant, arm)``: the finalized plant (time_step = 0) and the arm's
@@ -130,18 +146,25 @@ def make_controller_plant(mass_scale: float = 1.0,
         if all(f == 1.0 for f in link_scales):
             link_scales = None
     plant = MultibodyPlant(time_step=0.0)
-    if mass_scale == 1.0 and inertia_scale == 1.0 and link_scales is None:
+    if (mass_scale == 1.0 and inertia_scale == 1.0 and link_scales is None
+            and flex_at is None):
         arm = add_hydraulic_arm(plant)
     else:
+        text = _scaled_urdf((MODELS_DIR / _URDF_NAME).read_text(),
+                            mass_scale, inertia_scale, link_scales)
+        if flex_at is not None:
+            text = flexible_urdf(text, flex_at)
         with tempfile.TemporaryDirectory(prefix="drake_vio_model_") as tmp:
             package = Path(tmp)
             shutil.copy(MODELS_DIR / "package.xml", package / "package.xml")
-            (package / _URDF_NAME).write_text(_scaled_urdf(
-                (MODELS_DIR / _URDF_NAME).read_text(), mass_scale,
-                inertia_scale, link_scales))
+            (package / _URDF_NAME).write_text(text)
             parser = Parser(plant)
             parser.package_map().Add(PACKAGE_NAME, str(package))
             arm = add_hydraulic_arm(plant, parser)
+        if flex_at is not None:
+            arm = replace(arm, flex_joint=plant.GetJointByName(
+                FLEX_JOINT, arm.model_instance))
+    add_payload(plant, arm, payload)
     plant.Finalize()
     return plant, arm
 

@@ -35,12 +35,15 @@ def frame_velocities(plant, frame, states):
     return np.array(velocities)
 
 
-def limit_metrics(plant, arm, states, torques):
-    """Peak torque demand and joint speed against the limits, with
-    warnings when a limit is exceeded or the state is not finite."""
-    effort = np.array([plant.get_joint_actuator(i).effort_limit()
-                       for i in plant.GetJointActuatorIndices(
-                           arm.model_instance)])
+def limit_metrics(plant, arm, states, torques, effort=None):
+    """Peak torque demand and joint speed against the limits (``effort``:
+    the law's torque bounds, per actuator; None = the plant's effort
+    limits), with warnings when a limit is exceeded or the state is not
+    finite."""
+    if effort is None:
+        effort = [plant.get_joint_actuator(i).effort_limit()
+                  for i in plant.GetJointActuatorIndices(arm.model_instance)]
+    effort = np.asarray(effort, dtype=float)
     v = states[:, len(arm.joints):]  # the logged joints' [q; v]
     speed_limit = np.array([j.velocity_upper_limits()[0]
                             for j in arm.joints])
