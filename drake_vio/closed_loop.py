@@ -89,7 +89,7 @@ class ClosedLoop:
             with torque actuation.
         effort_limit_nm: The law's torque bounds, the URDF's effort limits
             (per actuator); with hydraulic actuation the plant's own lift
-            and tilt limits are lifted (docs/hydraulics.md §9).
+            and tilt limits are lifted (docs/hydraulics.md §10).
         pressure_filter: The compensated encoder scheme's filter of the
             tilt pressures, or None (docs/arm.md §7).
     """

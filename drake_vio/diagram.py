@@ -261,7 +261,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     jib = None
     if flexibility.enabled:
         jib = compliance_for(flexibility, trajectory.motion(0.0)[0],
-                             _IK_GUESS)
+                             _IK_GUESS, scenario.arm.payload)
         arm = add_flexible_hydraulic_arm(plant, jib)
     else:
         arm = add_hydraulic_arm(plant)
@@ -695,7 +695,8 @@ def payload_hold_limit(scenario, plant, arm, q, effort_limits):
     (``limits.force_capacity``), the other joints (all, with torque
     actuation) at their effort limits (docs/arm.md §6)."""
     hold, per_kg = hold_torques(plant, arm, q)
-    lows, highs = -np.asarray(effort_limits), np.asarray(effort_limits)
+    highs = np.array(effort_limits, dtype=float)  # a copy: set below
+    lows = -highs
     if scenario.actuation.hydraulic:
         for joint in CYLINDER_JOINTS:
             i = JOINT_NAMES.index(joint)

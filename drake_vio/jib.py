@@ -36,6 +36,7 @@ from drake_vio.arm import (
     PACKAGE_NAME,
     Arm,
     add_hydraulic_arm,
+    add_payload,
     solve_tool_pose_ik,
 )
 from drake_vio.validation import require_finite
@@ -311,11 +312,14 @@ def effective_inertia(plant, arm, q):
     return float(plant.CalcMassMatrix(context)[v, v])
 
 
-def compliance_for(config: FlexibilityConfig, X_WT, q_guess):
+def compliance_for(config: FlexibilityConfig, X_WT, q_guess, payload=None):
     """The JibCompliance of ``config`` at the start pose: the rigid arm's
-    IK of ``X_WT`` (``jib_flex`` = 0), its effective inertia there."""
+    IK of ``X_WT`` (``jib_flex`` = 0), its effective inertia there, with
+    ``payload`` (an ``arm.PayloadConfig``, or None) at the tool: a
+    ``mode_hz`` is the loaded arm's (docs/arm.md §6)."""
     plant = MultibodyPlant(0.0)
     arm = add_flexible_hydraulic_arm(plant, position_m=config.position)
+    add_payload(plant, arm, payload)
     plant.Finalize()
     q = solve_tool_pose_ik(plant, arm, X_WT, with_flex(plant, arm, q_guess,
                                                         0.0),

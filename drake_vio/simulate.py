@@ -458,7 +458,7 @@ def hydraulic_metrics(scenario, data, lap_of):
     relief valve open, and the RMS of the cylinder force against its
     demand (docs/hydraulics.md §8); over the run the force demand against
     each cylinder's capacity (``limits.force_demand_metrics``,
-    docs/hydraulics.md §9)."""
+    docs/hydraulics.md §10)."""
     actuation = scenario.actuation
     t, pressure = data["chamber_pressure_pa"]
     stroke = data["cylinder_stroke_m"][1]

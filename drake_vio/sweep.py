@@ -100,7 +100,12 @@ NUMERIC_METRICS = (
 HYDRAULIC_METRICS = (
     "hydraulics.peak_pressure_bar", "hydraulics.min_pressure_bar",
     "hydraulics.spool_saturated_fraction", "hydraulics.force_tracking_rms_n",
-    "hydraulics.min_stroke_margin_m", "hydraulics.relief_open_fraction")
+    "hydraulics.min_stroke_margin_m", "hydraulics.relief_open_fraction",
+    # Per cylinder, lift then tilt (docs/hydraulics.md §10).
+    *(f"hydraulics.{name}.{i}" for name in (
+        "peak_force_demand_fraction", "force_demand_beyond_capacity_fraction",
+        "force_capacity_extend_n", "force_capacity_retract_n")
+      for i in range(2)))
 # With arm.flexibility on only (docs/arm.md §5).
 FLEXIBILITY_METRICS = (
     "arm.peak_deflection_mm", "arm.rms_deflection_mm",

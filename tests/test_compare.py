@@ -96,12 +96,25 @@ def test_the_shipped_experiments_load():
                            quick=True).seeds == 2
     hydraulic = load_experiment("models/experiments/hydraulic.yaml")
     assert hydraulic.seeds == 10 and list(hydraulic.methods) == [
-        "vi_hybrid", "vi_invariant_ekf", "proprioceptive", "joint_space_ik"]
+        "vi_hybrid", "vi_invariant_ekf", "proprioceptive", "joint_space_ik",
+        "proprioceptive_compensated"]
     assert list(hydraulic.conditions) == [
         "torque_rigid", "hydraulic_rigid", "hydraulic_flexible",
-        "hydraulic_flexible_link_1pct"]
+        "hydraulic_flexible_link_1pct", "hydraulic_flexible_500kg"]
     flexible = cell_spec(hydraulic, "vi_hybrid", "hydraulic_flexible")
     assert sample_scenario(flexible, 0).arm.flexibility.mode_hz == 4.0
+    # The compensated encoders on the jib, at 0 and 500 kg (the rigid arm
+    # has nothing to compensate: no cell).
+    assert {c for m, c in hydraulic.cells()
+            if m == "proprioceptive_compensated"} == {
+        "hydraulic_flexible", "hydraulic_flexible_link_1pct",
+        "hydraulic_flexible_500kg"}
+    loaded = sample_scenario(cell_spec(
+        hydraulic, "proprioceptive_compensated",
+        "hydraulic_flexible_500kg"), 0)
+    assert loaded.arm.payload.mass_kg == 500.0
+    assert loaded.loop.feedback == "proprioceptive_compensated"
+    assert loaded.arm.flexibility.mode_hz == 4.0
     rigid = cell_spec(hydraulic, "proprioceptive", "torque_rigid")
     assert not sample_scenario(rigid, 0).arm.flexibility.enabled
     assert not sample_scenario(rigid, 0).actuation.hydraulic

@@ -1,4 +1,4 @@
-"""The crane as crane engineers know it (docs/hydraulics.md §9,
+"""The crane as crane engineers know it (docs/hydraulics.md §10,
 docs/arm.md §6-§7): the cylinders, not the URDF, set the torque the plant
 receives; a payload at the tool; the encoders' deflection compensation from
 the chamber pressures."""
@@ -25,6 +25,7 @@ from drake_vio.diagram import (
 )
 from drake_vio.jib import jib_spring, static_sag
 from drake_vio.scenario import load_scenario
+from drake_vio.simulate import metrics, series, simulate
 from drake_vio.validation import ScenarioError
 
 TILT_TORQUE_NM = 25e3  # above the URDF's 20 kN·m
@@ -89,7 +90,7 @@ def test_torque_actuation_keeps_the_urdf_limits():
 
 def test_force_capacity_and_the_demand_fraction():
     """Capacity at supply pressure on one side, return on the other, by
-    hand from the bore, rod and pressures (docs/hydraulics.md §9)."""
+    hand from the bore, rod and pressures (docs/hydraulics.md §10)."""
     model = CylinderModel(ActuationConfig(kind="hydraulic"), "tilt")
     a_a = np.pi * 0.080 ** 2 / 4
     a_b = a_a - np.pi * 0.045 ** 2 / 4
@@ -159,8 +160,11 @@ def test_a_payload_the_cylinders_cannot_hold_is_refused():
     # The lift holds 92 kN·0.291 m; the arm takes 5.3 kN·m of it; the
     # tool is 3.0 m out from the lift's axis (docs/arm.md §6).
     assert 600.0 < limit < 800.0
-    build_closed_loop(_hydraulic(", arm: {payload: {mass_kg: %r}}"
-                                 % (0.98 * limit)), log=False)
+    heavy = build_closed_loop(_hydraulic(", arm: {payload: {mass_kg: %r}}"
+                                         % (0.98 * limit)), log=False)
+    # The check leaves the law's bounds as they are (the URDF's).
+    assert list(heavy.effort_limit_nm) == [10e3, 30e3, 20e3, 3e3, 3e3,
+                                           1.5e3]
     with pytest.raises(ScenarioError, match=r"arm\.payload\.mass_kg"):
         build_closed_loop(_hydraulic(", arm: {payload: {mass_kg: %r}}"
                                      % (1.02 * limit)), log=False)
@@ -270,3 +274,57 @@ def test_the_start_holds_the_payload_in_balance():
         q = loop.q0[loop.arm.joints[i].position_start()]
         assert m.pressure_force(*p) * m.lever(q) == pytest.approx(
             hold[i], rel=1e-9)
+
+
+def _run(text, name="hydraulic"):
+    scenario = load_scenario(name=name, text=text)
+    handles, data, wall, status = simulate(scenario, progress=False)
+    return scenario, handles, data, metrics(
+        scenario, handles, data, wall, series(scenario, handles, data),
+        status)
+
+
+@pytest.mark.slow
+def test_a_weighed_500_kg_payload_is_held_and_tracked():
+    """``hydraulic`` with 500 kg at the tool, weighed (the model carries
+    it): ok, tracking within 10 mm, and the chamber pressures while the
+    arm holds still before the lap (2.5-3 s) balance the gravity torque of
+    Drake's loaded plant within 1 % (statics, not the valve model), with
+    the force demand within the cylinders' capacity."""
+    scenario, handles, data, m = _run(
+        "{duration: 4.0, arm: {payload: {mass_kg: 500}}, loop: "
+        "{calibration: {payload_known: true}}}")
+    assert m["status"] == "ok", m["reason"]
+    assert m["tracking"]["rms_position_error_m"] <= 0.010
+    assert max(m["hydraulics"]["peak_force_demand_fraction"]) <= 1.0
+    t, x = data["state"]
+    _, p = data["chamber_pressure_pa"]
+    plant, arm = handles.plant, handles.arm
+    hold_window = np.flatnonzero((t >= 2.5) & (t <= 3.0))
+    assert hold_window.size > 10
+    assert np.abs(x[hold_window, 6:]).max() < 0.01  # rad/s: still
+    for k in hold_window:
+        q = handles.q0.copy()
+        q[[j.position_start() for j in arm.joints]] = x[k, :6]
+        hold, _ = hold_torques(plant, arm, q)
+        for c, (cylinder, i) in enumerate(((handles.lift_cylinder, 1),
+                                           (handles.tilt_cylinder, 2))):
+            model = cylinder.model
+            tau = model.pressure_force(p[k, 2 * c], p[k, 2 * c + 1]) * \
+                model.lever(x[k, i])
+            assert tau == pytest.approx(hold[i], rel=0.01), (t[k], i)
+
+
+@pytest.mark.slow
+def test_the_shipped_flexible_hydraulic_arm_stays_within_its_limits():
+    """``hydraulic_flexible`` (the 4 Hz jib and its gains), first side of
+    the square: ok, with the joint speed, the torque demand and both
+    cylinders' force demand within their limits."""
+    _, _, _, m = _run("{duration: 8.0}", name="hydraulic_flexible")
+    assert m["status"] == "ok", m["reason"]
+    assert m["joints"]["peak_speed_fraction"] <= 1.0
+    assert m["torque"]["peak_demand_fraction"] <= 1.0
+    assert max(m["hydraulics"]["peak_force_demand_fraction"]) <= 1.0
+    assert m["hydraulics"]["force_demand_beyond_capacity_fraction"] == [
+        0.0, 0.0]
+    assert m["tracking"]["rms_position_error_m"] <= 0.010

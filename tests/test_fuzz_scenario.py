@@ -76,7 +76,8 @@ def _plausible(kind):
                                 "sampled", "hybrid", "flow_only",
                                 "invariant_ekf", "hybrid_task_space",
                                 "joint_space_ik", "visual_inertial",
-                                "proprioceptive", "bogus", ""])
+                                "proprioceptive",
+                                "proprioceptive_compensated", "bogus", ""])
     if origin is list:
         (item,) = typing.get_args(kind)
         if typing.get_origin(item) is list:  # landmarks
@@ -148,6 +149,53 @@ def test_the_fuzz_walks_the_loop_section_and_the_old_spellings():
                  "controller.model_errors", "observer.kind",
                  "observer.extrinsic_error", "observer.landmark_map_error_m"):
         assert gone not in _field_tree(Scenario), gone
+
+
+def test_the_fuzz_walks_the_payload_and_the_compensation():
+    for name in ("arm.payload", "arm.payload.mass_kg", "arm.payload.com_m",
+                 "arm.payload.inertia", "loop.calibration.payload_known",
+                 "loop.calibration.jib_compliance_error"):
+        assert name in NAMES, name
+
+
+_PAYLOADS = st.fixed_dictionaries({}, optional={
+    "mass_kg": st.one_of(st.floats(-10, 1e4), st.sampled_from(EXTREME)),
+    "com_m": st.one_of(st.lists(st.floats(-3, 3), min_size=3, max_size=3),
+                       st.sampled_from(EXTREME)),
+    "inertia": st.one_of(st.lists(st.floats(-1, 1e4), min_size=3,
+                                  max_size=3), st.sampled_from(EXTREME)),
+})
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(payload=_PAYLOADS, flexible=st.booleans(),
+       compensated=st.booleans(), known=st.booleans(),
+       error=st.one_of(st.floats(-2, 12), st.sampled_from(EXTREME)))
+@pytest.mark.slow
+def test_payloads_build_or_fail_in_one_line(payload, flexible, compensated,
+                                            known, error):
+    """A payload on the hydraulic arm, rigid or flexible, with or without
+    the compensated encoders: it builds (mass >= 0, within what the
+    cylinders hold at the start pose, a sag the lumped jib holds), or
+    fails in one line naming the field."""
+    tree = {"arm": {"payload": payload},
+            "loop": {"calibration": {"payload_known": known,
+                                     "jib_compliance_error": error}}}
+    if flexible:
+        tree["arm"]["flexibility"] = {"mode_hz": 4.0, "damping_ratio": 0.02}
+    if compensated:
+        tree["loop"]["feedback"] = "proprioceptive_compensated"
+    try:
+        scenario = load_scenario(name="hydraulic", text=yaml.safe_dump(tree))
+        scenario.duration = 0.05
+        build_closed_loop(scenario, log=False)
+    except ScenarioError as e:
+        message = str(e)
+        assert "\n" not in message.strip(), message
+        assert any(name in message for name in (
+            "arm.payload", "arm.flexibility", "jib_compliance_error",
+            "scenario field")), message
 
 
 def test_the_paper_defaults_form_a_scenario():

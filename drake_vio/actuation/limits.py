@@ -1,4 +1,4 @@
-"""The cylinders set the force limits (docs/hydraulics.md §9).
+"""The cylinders set the force limits (docs/hydraulics.md §10).
 
 With hydraulic actuation the torque on lift and tilt is what the cylinder
 delivers, F·∂x/∂q: the plant must not clip it at the URDF's effort limits
@@ -75,5 +75,6 @@ def force_demand_metrics(models, demand):
                                        if any_rows else None),
         "force_demand_beyond_capacity_fraction": (
             (fractions > 1.0).mean(axis=0).tolist() if any_rows else None),
-        "force_capacity_n": [list(force_capacity(m)) for m in models],
+        "force_capacity_extend_n": [force_capacity(m)[0] for m in models],
+        "force_capacity_retract_n": [force_capacity(m)[1] for m in models],
     }

@@ -40,10 +40,14 @@ def limit_metrics(plant, arm, states, torques, effort=None):
     the law's torque bounds, per actuator; None = the plant's effort
     limits), with warnings when a limit is exceeded or the state is not
     finite."""
-    if effort is None:
-        effort = [plant.get_joint_actuator(i).effort_limit()
-                  for i in plant.GetJointActuatorIndices(arm.model_instance)]
-    effort = np.asarray(effort, dtype=float)
+    own = np.array([plant.get_joint_actuator(i).effort_limit()
+                    for i in plant.GetJointActuatorIndices(
+                        arm.model_instance)])
+    effort = own if effort is None else np.asarray(effort, dtype=float)
+    # With hydraulic actuation the plant's lift and tilt limits are lifted
+    # (docs/hydraulics.md §10): it clamps only where they are the law's.
+    clamps = ("" if np.array_equal(own, effort)
+              else " where its own limits are these")
     v = states[:, len(arm.joints):]  # the logged joints' [q; v]
     speed_limit = np.array([j.velocity_upper_limits()[0]
                             for j in arm.joints])
@@ -53,7 +57,7 @@ def limit_metrics(plant, arm, states, torques, effort=None):
     warnings = []
     if demand > 1.0:
         warnings.append(f"torque demand reached {demand:.2f}× the effort "
-                        f"limit (the plant clamps it)")
+                        f"limit (the plant clamps it{clamps})")
     if speed > 1.0:
         warnings.append(f"joint speed reached {speed:.2f}× the velocity "
                         f"limit (the plant does not enforce it)")

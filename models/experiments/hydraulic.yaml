@@ -16,6 +16,14 @@
 # seeds and, per seed, the same signs. The varied field keeps its old
 # spelling (controller.model_errors.*, now loop.calibration.model_errors.*;
 # both are read): it names runs.csv's columns, which stay as they were.
+# The fair encoder baseline (docs/arm.md §7): proprioceptive_compensated,
+# the encoders plus the jib's load-dependent deflection from the tilt
+# cylinder's pressures, as crane makers ship it; on a rigid arm it is
+# proprioceptive, so it enters the jib conditions only. Payloads 0 (the
+# jib conditions) and 500 kg at the tool (hydraulic_flexible_500kg, the
+# load weighed: loop.calibration.payload_known, which the joint hold
+# needs: unweighed, 500 kg droops the held lift by ~0.37 rad before the
+# controller engages, docs/arm.md §6).
 scenario: hydraulic
 seeds: 10
 seed: 0
@@ -24,16 +32,21 @@ methods:                                          # (drake_vio/loop.py)
   vi_invariant_ekf: {loop: {estimator: invariant_ekf}}  # VI + InEKF
   proprioceptive: {loop: {feedback: proprioceptive}}
   joint_space_ik: {loop: {controller_law: joint_space_ik}}  # IK + Drake's IDC
+  proprioceptive_compensated: {loop: {feedback: proprioceptive_compensated}}
 conditions:
 # The figure's level is the condition's index along one axis: 0 torque
-# rigid, 1 hydraulic rigid, 2 + the flexible jib, 3 + 1 % link errors.
+# rigid, 1 hydraulic rigid, 2 + the flexible jib, 3 + 1 % link errors,
+# 4 the flexible jib + 500 kg.
   torque_rigid:
     group: machine
     level: 0.0
     scenario: realistic
+    methods: &rigid [vi_hybrid, vi_invariant_ekf, proprioceptive,
+                     joint_space_ik]
   hydraulic_rigid:
     group: machine
     level: 1.0
+    methods: *rigid
   hydraulic_flexible:
     group: machine
     level: 2.0
@@ -51,3 +64,16 @@ conditions:
     vary:
       controller.model_errors.link_length_fraction:
         {random_signs: {magnitude: 0.01, size: 6}}
+  hydraulic_flexible_500kg:
+    group: machine
+    level: 4.0
+    overrides:
+      arm:
+        flexibility: {mode_hz: 4.0, damping_ratio: 0.02}
+        payload: {mass_kg: 500.0}
+      loop: {calibration: {payload_known: true}}
+      controller:
+        k_c: [48.0, 48.0, 48.0, 100.0]
+        k_d: 10.0
+        gamma: 6.0
+        integral: {k_i: 2.0, k_i_attitude: 2.0}
