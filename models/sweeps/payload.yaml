@@ -1,20 +1,21 @@
 # A payload at the tool of the hydraulic machine (models/scenarios/
 # hydraulic.yaml), 0-600 kg, as a point mass at the tool centre point T
-# (docs/arm.md §6): unknown to the controller's model (loop.calibration.
-# payload_known false, the default), so the law's gravity compensation
-# misses it and its task-space loop and the actuators' force loop take it
-# up. Petrovic's model carries 570 kg [S]; the cylinders can hold about
-# 729 kg at the start pose (the lift at supply pressure) [D]. 8 s: the
-# hold, engagement and the first side of the square (lap window 3-8 s).
+# (docs/arm.md §6), weighed or not: loop.calibration.payload_known true
+# (the controller's model carries it) or false (the default: the law's
+# gravity compensation, the joint hold's included, misses it). Petrovic's
+# model carries 570 kg [S]; the cylinders can hold 729 kg at the start
+# pose (the lift at supply pressure) [D]. 8 s: the hold, engagement and
+# the first side of the square (lap window 3-8 s).
 # Success is hydraulic_convergence's bounds with the force demand within
 # each cylinder's capacity.
 #   drake-vio sweep models/sweeps/payload.yaml --out DIR --jobs 1
 scenario: hydraulic
 overrides: {duration: 8.0}
-samples: 13
+samples: 16
 seed: 5
 vary:
   arm.payload.mass_kg: {uniform: [0.0, 600.0]}
+  loop.calibration.payload_known: {choice: [true, false]}
   seed: {integers: [0, 1000000]}
 success:
   tracking.rms_position_error_m: {max: 0.010}
