@@ -268,7 +268,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
     add_payload(plant, arm, scenario.arm.payload)
     # The law's torque bounds are the URDF's; with hydraulic actuation
     # the plant passes on every torque a cylinder makes (docs/hydraulics.md
-    # §9).
+    # §10).
     effort_limits = (release_cylinder_joints(plant, arm.model_instance)
                      if scenario.actuation.hydraulic else
                      actuator_effort_limits(plant, arm.model_instance))
