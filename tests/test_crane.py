@@ -334,3 +334,21 @@ def test_the_shipped_flexible_hydraulic_arm_stays_within_its_limits():
     assert m["hydraulics"]["force_demand_beyond_capacity_fraction"] == [
         0.0, 0.0]
     assert m["tracking"]["rms_position_error_m"] <= 0.010
+
+
+@pytest.mark.slow
+def test_the_compensated_encoders_put_the_bent_tool_on_the_path():
+    """On the 4 Hz jib the plain encoders put the rigid model's tool on
+    the path and the real one hangs 16 mm below it; with the sag from the
+    pressures compensated the real tool tracks within a third of that
+    (3.3 against 16.3 mm in docs/evidence.md)."""
+    errors = {}
+    for feedback in ("proprioceptive", "proprioceptive_compensated"):
+        _, handles, _, m = _run("{duration: 6.0, loop: {feedback: %s}}"
+                                % feedback, name="hydraulic_flexible")
+        assert m["status"] == "ok", m["reason"]
+        errors[feedback] = m["tracking"]["rms_position_error_m"]
+    assert isinstance(handles.encoder_pose, CompensatedEncoderPose)
+    assert errors["proprioceptive"] > 0.012
+    assert errors["proprioceptive_compensated"] < errors[
+        "proprioceptive"] / 3
