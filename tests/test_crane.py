@@ -216,7 +216,6 @@ def test_the_compensation_finds_the_static_sag_from_the_pressures(
     p_a, p_b = tilt.hold_pressures(hold[2] / tilt.lever(q6[2]))
     tau = scheme.tilt_torque(q6[2], 0.0, p_a, p_b)
     assert tau == pytest.approx(hold[2], rel=1e-9)
-    model_context = scheme._plant.CreateDefaultContext()
     # The hydraulic scenario's model is 5 % heavy: compare on an exact one.
     exact, exact_arm = make_controller_plant(flex_at=loop.jib.position_m)
     exact_scheme = CompensatedEncoderPose(exact, exact_arm, loop.X_ST, tilt,
@@ -260,7 +259,7 @@ def test_compensation_on_a_rigid_arm_is_the_plain_encoder_pose():
 def test_the_start_holds_the_payload_in_balance():
     """set_actuation_state's cylinder pressures balance the loaded arm's
     gravity torque from Drake's plant (the run's own hold is the
-    slow test of simulate, tests/test_crane.py::test_hydraulic_500kg)."""
+    slow test_a_weighed_500_kg_payload_is_held_and_tracked)."""
     loop = build_closed_loop(_hydraulic(
         ", arm: {payload: {mass_kg: 500}}"), log=False)
     context = loop.diagram.CreateDefaultContext()
