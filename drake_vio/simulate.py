@@ -12,7 +12,9 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from drake_vio.actuation.config import BAR, CYLINDER_JOINTS
+from drake_vio.actuation.cylinder import CylinderModel
 from drake_vio.actuation.geometry import mounts
+from drake_vio.actuation.limits import force_demand_metrics
 from drake_vio.arm import JOINT_NAMES
 from drake_vio.closed_loop import ClosedLoop
 from drake_vio.diagram import (
@@ -175,9 +177,13 @@ def _end_status(scenario, handles, data):
     n = len(arm.joints)
     t_state, states = data["state"]
     t_torque, torque = data["torque"]
-    effort = np.array([plant.get_joint_actuator(i).effort_limit()
-                       for i in plant.GetJointActuatorIndices(
-                           arm.model_instance)])
+    # The law's torque bounds (with hydraulic actuation the plant's own
+    # lift and tilt limits are lifted: docs/hydraulics.md §10).
+    effort = (np.asarray(handles.effort_limit_nm)
+              if handles.effort_limit_nm is not None else
+              np.array([plant.get_joint_actuator(i).effort_limit()
+                        for i in plant.GetJointActuatorIndices(
+                            arm.model_instance)]))
     status = limits_status(
         scenario.limits, t_state, states[:, n:2 * n],
         [j.velocity_upper_limits()[0] for j in arm.joints],
@@ -315,7 +321,8 @@ def metrics(scenario, handles, data, wall, s, status=None):
     lap = lap_of(t)
     torque_t, torque = data["torque"]
     warnings, limits = limit_metrics(handles.plant, handles.arm,
-                                     data["state"][1], torque)
+                                     data["state"][1], torque,
+                                     handles.effort_limit_nm)
     effort = np.array(limits["torque"]["effort_limit_nm"])
     saturated = np.any(np.abs(torque) > effort, axis=1)
     limits["torque"]["saturated_fraction"] = (float(saturated.mean())
@@ -506,7 +513,9 @@ def hydraulic_metrics(scenario, data, lap_of):
     the run, the smallest distance of a piston from its stroke ends, and
     over the lap the share of samples with a spool at its limit or a
     relief valve open, and the RMS of the cylinder force against its
-    demand (docs/hydraulics.md §8)."""
+    demand (docs/hydraulics.md §8); over the run the force demand against
+    each cylinder's capacity (``limits.force_demand_metrics``,
+    docs/hydraulics.md §10)."""
     actuation = scenario.actuation
     t, pressure = data["chamber_pressure_pa"]
     stroke = data["cylinder_stroke_m"][1]
@@ -533,6 +542,8 @@ def hydraulic_metrics(scenario, data, lap_of):
             if lap.any() else None),
         "min_stroke_margin_m": float(margin.min()),
         "relief_open_fraction": fraction(relief_open),
+        **force_demand_metrics([CylinderModel(actuation, j)
+                                for j in CYLINDER_JOINTS], demand),
     }
 
 
