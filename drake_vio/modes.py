@@ -30,7 +30,7 @@ from pydrake.systems.primitives import (
 
 from drake_vio.actuation.config import CYLINDER_JOINTS
 from drake_vio.actuation.cylinder import HydraulicCylinder
-from drake_vio.arm import JOINT_NAMES, add_hydraulic_arm
+from drake_vio.arm import JOINT_NAMES, add_hydraulic_arm, add_payload
 from drake_vio.diagram import _IK_GUESS, start_configuration
 from drake_vio.jib import (
     add_flexible_hydraulic_arm,
@@ -79,10 +79,11 @@ def build_open_loop(scenario):
     flexibility = scenario.arm.flexibility
     if flexibility.enabled:
         jib = compliance_for(flexibility, trajectory.motion(0.0)[0],
-                             _IK_GUESS)
+                             _IK_GUESS, scenario.arm.payload)
         arm = add_flexible_hydraulic_arm(plant, jib)
     else:
         arm = add_hydraulic_arm(plant)
+    add_payload(plant, arm, scenario.arm.payload)
     plant.Finalize()
     q0 = start_configuration(scenario, plant, arm, trajectory)
     actuation = scenario.actuation

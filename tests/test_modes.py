@@ -82,7 +82,9 @@ def _payload(arm, mass_kg):
     the gripper body's spatial inertia (a payload in this test only)."""
     def prepare(plant, context):
         body = arm.gripper_body
-        p_GT = arm.tool_frame.GetFixedPoseInBodyFrame().translation()
+        # T is a frame of its own body, welded to the gripper G.
+        p_GT = plant.CalcRelativeTransform(
+            context, body.body_frame(), arm.tool_frame).translation()
         inertia = body.CalcSpatialInertiaInBodyFrame(context)
         inertia += SpatialInertia(mass_kg, p_GT, UnitInertia.PointMass(p_GT))
         body.SetSpatialInertiaInBodyFrame(context, inertia)
@@ -161,3 +163,19 @@ def test_metrics_carry_the_modes():
         load_scenario(name="hydraulic")))]
     assert m["arm"]["modes_hz"] == pytest.approx(expected, rel=1e-12)
     assert len(m["arm"]["modes_hz"]) == 2
+
+
+def test_the_scenario_payload_is_in_the_modes_plant():
+    """``arm.payload`` (a body welded at the tool) gives the rigid arm the
+    modes of the same mass added to the gripper as a point mass by hand
+    (``_payload``), and so drops them."""
+    scenario = load_scenario(name="hydraulic",
+                             text="{arm: {payload: {mass_kg: 500}}}")
+    loaded = modes_of(build_open_loop(scenario))
+    bare_loop = build_open_loop(load_scenario(name="hydraulic"))
+    by_hand = modes_of(bare_loop, _payload(bare_loop.arm, 500.0))
+    bare = modes_of(bare_loop)
+    for mode, hand, before in zip(loaded, by_hand, bare, strict=True):
+        assert mode.frequency_hz == pytest.approx(hand.frequency_hz,
+                                                  rel=1e-6)
+        assert mode.frequency_hz < 0.8 * before.frequency_hz
