@@ -169,7 +169,7 @@ def _report(args):
     from drake_vio.compare import rebuild_report
     from drake_vio.report.output import check_output_dir
 
-    out = check_output_dir(args.folder, "FOLDER")
+    out = check_output_dir(args.folder, "FOLDER", run=False)
     table, experiment = rebuild_report(out, figure=args.figure)
     _print_table(experiment, table)
     print(f"table, figures and report.html rebuilt in {args.folder}/"
