@@ -53,6 +53,7 @@ from drake_vio.arm import (
 )
 from drake_vio.calibration import perturbed_landmarks
 from drake_vio.closed_loop import ClosedLoop
+from drake_vio.controller.dynamics import PinocchioModel
 from drake_vio.controller.encoder_pose import EncoderPose
 from drake_vio.controller.integral import TaskSpaceIntegral
 from drake_vio.controller.joint_space import JointSpaceIkController
@@ -329,7 +330,11 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
                 controller_config(scenario), sampled_period=(
                     1.0 / scenario.controller.rate_hz if sampled
                     else None), joint_offsets=joint_offsets,
-                estimate_in_loop=estimate_in_loop))
+                estimate_in_loop=estimate_in_loop,
+                model=PinocchioModel.with_errors(
+                    mass_scale=1.0 + errors.mass_error,
+                    link_scales=errors.link_scales(),
+                    joint_offsets=joint_offsets)))
         if estimate_in_loop:
             pose = observer.GetOutputPort("pose")
             builder.Connect(pose, controller.GetInputPort("estimated_pose"))

@@ -61,7 +61,14 @@ class JointHold:
             q_hold: the hold configuration (a sequence), or None before
                 the first encoder sample (no stiffness term).
         """
-        tau = -self._plant.CalcGravityGeneralizedForces(plant_context)
+        return self.torque_from(
+            self._plant.CalcGravityGeneralizedForces(plant_context), q, v,
+            q_hold)
+
+    def torque_from(self, tau_g, q, v, q_hold):
+        """The hold's τ (nv) for the gravity force ``tau_g`` of the model
+        at its reading of the joints (the rest as ``torque``'s)."""
+        tau = -tau_g
         if q_hold is not None:
             tau += self._kp * (np.asarray(q_hold) - q)
         return tau - self._kd * v + self._friction(v)

@@ -93,6 +93,37 @@ class ModelErrors:
         return self
 
 
+def _checked_scales(mass_scale, inertia_scale, link_scales):
+    """(mass_scale, inertia_scale, link_scales or None), checked."""
+    mass_scale = require_positive("mass_scale", mass_scale)
+    inertia_scale = (mass_scale if inertia_scale is None
+                     else require_positive("inertia_scale", inertia_scale))
+    if link_scales is not None:
+        link_scales = [require_positive("link_scales", f)
+                       for f in link_scales]
+        if len(link_scales) != len(LINK_OFFSET_JOINTS):
+            raise ValueError(f"link_scales must be "
+                             f"{len(LINK_OFFSET_JOINTS)} factors (got "
+                             f"{len(link_scales)})")
+        if all(f == 1.0 for f in link_scales):
+            link_scales = None
+    return mass_scale, inertia_scale, link_scales
+
+
+def controller_urdf(mass_scale: float = 1.0,
+                    inertia_scale: float | None = None,
+                    link_scales=None) -> str | None:
+    """The URDF text of the controller's model with its errors
+    (``make_controller_plant``'s arguments), or None for the nominal
+    model (the package's own ``hydraulic_arm.urdf``)."""
+    mass_scale, inertia_scale, link_scales = _checked_scales(
+        mass_scale, inertia_scale, link_scales)
+    if mass_scale == 1.0 and inertia_scale == 1.0 and link_scales is None:
+        return None
+    return _scaled_urdf((MODELS_DIR / _URDF_NAME).read_text(), mass_scale,
+                        inertia_scale, link_scales)
+
+
 def make_controller_plant(mass_scale: float = 1.0,
                           inertia_scale: float | None = None,
                           link_scales=None) -> tuple[MultibodyPlant, Arm]:
@@ -117,28 +148,15 @@ def make_controller_plant(mass_scale: float = 1.0,
     Raises:
         ValueError: If a scale is not a finite positive number.
     """
-    mass_scale = require_positive("mass_scale", mass_scale)
-    inertia_scale = (mass_scale if inertia_scale is None
-                     else require_positive("inertia_scale", inertia_scale))
-    if link_scales is not None:
-        link_scales = [require_positive("link_scales", f)
-                       for f in link_scales]
-        if len(link_scales) != len(LINK_OFFSET_JOINTS):
-            raise ValueError(f"link_scales must be "
-                             f"{len(LINK_OFFSET_JOINTS)} factors (got "
-                             f"{len(link_scales)})")
-        if all(f == 1.0 for f in link_scales):
-            link_scales = None
+    text = controller_urdf(mass_scale, inertia_scale, link_scales)
     plant = MultibodyPlant(time_step=0.0)
-    if mass_scale == 1.0 and inertia_scale == 1.0 and link_scales is None:
+    if text is None:
         arm = add_hydraulic_arm(plant)
     else:
         with tempfile.TemporaryDirectory(prefix="drake_vio_model_") as tmp:
             package = Path(tmp)
             shutil.copy(MODELS_DIR / "package.xml", package / "package.xml")
-            (package / _URDF_NAME).write_text(_scaled_urdf(
-                (MODELS_DIR / _URDF_NAME).read_text(), mass_scale,
-                inertia_scale, link_scales))
+            (package / _URDF_NAME).write_text(text)
             parser = Parser(plant)
             parser.package_map().Add(PACKAGE_NAME, str(package))
             arm = add_hydraulic_arm(plant, parser)

@@ -82,8 +82,9 @@ use them first anyway.
 
 Cost. Kinematics (J_E, bias, z), the (damped) inverse of J_E, the error
 X_e and the commanded ż_cmd are Drake cache entries, so torque, θ̇ and the
-outputs at the same context share them; the controller plant's context is
-created once and its state set only when the encoder input changes. The
+outputs at the same context share them. The kinematics and the inverse
+dynamics are the ``model`` argument's (``dynamics``: Pinocchio in the
+loop, the controller plant by default). The
 SVD is skipped while the cheap bound 1/‖J_E⁻¹‖_F ≤ σ_min clears the
 threshold (then the ``sigma_min`` output computes σ_min on demand). The law is
 evaluated with ``kernel`` (plain floats, about 3× faster than the numpy
@@ -97,7 +98,6 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.systems.framework import (
     BasicVector,
     EventStatus,
@@ -108,6 +108,7 @@ from pydrake.systems.framework import (
 )
 
 from drake_vio.arm import Arm
+from drake_vio.controller.dynamics import ControllerModel, DrakeModel
 from drake_vio.controller.engagement import (
     ENGAGE,
     Blend,
@@ -418,12 +419,16 @@ class HybridTaskSpaceController(LeafSystem):
             (proprioceptive feedback): the controller engages then, through
             the transition of ``engage_blend``, whatever ``startup`` says
             (docs/controller.md, "Model errors and feedback").
+        model: the model's kinematics and inverse dynamics
+            (``dynamics.ControllerModel``, with ``joint_offsets`` of its
+            own); None = ``dynamics.DrakeModel`` of ``controller_plant``
+            and ``joint_offsets``.
     """
 
     def __init__(self, controller_plant: MultibodyPlant, arm: Arm,
                  X_ST: RigidTransform, config: ControllerConfig,
                  sampled_period=None, joint_offsets=None,
-                 estimate_in_loop=True):
+                 estimate_in_loop=True, model: ControllerModel | None = None):
         super().__init__()
         plant = controller_plant
         if not plant.is_finalized():
@@ -443,21 +448,17 @@ class HybridTaskSpaceController(LeafSystem):
         self._hybrid = config.hybrid
         self._nq = nq
         self._plant = plant
-        # Per context: the controller plant's context (and the encoder
-        # state it holds), its force scratch and the last jump test.
+        # Per context: the last jump test.
         self._scratch = declare_scratch(self, "controller scratch", lambda: {
-            "plant_context": plant.CreateDefaultContext(), "plant_x": None,
-            "forces": MultibodyForces(plant), "last_jump_test": None})
-        self._W = plant.world_frame()
-        self._T = arm.tool_frame
+            "last_jump_test": None})
         self._X_ST = RigidTransform(X_ST)
         self._estimate_in_loop = bool(estimate_in_loop)
-        offsets = (np.zeros(nq) if joint_offsets is None else require_shape(
-            "controller joint_offsets", joint_offsets, (nq,)))
-        self._joint_offsets = offsets if np.any(offsets) else None
+        # The model's kinematics and inverse dynamics (``dynamics``): the
+        # plant's own when none is given.
+        self._model = (DrakeModel(plant, arm, joint_offsets) if model is None
+                       else model)
         self._threshold = float(config.singular_value_threshold)
         self._threshold_sq = self._threshold**2
-        self._origin = np.zeros(3)
         self._max_damping_sq = float(config.max_damping) ** 2
         self._friction = FrictionCompensation(config.compensated_friction())
         self._hold = JointHold(plant, config.hold_kp, config.hold_kd,
@@ -640,24 +641,15 @@ class HybridTaskSpaceController(LeafSystem):
 
     # ------------------------------------------------------------- helpers
 
-    def _sync_plant(self, context, x):
-        """The controller plant's context of ``context``, holding the
-        encoder state x as the model reads it (plus ``joint_offsets``; set
-        only when it changed: that keeps Drake's kinematics cache)."""
-        scratch = self._scratch.Eval(context)
-        key = x.tobytes()
-        if key != scratch["plant_x"]:
-            if not math.isfinite(x.sum()):  # any NaN or ±inf
-                raise RuntimeError(
-                    "HybridTaskSpaceController: the joint_state input is not "
-                    "finite (a sampled encoder before its first sample, or "
-                    "a diverged simulation)")
-            if self._joint_offsets is not None:
-                x = x.copy()
-                x[:self._nq] += self._joint_offsets
-            self._plant.SetPositionsAndVelocities(scratch["plant_context"], x)
-            scratch["plant_x"] = key
-        return scratch["plant_context"]
+    @staticmethod
+    def _checked(x):
+        """The encoder state x, checked finite."""
+        if not math.isfinite(x.sum()):  # any NaN or ±inf
+            raise RuntimeError(
+                "HybridTaskSpaceController: the joint_state input is not "
+                "finite (a sampled encoder before its first sample, or "
+                "a diverged simulation)")
+        return x
 
     @staticmethod
     def _vector(port, context):
@@ -714,20 +706,10 @@ class HybridTaskSpaceController(LeafSystem):
 
     def _calc_kinematics(self, context, value):
         """(J_E, z = J_E q̇, J̇q̇ = A_bias_E − [0; ω × v]) (docs/math.md §4)."""
-        x = self._joint_state.Eval(context)
-        plant_context = self._sync_plant(context, x)
-        J = self._plant.CalcJacobianSpatialVelocity(
-            plant_context, JacobianWrtVariable.kV, self._T,
-            self._origin, self._W, self._T)
-        z = (J @ x[self._nq:]).tolist()
-        bias = self._plant.CalcBiasSpatialAcceleration(
-            plant_context, JacobianWrtVariable.kV, self._T,
-            self._origin, self._W, self._T).get_coeffs()
-        w0, w1, w2, v0, v1, v2 = z
-        bias[3] -= w1 * v2 - w2 * v1
-        bias[4] -= w2 * v0 - w0 * v2
-        bias[5] -= w0 * v1 - w1 * v0
-        value.set_value((J, tuple(z), bias))
+        x = self._checked(self._joint_state.Eval(context))
+        v = x[self._nq:]
+        J, bias = self._model.tool_kinematics(x[:self._nq], v)
+        value.set_value((J, tuple((J @ v).tolist()), bias))
 
     def _calc_inverse(self, context, value):
         """(the damped least-squares inverse of J_E, σ_min or None).
@@ -994,17 +976,16 @@ class HybridTaskSpaceController(LeafSystem):
         v = x[self._nq:]
         jdot_qdot = self._kinematics_cache.Eval(context)[2]
         vdot = self._inverse_cache.Eval(context)[0] @ (zdot_cmd - jdot_qdot)
-        plant_context = self._sync_plant(context, x)
-        forces = self._scratch.Eval(context)["forces"]
-        self._plant.CalcForceElementsContribution(plant_context, forces)
-        tau = self._plant.CalcInverseDynamics(plant_context, vdot, forces)
+        tau = self._model.inverse_dynamics(self._checked(x)[:self._nq], v,
+                                           vdot)
         return tau + self._friction(v)
 
     def _hold_torque(self, context, x, mode):
         """The joint hold's torque at ``mode``'s q_hold (``hold.
         JointHold``), τ_g at the model's reading of the encoders."""
-        return self._hold.torque(self._sync_plant(context, x),
-                                 x[:self._nq], x[self._nq:], mode.q_hold)
+        q = self._checked(x)[:self._nq]
+        return self._hold.torque_from(self._model.gravity_forces(q), q,
+                                      x[self._nq:], mode.q_hold)
 
     def _calc_mode(self, context, output):
         theta, mode = self._state(context)
