@@ -68,6 +68,8 @@ def main(name, start, window):
 
     scenario = load_scenario(name=name)
     scenario.duration = start + window
+    # The wall-clock watchdog would stop a run slowed down by valgrind.
+    scenario.failure.min_realtime_fraction = 1e-12
     handles = build_closed_loop(scenario, None)
     simulator = start_simulator(scenario, handles)
     context = simulator.get_mutable_context()
@@ -76,15 +78,16 @@ def main(name, start, window):
         observer.GetMyMutableContextFromRoot(context),
         o.initial_rotation().matrix(), o.initial_velocity,
         o.initial_position)
-    simulator.set_monitor(RunMonitor(
-        handles, scenario.failure, None,
-        estimate_in_loop=handles.estimate_in_loop))
+    monitor = RunMonitor(handles, scenario.failure, None,
+                         estimate_in_loop=handles.estimate_in_loop)
+    simulator.set_monitor(monitor)
     simulator.AdvanceTo(start)
     helper = _helper()
     helper.cg_start()
     simulator.AdvanceTo(start + window)
     helper.cg_stop()
-    print(f"{name}: counted [{start}, {start + window}] s")
+    print(f"{name}: counted [{start}, {context.get_time()}] s, "
+          f"{monitor.status}")
 
 
 if __name__ == "__main__":

@@ -165,12 +165,22 @@ def _active(blend, t):
     return blend is not None and t < blend.start_s + blend.duration_s
 
 
+# The last (blend, t) and its terms: the pose and the twists of the same
+# instant (two cache entries of the controller) share one evaluation.
+_last_terms = [None, None]
+
+
 def _blend_terms(blend, t):
     """(ξ₀, E = exp(cξ₀), ċ, c̈) at t."""
+    key = (blend, t)
+    if _last_terms[0] == key:
+        return _last_terms[1]
     T = blend.duration_s
     s, ds, dds = rest_to_rest((t - blend.start_s) / T)
     xi = np.array(blend.xi)
-    return xi, se3_exp((1.0 - s) * xi), -ds / T, -dds / (T * T)
+    terms = xi, se3_exp((1.0 - s) * xi), -ds / T, -dds / (T * T)
+    _last_terms[0], _last_terms[1] = key, terms
+    return terms
 
 
 def blended_pose(blend, t, X_WTd):

@@ -108,6 +108,8 @@ from pydrake.systems.framework import (
 )
 
 from drake_vio.arm import Arm
+from drake_vio.controller import compiled
+from drake_vio.controller.compiled import CompiledLaw
 from drake_vio.controller.dynamics import ControllerModel, DrakeModel
 from drake_vio.controller.engagement import (
     ENGAGE,
@@ -123,12 +125,10 @@ from drake_vio.controller.hold import HOLD_KD, HOLD_KP, JointHold
 from drake_vio.controller.integral import IntegralConfig
 from drake_vio.controller.kernel import make_law
 from drake_vio.friction import (
-    FrictionCompensation,
     FrictionParams,
     default_friction,
 )
 from drake_vio.lie import rotation_angle
-from drake_vio.lie_floats import ZERO6
 from drake_vio.scratch import declare_scratch
 from drake_vio.validation import (
     require_nonnegative,
@@ -137,6 +137,7 @@ from drake_vio.validation import (
 )
 
 STARTUPS = ("hold_until_observer_converged", "none")
+_ZERO6 = np.zeros(6)
 
 _MAX_JUMPS_PER_UPDATE = 100  # a guard: each jump lowers Φ by ≥ δ
 
@@ -448,9 +449,9 @@ class HybridTaskSpaceController(LeafSystem):
         self._hybrid = config.hybrid
         self._nq = nq
         self._plant = plant
-        # Per context: the last jump test.
+        # Per context: the last jump test, which inputs are connected.
         self._scratch = declare_scratch(self, "controller scratch", lambda: {
-            "last_jump_test": None})
+            "last_jump_test": None, "connected": {}})
         self._X_ST = RigidTransform(X_ST)
         self._estimate_in_loop = bool(estimate_in_loop)
         # The model's kinematics and inverse dynamics (``dynamics``): the
@@ -460,11 +461,18 @@ class HybridTaskSpaceController(LeafSystem):
         self._threshold = float(config.singular_value_threshold)
         self._threshold_sq = self._threshold**2
         self._max_damping_sq = float(config.max_damping) ** 2
-        self._friction = FrictionCompensation(config.compensated_friction())
+        compensated = config.compensated_friction()
+        self._compensation = None if compensated is None else (
+            np.array(compensated.coulomb, dtype=float),
+            np.array(compensated.viscous, dtype=float),
+            float(compensated.epsilon))
         self._hold = JointHold(plant, config.hold_kp, config.hold_kd,
                                self._friction)
-        # The law on floats (``kernel``); it holds constants only.
-        self._law = make_law(config, config.variant, config.hybrid)
+        # The law on compiled kernels (``compiled``; the paper's literal
+        # law on floats, ``kernel``); it holds constants only.
+        self._law = (make_law(config, config.variant, config.hybrid)
+                     if config.variant == "paper_literal"
+                     else CompiledLaw(config, config.hybrid))
         self._velocity_limits = [float(joint.velocity_upper_limits()[0])
                                  for joint in arm.joints]
 
@@ -651,12 +659,33 @@ class HybridTaskSpaceController(LeafSystem):
                 "a diverged simulation)")
         return x
 
-    @staticmethod
-    def _vector(port, context):
-        """A 6-vector input as a tuple; unconnected = zero."""
-        if not port.HasValue(context):
-            return ZERO6
-        return tuple(port.Eval(context).tolist())
+    def _connected(self, context, port):
+        """Whether ``port`` has a value in ``context``, asked once per
+        context (``HasValue`` of a connected port evaluates its source)."""
+        flags = self._scratch.Eval(context)["connected"]
+        index = port.get_index()
+        connected = flags.get(index)
+        if connected is None:
+            connected = flags[index] = port.HasValue(context)
+        return connected
+
+    def _friction(self, v):
+        """F̂(q̇) (``compiled.friction``), or 0.0 without compensation."""
+        if self._compensation is None:
+            return 0.0
+        return compiled.friction(v, *self._compensation)
+
+    def _twists(self, context):
+        """(z_d, ż_d) inputs as arrays; unconnected = zero."""
+        flags = self._scratch.Eval(context)["connected"]
+        out = []
+        for port in (self._desired_twist, self._desired_twist_rate):
+            index = port.get_index()
+            connected = flags.get(index)
+            if connected is None:
+                connected = flags[index] = port.HasValue(context)
+            out.append(port.Eval(context) if connected else _ZERO6)
+        return out
 
     def _state(self, context):
         """(θ, the mode) of ``context``."""
@@ -698,18 +727,17 @@ class HybridTaskSpaceController(LeafSystem):
         return self._raw_error_cache.Eval(context)
 
     def _error_between(self, X_WTd, X_WS):
-        """X_e = X_WTd⁻¹ X_WS X_ST as (R_e row-major, p_e) float tuples."""
-        m = X_WTd.InvertAndCompose(X_WS.multiply(self._X_ST)) \
-            .GetAsMatrix34().ravel().tolist()
-        return ((m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]),
-                (m[3], m[7], m[11]))
+        """X_e = X_WTd⁻¹ X_WS X_ST as (R_e row-major (9), p_e (3)) arrays
+        (``compiled.split_pose``)."""
+        return compiled.split_pose(X_WTd.InvertAndCompose(
+            X_WS.multiply(self._X_ST)).GetAsMatrix34())
 
     def _calc_kinematics(self, context, value):
         """(J_E, z = J_E q̇, J̇q̇ = A_bias_E − [0; ω × v]) (docs/math.md §4)."""
         x = self._checked(self._joint_state.Eval(context))
         v = x[self._nq:]
         J, bias = self._model.tool_kinematics(x[:self._nq], v)
-        value.set_value((J, tuple((J @ v).tolist()), bias))
+        value.set_value((J, J @ v, bias))
 
     def _calc_inverse(self, context, value):
         """(the damped least-squares inverse of J_E, σ_min or None).
@@ -719,14 +747,11 @@ class HybridTaskSpaceController(LeafSystem):
         left to the ``sigma_min`` output, computed only when asked for).
         """
         J = self._kinematics_cache.Eval(context)[0]
-        try:
-            J_inv = np.linalg.inv(J)
-            flat = J_inv.ravel()
-            if flat @ flat * self._threshold_sq <= 1.0:
-                value.set_value((J_inv, None))
-                return
-        except np.linalg.LinAlgError:
-            pass
+        J_inv, regular = compiled.inverse_6x6(J)
+        if regular and (compiled.frobenius_sq(J_inv) * self._threshold_sq
+                        <= 1.0):
+            value.set_value((J_inv, None))
+            return
         U, S, Vt = np.linalg.svd(J)
         sigma_min = float(S[-1])
         value.set_value(((Vt.T * (S / (S * S + self._damping_sq(sigma_min))))
@@ -747,13 +772,12 @@ class HybridTaskSpaceController(LeafSystem):
         (θ, ``mode``) at the context's inputs; θ̇ = 0 where θ does not
         flow (the smooth law, the paper's)."""
         z = self._kinematics_cache.Eval(context)[1]
-        z_d, zdot_d = blended_twists(
-            mode.blend, context.get_time(),
-            self._vector(self._desired_twist, context),
-            self._vector(self._desired_twist_rate, context))
+        z_d, zdot_d = blended_twists(mode.blend, context.get_time(),
+                                     *self._twists(context))
         zdot, thetadot, _ = self._law.flow(
-            *self._error_at(context, mode), z, theta, mode.j, z_d, zdot_d)
-        return np.array(zdot), thetadot
+            *self._error_at(context, mode), z, theta, mode.j,
+            np.asarray(z_d, dtype=float), np.asarray(zdot_d, dtype=float))
+        return np.asarray(zdot, dtype=float), thetadot
 
     # ---------------------------------------------------------- callbacks
 
@@ -815,10 +839,11 @@ class HybridTaskSpaceController(LeafSystem):
         inputs (``engagement.consistency``); an unconnected residual reads
         0 and an unconnected count enough."""
         residual = (float(self._residual.Eval(context)[0])
-                    if self._residual.HasValue(context) else 0.0)
+                    if self._connected(context, self._residual) else 0.0)
         normalized = (float(self._normalized.Eval(context)[0])
-                      if self._normalized.HasValue(context) else None)
-        enough = (not self._landmark_count.HasValue(context)
+                      if self._connected(context, self._normalized)
+                      else None)
+        enough = (not self._connected(context, self._landmark_count)
                   or self._landmark_count.Eval(context)[0]
                   >= self._config.engage_min_landmarks)
         consistent, inconsistent = consistency(residual, normalized,
@@ -829,7 +854,7 @@ class HybridTaskSpaceController(LeafSystem):
         """Whether the observer's gain schedule has settled (its ``mode``
         output's third entry); unconnected = settled (docs/controller.md,
         "Engaging on a settled estimate")."""
-        return (not self._settled.HasValue(context)
+        return (not self._connected(context, self._settled)
                 or self._settled.Eval(context)[0] > 0.5)
 
     def _start_up(self, context, mode, q_now):
@@ -843,7 +868,8 @@ class HybridTaskSpaceController(LeafSystem):
             if mode.engaged or q_now is None:
                 return {}
             return self._engage(context, t, t)
-        if config.startup == "none" or not self._residual.HasValue(context):
+        if config.startup == "none" or not self._connected(
+                context, self._residual):
             if mode.engaged:
                 return {}
             return dict(engaged=True, engage_time=t)
@@ -975,7 +1001,8 @@ class HybridTaskSpaceController(LeafSystem):
         """τ = M v̇_des + C q̇ − τ_g + F̂(q̇) for ż_cmd (module docstring)."""
         v = x[self._nq:]
         jdot_qdot = self._kinematics_cache.Eval(context)[2]
-        vdot = self._inverse_cache.Eval(context)[0] @ (zdot_cmd - jdot_qdot)
+        vdot = compiled.task_acceleration(
+            self._inverse_cache.Eval(context)[0], zdot_cmd, jdot_qdot)
         tau = self._model.inverse_dynamics(self._checked(x)[:self._nq], v,
                                            vdot)
         return tau + self._friction(v)
@@ -1006,8 +1033,8 @@ class HybridTaskSpaceController(LeafSystem):
             return
         R_e, p_e = self._error(context)
         z = self._kinematics_cache.Eval(context)[1]
-        z_d = blended_twists(mode.blend, context.get_time(), self._vector(
-            self._desired_twist, context), ZERO6)[0]
+        z_d = blended_twists(mode.blend, context.get_time(),
+                             self._twists(context)[0], _ZERO6)[0]
         phi, V = self._law.lyapunov(R_e, p_e, z, z_d, theta, mode.j)
         output.SetFromVector([phi, V])
 
