@@ -377,6 +377,11 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         for port in ("desired_pose", "desired_twist", "desired_twist_rate"):
             builder.Connect(reference.GetOutputPort(port),
                             controller.GetInputPort(port))
+        if reference is trajectory:
+            # The path's pose as a vector too, from Drake's blocks: the
+            # controller reads it instead (no Python crossing).
+            builder.Connect(trajectory.GetOutputPort("desired_pose_vector"),
+                            controller.GetInputPort("desired_pose_vector"))
     torque = controller.GetOutputPort("torque")
     hold = None
     demand = torque

@@ -4,13 +4,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.polynomial import Polynomial
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    MatrixGain,
+    TrajectorySource,
+)
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_vio.arm import solve_tool_pose_ik
 from drake_vio.lie import rotation_from_rpy_deg
-from drake_vio.scratch import declare_scratch
 from drake_vio.validation import (
     require_nonnegative,
     require_positive,
@@ -110,15 +115,74 @@ class SquareConfig:
         return self
 
 
-class SquareTrajectory(LeafSystem):
+def square_path(config: SquareConfig) -> PiecewisePolynomial:
+    """The desired pose of ``SquareTrajectory`` as a piecewise polynomial
+    y(t) = [R_WTd row-major (9); p_WTd (3)]: constant at the first corner
+    until ``start_s``, on side k the quintic p = c_k + s((t − t_k)/T) δ_k
+    (``rest_to_rest``: exactly degree 5), then constant again (a last
+    one-second segment, which a piecewise polynomial extends for ever)."""
+    R = rotation_from_rpy_deg(config.rpy_deg).matrix().ravel()
+    corners = square_corners(config.center, config.side, config.plane)
+    T = float(config.seconds_per_side)
+
+    def constant(p):
+        return np.array([[Polynomial(float(x))]
+                         for x in np.concatenate((R, p))])
+
+    pieces, breaks = [], [0.0]
+    if config.start_s > 0:
+        pieces.append(constant(corners[0]))
+        breaks.append(float(config.start_s))
+    for k in range(4):
+        start, delta = corners[k], corners[(k + 1) % 4] - corners[k]
+        pieces.append(np.array(
+            [[Polynomial(float(x))] for x in R]
+            + [[Polynomial(np.array([start[i], 0.0, 0.0, 10.0 * delta[i]
+                                     / T**3, -15.0 * delta[i] / T**4,
+                                     6.0 * delta[i] / T**5]))]
+               for i in range(3)]))
+        breaks.append(breaks[-1] + T)
+    pieces.append(constant(corners[0]))
+    breaks.append(breaks[-1] + 1.0)
+    return PiecewisePolynomial(pieces, breaks)
+
+
+class PoseFromVector(LeafSystem):
+    """[R row-major (9); p (3)] (input ``pose_vector``) as a RigidTransform
+    (output ``pose``), for the readers of ``SquareTrajectory``'s
+    ``desired_pose`` that want the abstract pose (the run monitor, the
+    integral action)."""
+
+    def __init__(self):
+        super().__init__()
+        self._vector = self.DeclareVectorInputPort("pose_vector", 12)
+        self.DeclareAbstractOutputPort(
+            "pose", lambda: AbstractValue.Make(RigidTransform()),
+            self._calc_pose)
+
+    def _calc_pose(self, context, output):
+        y = self._vector.Eval(context)
+        output.set_value(RigidTransform(
+            RotationMatrix(np.reshape(y[:9], (3, 3))), y[9:]))
+
+
+class SquareTrajectory(Diagram):
     """The desired tool motion (paper §V; docs/arm.md §3): rest at
     the first corner for ``start_s``, one lap of the square with
     rest-to-rest time scaling on each side, then rest.
 
-    Output ports (functions of time only): ``desired_pose`` (RigidTransform
-    X_WTd), ``desired_twist`` (6: body twist z_d = [ω; v] of T_d expressed
-    in T_d, docs/math.md §3.1), ``desired_twist_rate`` (6: ż_d). The orientation
-    is constant, so ω_d = 0, v_d = R_dᵀ ṗ_d and ż_d = [0; R_dᵀ p̈_d].
+    Drake's C++ blocks (docs/performance.md, "Issue 31"): a
+    ``TrajectorySource`` of ``square_path`` with its first two
+    derivatives, and a ``MatrixGain`` that turns them into the twists.
+
+    Output ports (functions of time only): ``desired_pose_vector`` (12:
+    [R_WTd row-major; p_WTd]), ``desired_pose`` (RigidTransform X_WTd, the
+    same pose through ``PoseFromVector``), ``desired_twist`` (6: body
+    twist z_d = [ω; v] of T_d expressed in T_d, docs/math.md §3.1),
+    ``desired_twist_rate`` (6: ż_d). The orientation is constant, so
+    ω_d = 0, v_d = R_dᵀ ṗ_d and ż_d = [0; R_dᵀ p̈_d]. ``motion`` is the same
+    motion in closed form (tests/test_trajectory.py checks the ports
+    against it).
 
     Args:
         config: SquareConfig (None = the paper's square).
@@ -137,28 +201,27 @@ class SquareTrajectory(LeafSystem):
                           (deltas @ self._R.matrix()).tolist()]
         self._corner_list = [tuple(c) for c in corners.tolist()]
         self._delta_list = [tuple(d) for d in deltas.tolist()]
-        # One evaluation of the motion per time, shared by the outputs; the
-        # last one is kept per context (the integrator sets the same time
-        # again for the end of a step and its witnesses).
-        self._scratch = declare_scratch(self, "last motion")
-        self._now = self.DeclareCacheEntry(
-            "motion", ValueProducer(
-                allocate=lambda: AbstractValue.Make((None, None, None)),
-                calc=self._calc_motion),
-            prerequisites_of_calc={self.time_ticket()})
-        cached = {self._now.ticket()}
-        self.DeclareAbstractOutputPort(
-            "desired_pose", lambda: AbstractValue.Make(RigidTransform()),
-            lambda c, out: out.set_value(self._now.Eval(c)[0]),
-            prerequisites_of_calc=cached)
-        self.DeclareVectorOutputPort(
-            "desired_twist", 6,
-            lambda c, out: out.SetFromVector(self._now.Eval(c)[1]),
-            prerequisites_of_calc=cached)
-        self.DeclareVectorOutputPort(
-            "desired_twist_rate", 6,
-            lambda c, out: out.SetFromVector(self._now.Eval(c)[2]),
-            prerequisites_of_calc=cached)
+
+        builder = DiagramBuilder()
+        source = builder.AddNamedSystem("path", TrajectorySource(
+            square_path(config), output_derivative_order=2))
+        # [y; ẏ; ÿ] (36) -> [y (12); z_d (6); ż_d (6)].
+        D = np.zeros((24, 36))
+        D[:12, :12] = np.eye(12)
+        R_T = self._R.matrix().T
+        D[15:18, 21:24] = R_T
+        D[21:24, 33:36] = R_T
+        gain = builder.AddNamedSystem("twists", MatrixGain(D))
+        split = builder.AddNamedSystem("split", Demultiplexer([12, 6, 6]))
+        pose = builder.AddNamedSystem("pose", PoseFromVector())
+        builder.Connect(source.get_output_port(), gain.get_input_port())
+        builder.Connect(gain.get_output_port(), split.get_input_port())
+        builder.Connect(split.get_output_port(0), pose.get_input_port())
+        builder.ExportOutput(split.get_output_port(0), "desired_pose_vector")
+        builder.ExportOutput(pose.get_output_port(), "desired_pose")
+        builder.ExportOutput(split.get_output_port(1), "desired_twist")
+        builder.ExportOutput(split.get_output_port(2), "desired_twist_rate")
+        builder.BuildInto(self)
 
     @property
     def lap_s(self):
@@ -167,13 +230,6 @@ class SquareTrajectory(LeafSystem):
     @property
     def start_s(self):
         return self._start
-
-    def _calc_motion(self, context, value):
-        scratch = self._scratch.Eval(context)
-        t = context.get_time()
-        if scratch.get("t") != t:
-            scratch["t"], scratch["motion"] = t, self.motion(t)
-        value.set_value(scratch["motion"])
 
     def motion(self, t):
         """(X_WTd, z_d, ż_d) at time t (``square_position`` on the stored

@@ -101,3 +101,25 @@ def test_split_pose():
     R, p = compiled.split_pose(X)
     np.testing.assert_array_equal(R, X[:, :3].ravel())
     np.testing.assert_array_equal(p, X[:, 3])
+
+
+def test_tool_error_is_drakes_composition():
+    """X_e = X_WTd⁻¹ X_WS X_ST from X_WTd as a 12-vector, against Drake's
+    RigidTransform products (to round-off: Drake fuses multiply-adds)."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    from drake_vio import lie
+
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        X_WTd, X_WS, X_ST = (RigidTransform(RotationMatrix(
+            lie.rodrigues(rng.uniform(0, np.pi), rng.normal(size=3))),
+            rng.normal(size=3)) for _ in range(3))
+        expected = X_WTd.InvertAndCompose(X_WS.multiply(X_ST)) \
+            .GetAsMatrix34()
+        y = np.concatenate((X_WTd.rotation().matrix().ravel(),
+                            X_WTd.translation()))
+        R_e, p_e = compiled.tool_error(y, X_WS.GetAsMatrix34(),
+                                       X_ST.GetAsMatrix34())
+        np.testing.assert_allclose(R_e, expected[:, :3].ravel(), atol=1e-14)
+        np.testing.assert_allclose(p_e, expected[:, 3], atol=1e-13)

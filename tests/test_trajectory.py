@@ -9,6 +9,7 @@ from drake_vio.trajectory import (
     SquareConfig,
     SquareTrajectory,
     square_corners,
+    square_path,
     square_position,
 )
 
@@ -80,6 +81,49 @@ def test_output_ports_follow_time():
     np.testing.assert_allclose(
         traj.GetOutputPort("desired_twist").Eval(context),
         traj.motion(3.5)[1])
+
+
+@pytest.mark.parametrize("config", [
+    SquareConfig(),
+    SquareConfig(center=[1.0, 2.0, 0.5], side=0.3, plane="xy",
+                 seconds_per_side=2.0, start_s=0.0,
+                 rpy_deg=[10.0, -20.0, 30.0])])
+def test_the_drake_blocks_are_the_closed_form(config):
+    """The TrajectorySource's outputs (``square_path`` and its
+    derivatives through the MatrixGain) equal ``motion`` at every time:
+    the rests, each side, the corners (the breaks) and after the lap."""
+    traj = SquareTrajectory(config)
+    context = traj.CreateDefaultContext()
+    T, start = config.seconds_per_side, config.start_s
+    times = np.concatenate((np.linspace(0.0, start + 4 * T + 10.0, 397),
+                            start + T * np.arange(5)))
+    for t in times:
+        context.SetTime(t)
+        X, z, zdot = traj.motion(t)
+        y = traj.GetOutputPort("desired_pose_vector").Eval(context)
+        np.testing.assert_allclose(y[:9], X.rotation().matrix().ravel(),
+                                   atol=1e-15)
+        np.testing.assert_allclose(y[9:], X.translation(), rtol=0,
+                                   atol=1e-14)
+        np.testing.assert_allclose(
+            traj.GetOutputPort("desired_pose").Eval(context)
+            .GetAsMatrix34(), X.GetAsMatrix34(), atol=1e-14)
+        np.testing.assert_allclose(
+            traj.GetOutputPort("desired_twist").Eval(context), z,
+            atol=1e-14)
+        np.testing.assert_allclose(
+            traj.GetOutputPort("desired_twist_rate").Eval(context), zdot,
+            atol=1e-14)
+
+
+def test_the_path_is_quintic_on_each_side():
+    """Degree 5 on the sides, 0 on the rests (the rest-to-rest scaling is
+    exactly a quintic)."""
+    path = square_path(SquareConfig())
+    assert path.get_number_of_segments() == 6
+    degrees = [path.getPolynomial(k, 9, 0).GetDegree()
+               for k in range(6)]
+    assert degrees == [0, 5, 5, 5, 5, 0]
 
 
 @pytest.mark.parametrize("kwargs, match", [

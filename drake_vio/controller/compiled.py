@@ -5,8 +5,10 @@ The same formulas as the float ``kernel`` (the corrected law of
 docs/math.md §3.2-§3.5, which tests/test_controller_kernel.py checks
 against the numpy ``reference``), on numpy arrays, compiled by numba:
 
-* ``split_pose``: X_e = X_WTd⁻¹ X_WS X_ST (§3.1), composed by Drake, as
-  (R_e row-major (9), p_e (3));
+* ``tool_error``: X_e = X_WTd⁻¹ X_WS X_ST (§3.1) as (R_e row-major (9),
+  p_e (3)), from X_WTd as a 12-vector (the trajectory's Drake blocks);
+* ``split_pose``: the same from X_e composed by Drake (an abstract
+  ``desired_pose`` input);
 * ``flow``: (ż_cmd, θ̇) of §3.4, the law's command;
 * ``theta_rate``: θ̇ alone;
 * ``jump_test``: the jump test of §3.5 (margin, θ⁺, j⁺);
@@ -26,13 +28,20 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.types import Tuple, boolean, float64, int64
 
 from drake_vio.controller.kernel import CorrectedLaw
 
+# Compiled when the module is imported (explicit signatures), not at the
+# first call: a first call inside a run would stall it for seconds. numba
+# caches the machine code beside the module.
 _FAST = dict(cache=True, nogil=True)
+_V = float64[:]
+_M = float64[:, :]
+_VV = Tuple((float64[::1], float64[::1]))
 
 
-@njit(**_FAST)
+@njit(_VV(_M), **_FAST)
 def split_pose(X):
     """(R (9, row-major), p (3)) of a 3×4 pose matrix [R | p].
 
@@ -49,6 +58,33 @@ def split_pose(X):
             R[3 * r + c] = X[r, c]
         p[r] = X[r, 3]
     return R, p
+
+
+@njit(_VV(_V, _M, _M), **_FAST)
+def tool_error(y_WTd, X_WS, X_ST):
+    """(R_e (9, row-major), p_e (3)) of X_e = X_WTd⁻¹ X_WS X_ST for X_WTd
+    as [R row-major (9); p (3)] and 3×4 pose matrices [R | p] of X_WS,
+    X_ST."""
+    R_WT = np.empty((3, 3))
+    p_WT = np.empty(3)
+    for r in range(3):
+        for c in range(3):
+            R_WT[r, c] = (X_WS[r, 0] * X_ST[0, c] + X_WS[r, 1] * X_ST[1, c]
+                          + X_WS[r, 2] * X_ST[2, c])
+        p_WT[r] = X_WS[r, 3] + (X_WS[r, 0] * X_ST[0, 3]
+                                + X_WS[r, 1] * X_ST[1, 3]
+                                + X_WS[r, 2] * X_ST[2, 3])
+    R_e = np.empty(9)
+    p_e = np.empty(3)
+    d0 = p_WT[0] - y_WTd[9]
+    d1 = p_WT[1] - y_WTd[10]
+    d2 = p_WT[2] - y_WTd[11]
+    for r in range(3):
+        for c in range(3):
+            R_e[3 * r + c] = (y_WTd[r] * R_WT[0, c] + y_WTd[3 + r] * R_WT[1, c]
+                              + y_WTd[6 + r] * R_WT[2, c])
+        p_e[r] = y_WTd[r] * d0 + y_WTd[3 + r] * d1 + y_WTd[6 + r] * d2
+    return R_e, p_e
 
 
 @njit(**_FAST)
@@ -73,7 +109,9 @@ def _mat_t_vec(A, x0, x1, x2):
             A[2] * x0 + A[5] * x1 + A[8] * x2)
 
 
-@njit(**_FAST)
+@njit(Tuple((float64[::1], float64))(
+    _V, _V, _V, float64, int64, _V, _V, _V, float64, _V, float64, float64,
+    boolean, boolean), **_FAST)
 def flow(R_e, p_e, z, theta, j, z_d, zdot_d, k, k4, k_d6, gamma, k_theta,
          hybrid, feedforward):
     """(ż_cmd (6), θ̇) of ``kernel.CorrectedLaw.flow`` (docs/math.md §3.4):
@@ -135,7 +173,7 @@ def flow(R_e, p_e, z, theta, j, z_d, zdot_d, k, k4, k_d6, gamma, k_theta,
     return zdot, thetadot
 
 
-@njit(**_FAST)
+@njit(float64(_V, float64, int64, _V, float64, float64), **_FAST)
 def theta_rate(R_e, theta, j, k, gamma, k_theta):
     """θ̇ alone (``kernel.CorrectedLaw.theta_rate``)."""
     R_theta = _axis_rotation(theta, j - 1)
@@ -152,7 +190,8 @@ def theta_rate(R_e, theta, j, k, gamma, k_theta):
     return -k_theta * (2.0 * (0.5 * (lower - upper)) + gamma * theta)
 
 
-@njit(**_FAST)
+@njit(Tuple((float64, float64, int64))(
+    _V, float64, int64, _V, float64, float64, float64, float64), **_FAST)
 def jump_test(R_e, theta, j, k, gamma, theta_bar, cos_bar, sin_bar):
     """(margin, θ⁺, j⁺) of ``kernel.CorrectedLaw.jump_test`` (§3.5): the
     candidates θ = 0, then (±θ̄, j) for j = 1, 2, 3, ties to the first."""
@@ -183,7 +222,7 @@ def jump_test(R_e, theta, j, k, gamma, theta_bar, cos_bar, sin_bar):
     return margin, best_theta, best_j
 
 
-@njit(**_FAST)
+@njit(Tuple((float64[:, ::1], boolean))(_M), **_FAST)
 def inverse_6x6(J):
     """(J⁻¹, True), or (anything, False) when a pivot vanishes: Gauss-
     Jordan elimination with partial pivoting."""
@@ -216,7 +255,7 @@ def inverse_6x6(J):
     return inv, True
 
 
-@njit(**_FAST)
+@njit(float64(_M), **_FAST)
 def frobenius_sq(A):
     """‖A‖_F²."""
     total = 0.0
@@ -226,7 +265,7 @@ def frobenius_sq(A):
     return total
 
 
-@njit(**_FAST)
+@njit(float64[::1](_M, _V, _V), **_FAST)
 def task_acceleration(J_inv, zdot_cmd, bias):
     """v̇_des = J_E⁻¹ (ż_cmd − J̇q̇)."""
     n = J_inv.shape[0]
@@ -239,7 +278,7 @@ def task_acceleration(J_inv, zdot_cmd, bias):
     return out
 
 
-@njit(**_FAST)
+@njit(float64[::1](_V, _V, _V, float64), **_FAST)
 def friction(v, coulomb, viscous, epsilon):
     """F̂(q̇) = F_C tanh(q̇/ε_c) + b q̇ (``friction.friction_torque``)."""
     out = np.empty(v.shape[0])
@@ -297,4 +336,4 @@ _ZERO6 = np.zeros(6)
 
 __all__ = ["CompiledLaw", "flow", "friction", "frobenius_sq",
            "inverse_6x6", "jump_test", "task_acceleration", "split_pose",
-           "theta_rate"]
+           "theta_rate", "tool_error"]

@@ -96,7 +96,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import (
     BasicVector,
@@ -370,6 +370,9 @@ class HybridTaskSpaceController(LeafSystem):
             (``encoder_pose.EncoderPose``, proprioceptive feedback).
         ``joint_state``: encoder [q; q̇] (nq + nv of the controller plant).
         ``desired_pose``: RigidTransform X_WTd.
+        ``desired_pose_vector``: (12) X_WTd as [R_WTd row-major; p_WTd]
+            (``trajectory.SquareTrajectory``'s, from Drake's blocks); when
+            connected it is read instead of ``desired_pose``.
         ``desired_twist``: z_d (6), body twist of T_d in T_d, [ω; v];
             unconnected = 0.
         ``desired_twist_rate``: ż_d (6); unconnected = 0.
@@ -453,6 +456,7 @@ class HybridTaskSpaceController(LeafSystem):
         self._scratch = declare_scratch(self, "controller scratch", lambda: {
             "last_jump_test": None, "connected": {}})
         self._X_ST = RigidTransform(X_ST)
+        self._X_ST34 = self._X_ST.GetAsMatrix34()
         self._estimate_in_loop = bool(estimate_in_loop)
         # The model's kinematics and inverse dynamics (``dynamics``): the
         # plant's own when none is given.
@@ -504,6 +508,8 @@ class HybridTaskSpaceController(LeafSystem):
             "joint_state", nq + nv)
         self._desired_pose = self.DeclareAbstractInputPort(
             "desired_pose", AbstractValue.Make(RigidTransform()))
+        self._desired_pose_vector = self.DeclareVectorInputPort(
+            "desired_pose_vector", 12)
         self._desired_twist = self.DeclareVectorInputPort("desired_twist", 6)
         self._desired_twist_rate = self.DeclareVectorInputPort(
             "desired_twist_rate", 6)
@@ -516,7 +522,9 @@ class HybridTaskSpaceController(LeafSystem):
 
         mode_ticket = self.abstract_state_ticket(self._mode)
         encoders = {self._joint_state.ticket()}
-        poses = {self._desired_pose.ticket(), self._estimated_pose.ticket()}
+        poses = {self._desired_pose.ticket(),
+                 self._desired_pose_vector.ticket(),
+                 self._estimated_pose.ticket()}
         twists = {self._desired_twist.ticket(),
                   self._desired_twist_rate.ticket()}
         # X_e of the desired pose, and (only during the transition after
@@ -696,6 +704,15 @@ class HybridTaskSpaceController(LeafSystem):
 
     # -------------------------------------------------------- cache entries
 
+    def _desired(self, context):
+        """X_WTd: the ``desired_pose_vector`` input when it is connected,
+        else ``desired_pose``."""
+        if self._connected(context, self._desired_pose_vector):
+            y = self._desired_pose_vector.Eval(context)
+            return RigidTransform(RotationMatrix(np.reshape(y[:9], (3, 3))),
+                                  y[9:])
+        return self._desired_pose.Eval(context)
+
     def _pose_source(self, context):
         """X_WS the law acts on: the ``estimated_pose`` input."""
         return self._estimated_pose.Eval(context)
@@ -703,6 +720,11 @@ class HybridTaskSpaceController(LeafSystem):
     def _calc_raw_error(self, context, value):
         """X_e = X_WTd⁻¹ X̂_WS X_ST (docs/math.md §3.1) as (R_e, p_e) tuples,
         R_e row-major."""
+        if self._connected(context, self._desired_pose_vector):
+            value.set_value(compiled.tool_error(
+                self._desired_pose_vector.Eval(context),
+                self._pose_source(context).GetAsMatrix34(), self._X_ST34))
+            return
         value.set_value(self._error_between(
             self._desired_pose.Eval(context), self._pose_source(context)))
 
@@ -712,7 +734,7 @@ class HybridTaskSpaceController(LeafSystem):
         mode = context.get_abstract_state(self._mode).get_value()
         value.set_value(self._error_between(
             blended_pose(mode.blend, context.get_time(),
-                         self._desired_pose.Eval(context)),
+                         self._desired(context)),
             self._pose_source(context)))
 
     def _error(self, context, mode=None):
@@ -888,7 +910,7 @@ class HybridTaskSpaceController(LeafSystem):
         if config.engage_blend:
             X_WT_hat = self._pose_source(context).multiply(self._X_ST)
             blend = start_blend(
-                t, self._desired_pose.Eval(context), X_WT_hat,
+                t, self._desired(context), X_WT_hat,
                 self._kinematics_cache.Eval(context)[0],
                 self._velocity_limits, config.engage_speed_fraction,
                 config.engage_blend_min_s)
@@ -983,7 +1005,7 @@ class HybridTaskSpaceController(LeafSystem):
         if mode is self.get_mode(context):
             return self._error(context, mode)
         X_WTd = blended_pose(mode.blend, context.get_time(),
-                             self._desired_pose.Eval(context))
+                             self._desired(context))
         return self._error_between(X_WTd, self._pose_source(context))
 
     # ------------------------------------------------------------ outputs
