@@ -74,11 +74,12 @@ zero-order hold anyway: at each sample t_k it runs the housekeeping above
 (q_hold, the start-up rule on its check times, the jumps while in the jump
 set: each one counted in ``mode`` as in the continuous form), then computes
 the torque of the post-jump (θ, j) and steps θ by forward Euler,
-θ_{k+1} = θ_k⁺ + h θ̇_k. θ and the held torque are discrete state
-[θ, τ (nv)]; the ``torque`` output reads the held τ, so the diagram needs
-no zero-order hold. There is no witness, no continuous state and no per-
-step update: jumps are decided at the samples, where the held torque could
-use them first anyway.
+θ_{k+1} = θ_k⁺ + h θ̇_k. θ and the held torque τ (nv) are two groups of
+discrete state; the ``torque`` output is the held τ's state output port
+(Drake's, no Python call), so the diagram needs no zero-order hold.
+There is no witness, no continuous state and no per-step update: jumps
+are decided at the samples, where the held torque could use them first
+anyway.
 
 Cost. Kinematics (J_E, bias, z), the (damped) inverse of J_E, the error
 X_e and the commanded ż_cmd are Drake cache entries, so torque, θ̇ and the
@@ -491,8 +492,10 @@ class HybridTaskSpaceController(LeafSystem):
                     f"rate in the sampled form (rate "
                     f"{1.0 / self._period:g} Hz, check "
                     f"{config.startup_check_hz:g} Hz)")
-            # [θ, held τ]
-            self._held = self.DeclareDiscreteState(nv + 1)
+            # θ, and the held τ (a state output port: no Python call
+            # when the plant reads it)
+            self._held = self.DeclareDiscreteState(1)
+            self._held_torque = self.DeclareDiscreteState(nv)
             theta_ticket = self.xd_ticket()
         else:
             self.DeclareContinuousState(BasicVector([0.0]))
@@ -571,10 +574,7 @@ class HybridTaskSpaceController(LeafSystem):
                 "torque", nv, self._calc_torque,
                 prerequisites_of_calc=law_inputs | twists)
         else:
-            self.DeclareVectorOutputPort(
-                "torque", nv, lambda context, output: output.SetFromVector(
-                    context.get_discrete_state(self._held).value()[1:]),
-                prerequisites_of_calc={theta_ticket})
+            self.DeclareStateOutputPort("torque", self._held_torque)
         self.DeclareVectorOutputPort(
             "mode", 5, self._calc_mode,
             prerequisites_of_calc={theta_ticket, mode_ticket})
@@ -944,10 +944,10 @@ class HybridTaskSpaceController(LeafSystem):
         tau, thetadot = np.zeros(x.size - self._nq), 0.0
         if math.isfinite(x.sum()):
             tau, thetadot = self._torque_for(context, x, theta, mode)
-        held = state.get_mutable_discrete_state(self._held)
-        held.SetAtIndex(0, theta + self._period * thetadot if advance
-                        else theta)
-        held.get_mutable_value()[1:] = tau
+        state.get_mutable_discrete_state(self._held).SetAtIndex(
+            0, theta + self._period * thetadot if advance else theta)
+        state.get_mutable_discrete_state(self._held_torque).SetFromVector(
+            tau)
         state.get_mutable_abstract_state(self._mode).set_value(mode)
         return EventStatus.Succeeded()
 
