@@ -37,8 +37,12 @@ def test_a_plain_install_finds_its_models(tmp_path):
     ours = dict.fromkeys([sysconfig.get_paths()["purelib"],
                           sysconfig.get_paths()["platlib"],
                           *site.getsitepackages()])
+    # site.addsitedir, not bare paths: the .pth files in those folders
+    # must run too (Pinocchio's wheel puts its package under
+    # cmeel.prefix/, reached through its own cmeel.pth).
     (Path(own) / "tests_environment.pth").write_text(
-        "\n".join(ours) + "\n", encoding="utf-8")
+        "".join(f"import site; site.addsitedir({path!r})\n"
+                for path in ours), encoding="utf-8")
     subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps",
                     "--no-build-isolation", str(REPO)], check=True,
                    timeout=600, capture_output=True, env=ENV)
