@@ -67,6 +67,7 @@ from drake_vio.controller.deflection import (
     PRESSURE_FILTER_S,
     CompensatedEncoderPose,
 )
+from drake_vio.controller.dynamics import PinocchioModel
 from drake_vio.controller.encoder_pose import EncoderPose
 from drake_vio.controller.integral import TaskSpaceIntegral
 from drake_vio.controller.joint_space import JointSpaceIkController
@@ -370,7 +371,11 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
                 controller_config(scenario), sampled_period=(
                     1.0 / scenario.controller.rate_hz if sampled
                     else None), joint_offsets=joint_offsets,
-                estimate_in_loop=estimate_in_loop))
+                estimate_in_loop=estimate_in_loop,
+                model=PinocchioModel.with_errors(
+                    mass_scale=1.0 + errors.mass_error,
+                    link_scales=errors.link_scales(),
+                    joint_offsets=joint_offsets, payload=known_payload)))
         if estimate_in_loop:
             pose = observer.GetOutputPort("pose")
             builder.Connect(pose, controller.GetInputPort("estimated_pose"))
@@ -417,6 +422,11 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         for port in ("desired_pose", "desired_twist", "desired_twist_rate"):
             builder.Connect(reference.GetOutputPort(port),
                             controller.GetInputPort(port))
+        if reference is trajectory:
+            # The path's pose as a vector too, from Drake's blocks: the
+            # controller reads it instead (no Python crossing).
+            builder.Connect(trajectory.GetOutputPort("desired_pose_vector"),
+                            controller.GetInputPort("desired_pose_vector"))
     torque = controller.GetOutputPort("torque")
     hold = None
     demand = torque

@@ -74,16 +74,18 @@ zero-order hold anyway: at each sample t_k it runs the housekeeping above
 (q_hold, the start-up rule on its check times, the jumps while in the jump
 set: each one counted in ``mode`` as in the continuous form), then computes
 the torque of the post-jump (θ, j) and steps θ by forward Euler,
-θ_{k+1} = θ_k⁺ + h θ̇_k. θ and the held torque are discrete state
-[θ, τ (nv)]; the ``torque`` output reads the held τ, so the diagram needs
-no zero-order hold. There is no witness, no continuous state and no per-
-step update: jumps are decided at the samples, where the held torque could
-use them first anyway.
+θ_{k+1} = θ_k⁺ + h θ̇_k. θ and the held torque τ (nv) are two groups of
+discrete state; the ``torque`` output is the held τ's state output port
+(Drake's, no Python call), so the diagram needs no zero-order hold.
+There is no witness, no continuous state and no per-step update: jumps
+are decided at the samples, where the held torque could use them first
+anyway.
 
 Cost. Kinematics (J_E, bias, z), the (damped) inverse of J_E, the error
 X_e and the commanded ż_cmd are Drake cache entries, so torque, θ̇ and the
-outputs at the same context share them; the controller plant's context is
-created once and its state set only when the encoder input changes. The
+outputs at the same context share them. The kinematics and the inverse
+dynamics are the ``model`` argument's (``dynamics``: Pinocchio in the
+loop, the controller plant by default). The
 SVD is skipped while the cheap bound 1/‖J_E⁻¹‖_F ≤ σ_min clears the
 threshold (then the ``sigma_min`` output computes σ_min on demand). The law is
 evaluated with ``kernel`` (plain floats, about 3× faster than the numpy
@@ -95,9 +97,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.systems.framework import (
     BasicVector,
     EventStatus,
@@ -108,6 +109,9 @@ from pydrake.systems.framework import (
 )
 
 from drake_vio.arm import Arm
+from drake_vio.controller import compiled
+from drake_vio.controller.compiled import CompiledLaw
+from drake_vio.controller.dynamics import ControllerModel, DrakeModel
 from drake_vio.controller.engagement import (
     ENGAGE,
     Blend,
@@ -122,12 +126,10 @@ from drake_vio.controller.hold import HOLD_KD, HOLD_KP, JointHold
 from drake_vio.controller.integral import IntegralConfig
 from drake_vio.controller.kernel import make_law
 from drake_vio.friction import (
-    FrictionCompensation,
     FrictionParams,
     default_friction,
 )
 from drake_vio.lie import rotation_angle
-from drake_vio.lie_floats import ZERO6
 from drake_vio.scratch import declare_scratch
 from drake_vio.validation import (
     require_nonnegative,
@@ -136,6 +138,7 @@ from drake_vio.validation import (
 )
 
 STARTUPS = ("hold_until_observer_converged", "none")
+_ZERO6 = np.zeros(6)
 
 _MAX_JUMPS_PER_UPDATE = 100  # a guard: each jump lowers Φ by ≥ δ
 
@@ -368,6 +371,9 @@ class HybridTaskSpaceController(LeafSystem):
             (``encoder_pose.EncoderPose``, proprioceptive feedback).
         ``joint_state``: encoder [q; q̇] (nq + nv of the controller plant).
         ``desired_pose``: RigidTransform X_WTd.
+        ``desired_pose_vector``: (12) X_WTd as [R_WTd row-major; p_WTd]
+            (``trajectory.SquareTrajectory``'s, from Drake's blocks); when
+            connected it is read instead of ``desired_pose``.
         ``desired_twist``: z_d (6), body twist of T_d in T_d, [ω; v];
             unconnected = 0.
         ``desired_twist_rate``: ż_d (6); unconnected = 0.
@@ -418,12 +424,16 @@ class HybridTaskSpaceController(LeafSystem):
             (proprioceptive feedback): the controller engages then, through
             the transition of ``engage_blend``, whatever ``startup`` says
             (docs/controller.md, "Model errors and feedback").
+        model: the model's kinematics and inverse dynamics
+            (``dynamics.ControllerModel``, with ``joint_offsets`` of its
+            own); None = ``dynamics.DrakeModel`` of ``controller_plant``
+            and ``joint_offsets``.
     """
 
     def __init__(self, controller_plant: MultibodyPlant, arm: Arm,
                  X_ST: RigidTransform, config: ControllerConfig,
                  sampled_period=None, joint_offsets=None,
-                 estimate_in_loop=True):
+                 estimate_in_loop=True, model: ControllerModel | None = None):
         super().__init__()
         plant = controller_plant
         if not plant.is_finalized():
@@ -443,27 +453,31 @@ class HybridTaskSpaceController(LeafSystem):
         self._hybrid = config.hybrid
         self._nq = nq
         self._plant = plant
-        # Per context: the controller plant's context (and the encoder
-        # state it holds), its force scratch and the last jump test.
+        # Per context: the last jump test, which inputs are connected.
         self._scratch = declare_scratch(self, "controller scratch", lambda: {
-            "plant_context": plant.CreateDefaultContext(), "plant_x": None,
-            "forces": MultibodyForces(plant), "last_jump_test": None})
-        self._W = plant.world_frame()
-        self._T = arm.tool_frame
+            "last_jump_test": None, "connected": {}})
         self._X_ST = RigidTransform(X_ST)
+        self._X_ST34 = self._X_ST.GetAsMatrix34()
         self._estimate_in_loop = bool(estimate_in_loop)
-        offsets = (np.zeros(nq) if joint_offsets is None else require_shape(
-            "controller joint_offsets", joint_offsets, (nq,)))
-        self._joint_offsets = offsets if np.any(offsets) else None
+        # The model's kinematics and inverse dynamics (``dynamics``): the
+        # plant's own when none is given.
+        self._model = (DrakeModel(plant, arm, joint_offsets) if model is None
+                       else model)
         self._threshold = float(config.singular_value_threshold)
         self._threshold_sq = self._threshold**2
-        self._origin = np.zeros(3)
         self._max_damping_sq = float(config.max_damping) ** 2
-        self._friction = FrictionCompensation(config.compensated_friction())
+        compensated = config.compensated_friction()
+        self._compensation = None if compensated is None else (
+            np.array(compensated.coulomb, dtype=float),
+            np.array(compensated.viscous, dtype=float),
+            float(compensated.epsilon))
         self._hold = JointHold(plant, config.hold_kp, config.hold_kd,
                                self._friction)
-        # The law on floats (``kernel``); it holds constants only.
-        self._law = make_law(config, config.variant, config.hybrid)
+        # The law on compiled kernels (``compiled``; the paper's literal
+        # law on floats, ``kernel``); it holds constants only.
+        self._law = (make_law(config, config.variant, config.hybrid)
+                     if config.variant == "paper_literal"
+                     else CompiledLaw(config, config.hybrid))
         self._velocity_limits = [float(joint.velocity_upper_limits()[0])
                                  for joint in arm.joints]
 
@@ -478,8 +492,10 @@ class HybridTaskSpaceController(LeafSystem):
                     f"rate in the sampled form (rate "
                     f"{1.0 / self._period:g} Hz, check "
                     f"{config.startup_check_hz:g} Hz)")
-            # [θ, held τ]
-            self._held = self.DeclareDiscreteState(nv + 1)
+            # θ, and the held τ (a state output port: no Python call
+            # when the plant reads it)
+            self._held = self.DeclareDiscreteState(1)
+            self._held_torque = self.DeclareDiscreteState(nv)
             theta_ticket = self.xd_ticket()
         else:
             self.DeclareContinuousState(BasicVector([0.0]))
@@ -495,6 +511,8 @@ class HybridTaskSpaceController(LeafSystem):
             "joint_state", nq + nv)
         self._desired_pose = self.DeclareAbstractInputPort(
             "desired_pose", AbstractValue.Make(RigidTransform()))
+        self._desired_pose_vector = self.DeclareVectorInputPort(
+            "desired_pose_vector", 12)
         self._desired_twist = self.DeclareVectorInputPort("desired_twist", 6)
         self._desired_twist_rate = self.DeclareVectorInputPort(
             "desired_twist_rate", 6)
@@ -507,7 +525,9 @@ class HybridTaskSpaceController(LeafSystem):
 
         mode_ticket = self.abstract_state_ticket(self._mode)
         encoders = {self._joint_state.ticket()}
-        poses = {self._desired_pose.ticket(), self._estimated_pose.ticket()}
+        poses = {self._desired_pose.ticket(),
+                 self._desired_pose_vector.ticket(),
+                 self._estimated_pose.ticket()}
         twists = {self._desired_twist.ticket(),
                   self._desired_twist_rate.ticket()}
         # X_e of the desired pose, and (only during the transition after
@@ -554,10 +574,7 @@ class HybridTaskSpaceController(LeafSystem):
                 "torque", nv, self._calc_torque,
                 prerequisites_of_calc=law_inputs | twists)
         else:
-            self.DeclareVectorOutputPort(
-                "torque", nv, lambda context, output: output.SetFromVector(
-                    context.get_discrete_state(self._held).value()[1:]),
-                prerequisites_of_calc={theta_ticket})
+            self.DeclareStateOutputPort("torque", self._held_torque)
         self.DeclareVectorOutputPort(
             "mode", 5, self._calc_mode,
             prerequisites_of_calc={theta_ticket, mode_ticket})
@@ -640,31 +657,43 @@ class HybridTaskSpaceController(LeafSystem):
 
     # ------------------------------------------------------------- helpers
 
-    def _sync_plant(self, context, x):
-        """The controller plant's context of ``context``, holding the
-        encoder state x as the model reads it (plus ``joint_offsets``; set
-        only when it changed: that keeps Drake's kinematics cache)."""
-        scratch = self._scratch.Eval(context)
-        key = x.tobytes()
-        if key != scratch["plant_x"]:
-            if not math.isfinite(x.sum()):  # any NaN or ±inf
-                raise RuntimeError(
-                    "HybridTaskSpaceController: the joint_state input is not "
-                    "finite (a sampled encoder before its first sample, or "
-                    "a diverged simulation)")
-            if self._joint_offsets is not None:
-                x = x.copy()
-                x[:self._nq] += self._joint_offsets
-            self._plant.SetPositionsAndVelocities(scratch["plant_context"], x)
-            scratch["plant_x"] = key
-        return scratch["plant_context"]
-
     @staticmethod
-    def _vector(port, context):
-        """A 6-vector input as a tuple; unconnected = zero."""
-        if not port.HasValue(context):
-            return ZERO6
-        return tuple(port.Eval(context).tolist())
+    def _checked(x):
+        """The encoder state x, checked finite."""
+        if not math.isfinite(x.sum()):  # any NaN or ±inf
+            raise RuntimeError(
+                "HybridTaskSpaceController: the joint_state input is not "
+                "finite (a sampled encoder before its first sample, or "
+                "a diverged simulation)")
+        return x
+
+    def _connected(self, context, port):
+        """Whether ``port`` has a value in ``context``, asked once per
+        context (``HasValue`` of a connected port evaluates its source)."""
+        flags = self._scratch.Eval(context)["connected"]
+        index = port.get_index()
+        connected = flags.get(index)
+        if connected is None:
+            connected = flags[index] = port.HasValue(context)
+        return connected
+
+    def _friction(self, v):
+        """F̂(q̇) (``compiled.friction``), or 0.0 without compensation."""
+        if self._compensation is None:
+            return 0.0
+        return compiled.friction(v, *self._compensation)
+
+    def _twists(self, context):
+        """(z_d, ż_d) inputs as arrays; unconnected = zero."""
+        flags = self._scratch.Eval(context)["connected"]
+        out = []
+        for port in (self._desired_twist, self._desired_twist_rate):
+            index = port.get_index()
+            connected = flags.get(index)
+            if connected is None:
+                connected = flags[index] = port.HasValue(context)
+            out.append(port.Eval(context) if connected else _ZERO6)
+        return out
 
     def _state(self, context):
         """(θ, the mode) of ``context``."""
@@ -675,6 +704,15 @@ class HybridTaskSpaceController(LeafSystem):
 
     # -------------------------------------------------------- cache entries
 
+    def _desired(self, context):
+        """X_WTd: the ``desired_pose_vector`` input when it is connected,
+        else ``desired_pose``."""
+        if self._connected(context, self._desired_pose_vector):
+            y = self._desired_pose_vector.Eval(context)
+            return RigidTransform(RotationMatrix(np.reshape(y[:9], (3, 3))),
+                                  y[9:])
+        return self._desired_pose.Eval(context)
+
     def _pose_source(self, context):
         """X_WS the law acts on: the ``estimated_pose`` input."""
         return self._estimated_pose.Eval(context)
@@ -682,6 +720,11 @@ class HybridTaskSpaceController(LeafSystem):
     def _calc_raw_error(self, context, value):
         """X_e = X_WTd⁻¹ X̂_WS X_ST (docs/math.md §3.1) as (R_e, p_e) tuples,
         R_e row-major."""
+        if self._connected(context, self._desired_pose_vector):
+            value.set_value(compiled.tool_error(
+                self._desired_pose_vector.Eval(context),
+                self._pose_source(context).GetAsMatrix34(), self._X_ST34))
+            return
         value.set_value(self._error_between(
             self._desired_pose.Eval(context), self._pose_source(context)))
 
@@ -691,7 +734,7 @@ class HybridTaskSpaceController(LeafSystem):
         mode = context.get_abstract_state(self._mode).get_value()
         value.set_value(self._error_between(
             blended_pose(mode.blend, context.get_time(),
-                         self._desired_pose.Eval(context)),
+                         self._desired(context)),
             self._pose_source(context)))
 
     def _error(self, context, mode=None):
@@ -706,28 +749,17 @@ class HybridTaskSpaceController(LeafSystem):
         return self._raw_error_cache.Eval(context)
 
     def _error_between(self, X_WTd, X_WS):
-        """X_e = X_WTd⁻¹ X_WS X_ST as (R_e row-major, p_e) float tuples."""
-        m = X_WTd.InvertAndCompose(X_WS.multiply(self._X_ST)) \
-            .GetAsMatrix34().ravel().tolist()
-        return ((m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]),
-                (m[3], m[7], m[11]))
+        """X_e = X_WTd⁻¹ X_WS X_ST as (R_e row-major (9), p_e (3)) arrays
+        (``compiled.split_pose``)."""
+        return compiled.split_pose(X_WTd.InvertAndCompose(
+            X_WS.multiply(self._X_ST)).GetAsMatrix34())
 
     def _calc_kinematics(self, context, value):
         """(J_E, z = J_E q̇, J̇q̇ = A_bias_E − [0; ω × v]) (docs/math.md §4)."""
-        x = self._joint_state.Eval(context)
-        plant_context = self._sync_plant(context, x)
-        J = self._plant.CalcJacobianSpatialVelocity(
-            plant_context, JacobianWrtVariable.kV, self._T,
-            self._origin, self._W, self._T)
-        z = (J @ x[self._nq:]).tolist()
-        bias = self._plant.CalcBiasSpatialAcceleration(
-            plant_context, JacobianWrtVariable.kV, self._T,
-            self._origin, self._W, self._T).get_coeffs()
-        w0, w1, w2, v0, v1, v2 = z
-        bias[3] -= w1 * v2 - w2 * v1
-        bias[4] -= w2 * v0 - w0 * v2
-        bias[5] -= w0 * v1 - w1 * v0
-        value.set_value((J, tuple(z), bias))
+        x = self._checked(self._joint_state.Eval(context))
+        v = x[self._nq:]
+        J, bias = self._model.tool_kinematics(x[:self._nq], v)
+        value.set_value((J, J @ v, bias))
 
     def _calc_inverse(self, context, value):
         """(the damped least-squares inverse of J_E, σ_min or None).
@@ -737,14 +769,11 @@ class HybridTaskSpaceController(LeafSystem):
         left to the ``sigma_min`` output, computed only when asked for).
         """
         J = self._kinematics_cache.Eval(context)[0]
-        try:
-            J_inv = np.linalg.inv(J)
-            flat = J_inv.ravel()
-            if flat @ flat * self._threshold_sq <= 1.0:
-                value.set_value((J_inv, None))
-                return
-        except np.linalg.LinAlgError:
-            pass
+        J_inv, regular = compiled.inverse_6x6(J)
+        if regular and (compiled.frobenius_sq(J_inv) * self._threshold_sq
+                        <= 1.0):
+            value.set_value((J_inv, None))
+            return
         U, S, Vt = np.linalg.svd(J)
         sigma_min = float(S[-1])
         value.set_value(((Vt.T * (S / (S * S + self._damping_sq(sigma_min))))
@@ -765,13 +794,12 @@ class HybridTaskSpaceController(LeafSystem):
         (θ, ``mode``) at the context's inputs; θ̇ = 0 where θ does not
         flow (the smooth law, the paper's)."""
         z = self._kinematics_cache.Eval(context)[1]
-        z_d, zdot_d = blended_twists(
-            mode.blend, context.get_time(),
-            self._vector(self._desired_twist, context),
-            self._vector(self._desired_twist_rate, context))
+        z_d, zdot_d = blended_twists(mode.blend, context.get_time(),
+                                     *self._twists(context))
         zdot, thetadot, _ = self._law.flow(
-            *self._error_at(context, mode), z, theta, mode.j, z_d, zdot_d)
-        return np.array(zdot), thetadot
+            *self._error_at(context, mode), z, theta, mode.j,
+            np.asarray(z_d, dtype=float), np.asarray(zdot_d, dtype=float))
+        return np.asarray(zdot, dtype=float), thetadot
 
     # ---------------------------------------------------------- callbacks
 
@@ -833,10 +861,11 @@ class HybridTaskSpaceController(LeafSystem):
         inputs (``engagement.consistency``); an unconnected residual reads
         0 and an unconnected count enough."""
         residual = (float(self._residual.Eval(context)[0])
-                    if self._residual.HasValue(context) else 0.0)
+                    if self._connected(context, self._residual) else 0.0)
         normalized = (float(self._normalized.Eval(context)[0])
-                      if self._normalized.HasValue(context) else None)
-        enough = (not self._landmark_count.HasValue(context)
+                      if self._connected(context, self._normalized)
+                      else None)
+        enough = (not self._connected(context, self._landmark_count)
                   or self._landmark_count.Eval(context)[0]
                   >= self._config.engage_min_landmarks)
         consistent, inconsistent = consistency(residual, normalized,
@@ -847,7 +876,7 @@ class HybridTaskSpaceController(LeafSystem):
         """Whether the observer's gain schedule has settled (its ``mode``
         output's third entry); unconnected = settled (docs/controller.md,
         "Engaging on a settled estimate")."""
-        return (not self._settled.HasValue(context)
+        return (not self._connected(context, self._settled)
                 or self._settled.Eval(context)[0] > 0.5)
 
     def _start_up(self, context, mode, q_now):
@@ -861,7 +890,8 @@ class HybridTaskSpaceController(LeafSystem):
             if mode.engaged or q_now is None:
                 return {}
             return self._engage(context, t, t)
-        if config.startup == "none" or not self._residual.HasValue(context):
+        if config.startup == "none" or not self._connected(
+                context, self._residual):
             if mode.engaged:
                 return {}
             return dict(engaged=True, engage_time=t)
@@ -880,7 +910,7 @@ class HybridTaskSpaceController(LeafSystem):
         if config.engage_blend:
             X_WT_hat = self._pose_source(context).multiply(self._X_ST)
             blend = start_blend(
-                t, self._desired_pose.Eval(context), X_WT_hat,
+                t, self._desired(context), X_WT_hat,
                 self._kinematics_cache.Eval(context)[0],
                 self._velocity_limits, config.engage_speed_fraction,
                 config.engage_blend_min_s)
@@ -914,10 +944,10 @@ class HybridTaskSpaceController(LeafSystem):
         tau, thetadot = np.zeros(x.size - self._nq), 0.0
         if math.isfinite(x.sum()):
             tau, thetadot = self._torque_for(context, x, theta, mode)
-        held = state.get_mutable_discrete_state(self._held)
-        held.SetAtIndex(0, theta + self._period * thetadot if advance
-                        else theta)
-        held.get_mutable_value()[1:] = tau
+        state.get_mutable_discrete_state(self._held).SetAtIndex(
+            0, theta + self._period * thetadot if advance else theta)
+        state.get_mutable_discrete_state(self._held_torque).SetFromVector(
+            tau)
         state.get_mutable_abstract_state(self._mode).set_value(mode)
         return EventStatus.Succeeded()
 
@@ -975,7 +1005,7 @@ class HybridTaskSpaceController(LeafSystem):
         if mode is self.get_mode(context):
             return self._error(context, mode)
         X_WTd = blended_pose(mode.blend, context.get_time(),
-                             self._desired_pose.Eval(context))
+                             self._desired(context))
         return self._error_between(X_WTd, self._pose_source(context))
 
     # ------------------------------------------------------------ outputs
@@ -993,18 +1023,18 @@ class HybridTaskSpaceController(LeafSystem):
         """τ = M v̇_des + C q̇ − τ_g + F̂(q̇) for ż_cmd (module docstring)."""
         v = x[self._nq:]
         jdot_qdot = self._kinematics_cache.Eval(context)[2]
-        vdot = self._inverse_cache.Eval(context)[0] @ (zdot_cmd - jdot_qdot)
-        plant_context = self._sync_plant(context, x)
-        forces = self._scratch.Eval(context)["forces"]
-        self._plant.CalcForceElementsContribution(plant_context, forces)
-        tau = self._plant.CalcInverseDynamics(plant_context, vdot, forces)
+        vdot = compiled.task_acceleration(
+            self._inverse_cache.Eval(context)[0], zdot_cmd, jdot_qdot)
+        tau = self._model.inverse_dynamics(self._checked(x)[:self._nq], v,
+                                           vdot)
         return tau + self._friction(v)
 
     def _hold_torque(self, context, x, mode):
         """The joint hold's torque at ``mode``'s q_hold (``hold.
         JointHold``), τ_g at the model's reading of the encoders."""
-        return self._hold.torque(self._sync_plant(context, x),
-                                 x[:self._nq], x[self._nq:], mode.q_hold)
+        q = self._checked(x)[:self._nq]
+        return self._hold.torque_from(self._model.gravity_forces(q), q,
+                                      x[self._nq:], mode.q_hold)
 
     def _calc_mode(self, context, output):
         theta, mode = self._state(context)
@@ -1025,8 +1055,8 @@ class HybridTaskSpaceController(LeafSystem):
             return
         R_e, p_e = self._error(context)
         z = self._kinematics_cache.Eval(context)[1]
-        z_d = blended_twists(mode.blend, context.get_time(), self._vector(
-            self._desired_twist, context), ZERO6)[0]
+        z_d = blended_twists(mode.blend, context.get_time(),
+                             self._twists(context)[0], _ZERO6)[0]
         phi, V = self._law.lyapunov(R_e, p_e, z, z_d, theta, mode.j)
         output.SetFromVector([phi, V])
 
