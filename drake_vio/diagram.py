@@ -74,6 +74,7 @@ from drake_vio.observer.invariant_ekf import IDEAL_IMU_NOISE, AssumedImuNoise
 from drake_vio.observer.sampled import SampledHybridObserver
 from drake_vio.observer.system import HybridObserver
 from drake_vio.sensors.encoders import add_encoders
+from drake_vio.sensors.frame_delay import add_frame_delay
 from drake_vio.sensors.imu import add_imu
 from drake_vio.sensors.stereo import add_stereo_landmark_sensor
 from drake_vio.trajectory import SquareTrajectory
@@ -123,6 +124,7 @@ def make_observer(scenario, landmarks_W, gravity):
     either form (``loop.observer_form`` does not change it)."""
     config = observer_config(scenario)
     frame_rate_hz = scenario.stereo.rate_hz or None
+    latency = scenario.stereo.latency_s
     estimator = scenario.loop.estimator
     if estimator != "invariant_ekf":
         jumps = estimator == "hybrid"
@@ -130,9 +132,11 @@ def make_observer(scenario, landmarks_W, gravity):
             return SampledHybridObserver(
                 landmarks_W, gravity, config, frame_rate_hz=frame_rate_hz,
                 imu_period=1.0 / scenario.imu.rate_hz,
-                pickup_s=sampled_observer_pickup(scenario), jumps=jumps)
+                pickup_s=sampled_observer_pickup(scenario), jumps=jumps,
+                frame_latency_s=latency)
         return HybridObserver(landmarks_W, gravity, config,
-                              frame_rate_hz=frame_rate_hz, jumps=jumps)
+                              frame_rate_hz=frame_rate_hz, jumps=jumps,
+                              frame_latency_s=latency)
     imu = scenario.imu
     densities = None if imu.ideal else {
         name: getattr(imu, source) for name, source in zip(
@@ -142,7 +146,8 @@ def make_observer(scenario, landmarks_W, gravity):
     return InvariantEkfObserver(
         landmarks_W, gravity, config,
         imu_noise=AssumedImuNoise.assumed(config.ekf, densities),
-        imu_period=None if imu.ideal else 1.0 / imu.rate_hz)
+        imu_period=None if imu.ideal else 1.0 / imu.rate_hz,
+        frame_latency_s=latency)
 
 
 def build_draws_from_seed(scenario):
@@ -292,8 +297,10 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
             scenario, perturbed_landmarks(
                 scenario.landmarks, calibration.landmark_map_error_m,
                 scenario.seed), gravity))
+        frames = add_frame_delay(builder, stereo, len(scenario.landmarks),
+                                 scenario.stereo)
         for source, ports in ((imu, _IMU_OUTPUTS),
-                              (stereo, _STEREO_OUTPUTS)):
+                              (frames, _STEREO_OUTPUTS)):
             for port in ports:
                 builder.Connect(source.GetOutputPort(port),
                                 observer.GetInputPort(port))

@@ -41,7 +41,11 @@ from drake_vio.observer import reference
 from drake_vio.observer.gains import landmark_geometry
 from drake_vio.observer.ports import declare_carried_estimate, declare_inputs
 from drake_vio.observer.system import ObserverConfig
-from drake_vio.validation import require_positive, require_shape
+from drake_vio.validation import (
+    require_nonnegative,
+    require_positive,
+    require_shape,
+)
 
 # A sampled IMU's new reading is picked up this long after its sample.
 _PICKUP_S = 1e-6
@@ -65,6 +69,9 @@ class EkfMode:
         reading: the IMU reading (gyro, accel; bias removed) of the last
             tick, which carries the estimate to the present between ticks
             (None before the first tick).
+        history: with a delayed camera and ``replay_imu``, the recent
+            intervals (start, end, (R̂, v̂, p̂, b̂, P) at the start, gyro,
+            accel) a late frame rolls back through (docs/math.md §2.6).
     """
 
     last_time: float = 0.0
@@ -73,6 +80,7 @@ class EkfMode:
     residual: float = float("inf")
     reading: tuple | None = None
     normalized_residual: float = float("inf")
+    history: tuple = ()
 
     def __deepcopy__(self, memo):
         return self  # immutable; Drake clones abstract state often
@@ -108,10 +116,14 @@ class InvariantEkfObserver(LeafSystem):
             (default: from ``config.ekf``, an ideal IMU's floor where it
             says None).
         imu_period: the IMU's sample period [s]; None = a continuous IMU.
+        frame_latency_s: L, how long after its capture a frame arrives:
+            with ``replay_imu`` the filter keeps L and a margin of its
+            past (``_rolled_back``) and applies a late frame at its
+            capture time, replaying the IMU since (docs/math.md §2.6).
     """
 
     def __init__(self, landmarks_W, gravity, config: ObserverConfig,
-                 imu_noise=None, imu_period=None):
+                 imu_noise=None, imu_period=None, frame_latency_s=0.0):
         super().__init__()
         config.validate()
         self._p_W = validate_landmarks(landmarks_W)
@@ -128,6 +140,12 @@ class InvariantEkfObserver(LeafSystem):
         self._floor = config.ekf.landmark_sigma_floor_m ** 2 * np.eye(3)
         self._residual_floor = float(config.residual_floor_m)
         self._geometries = {}
+        latency = float(require_nonnegative("frame_latency_s",
+                                            frame_latency_s))
+        self._replay = config.replay_imu and latency > 0
+        # How far back the history reaches: the latency and a margin of
+        # 0.2 s for the frame period and the ticks [A].
+        self._history_s = latency + 0.2
 
         R0 = config.initial_rotation().matrix()
         v0 = np.asarray(config.initial_velocity, dtype=float)
@@ -301,6 +319,15 @@ class InvariantEkfObserver(LeafSystem):
         frame_time, initialized = mode.frame_time, mode.initialized
         residual, normalized = mode.residual, mode.normalized_residual
         t_c = self._new_frame_time(context, mode, now)
+        history = mode.history
+        if self._replay and t_c is not None and t_c < t:
+            # A late frame: back to its capture, update, replay to t.
+            rolled = self._rolled_back(context, history, t_c, t)
+            if rolled is not None:
+                (R, v, p, bias, P), history, initialized, residual, \
+                    normalized = rolled
+                frame_time = t_c
+                t_c = None
         if t_c is not None and t_c <= now:
             geometry, index, y, Sigma = self._frame(context)
             points = self._p_W[index]
@@ -323,6 +350,9 @@ class InvariantEkfObserver(LeafSystem):
                     R, p, points, y, Sigma, self._residual_floor)
             frame_time = t_c
         if now > t:
+            if self._replay:
+                history = self._kept(history + (
+                    (t, now, (R, v, p, bias, P), gyro, accel),), now)
             R, v, p, P = ekf.propagate(R, v, p, bias, P, gyro, accel,
                                        self._g, now - t, self._Q_c)
         if not np.isfinite(P).all() or not np.isfinite(p).all():
@@ -335,8 +365,75 @@ class InvariantEkfObserver(LeafSystem):
             gyro, accel = gyro - bias[:3], accel - bias[3:]
         state.get_mutable_abstract_state(self._mode).set_value(EkfMode(
             now, frame_time, initialized, residual,
-            (tuple(gyro.tolist()), tuple(accel.tolist())), normalized))
+            (tuple(gyro.tolist()), tuple(accel.tolist())), normalized,
+            history))
         return EventStatus.Succeeded()
+
+    def _kept(self, history, now):
+        """``history`` without the intervals that ended more than
+        ``_history_s`` before ``now``."""
+        keep = 0
+        while keep < len(history) and \
+                history[keep][1] < now - self._history_s:
+            keep += 1
+        return history[keep:]
+
+    def _apply_frame(self, context, R, v, p, bias, P, initialized):
+        """The held frame's update (or Kabsch start) at the estimate;
+        returns (R, v, p, bias, P, initialized, residual, normalized),
+        residual and normalized None when the frame changed nothing."""
+        geometry, index, y, Sigma = self._frame(context)
+        points = self._p_W[index]
+        residual = normalized = None
+        if not initialized and geometry is not None:
+            R, p = reference.kabsch(points, y, geometry.weights)
+            P = ekf.initial_covariance(self._settings, v, p)
+            initialized = True
+            residual = self._residual(R, p, points, y)
+        elif initialized and index.size:
+            R, v, p, bias, P, _ = ekf.update(R, v, p, bias, P, points, y,
+                                             Sigma)
+            R = project_to_so3(R)
+            residual = self._residual(R, p, points, y)
+        if initialized and index.size:
+            normalized = reference.normalized_residual(
+                R, p, points, y, Sigma, self._residual_floor)
+        return R, v, p, bias, P, initialized, residual, normalized
+
+    def _rolled_back(self, context, history, t_c, t):
+        """A frame captured at t_c < t (the estimate's time) applied at
+        t_c: the filter's state at the start of the kept interval that
+        holds t_c, propagated to t_c on that interval's reading, updated,
+        and propagated on through the kept readings to t; the history
+        re-written from t_c with the corrected states. Returns
+        ((R, v, p, bias, P) at t, the history, initialized, residual,
+        normalized), or None when the history does not reach back to t_c
+        (the frame is then applied at t, as without latency)."""
+        k = next((i for i in range(len(history) - 1, -1, -1)
+                  if history[i][0] <= t_c), None)
+        if k is None or history[k][1] < t_c:
+            return None
+        start, end, X, gyro, accel = history[k]
+        mode = context.get_abstract_state(self._mode).get_value()
+        R, v, p, bias, P = X
+        if t_c > start:
+            R, v, p, P = ekf.propagate(R, v, p, bias, P, gyro, accel,
+                                       self._g, t_c - start, self._Q_c)
+        R, v, p, bias, P, initialized, residual, normalized = \
+            self._apply_frame(context, R, v, p, bias, P, mode.initialized)
+        residual = mode.residual if residual is None else residual
+        normalized = (mode.normalized_residual if normalized is None
+                      else normalized)
+        kept = history[:k] + (((start, t_c, X, gyro, accel),)
+                              if t_c > start else ())
+        pieces = ((t_c, end, gyro, accel),) + tuple(
+            (s, e, g, a) for s, e, _, g, a in history[k + 1:])
+        for s, e, g, a in pieces:
+            kept += ((s, e, (R, v, p, bias, P), g, a),)
+            if e > s:
+                R, v, p, P = ekf.propagate(R, v, p, bias, P, g, a,
+                                           self._g, e - s, self._Q_c)
+        return (R, v, p, bias, P), kept, initialized, residual, normalized
 
     # ------------------------------------------------------------ outputs
 

@@ -65,7 +65,7 @@ from pydrake.systems.framework import (
 
 from drake_vio.lie import project_to_so3
 from drake_vio.lie_floats import ZERO3
-from drake_vio.observer import kernel, reference
+from drake_vio.observer import kernel, reference, replay
 from drake_vio.observer.housekeeping import (
     is_new_frame,
     jump_while_in_jump_set,
@@ -105,12 +105,16 @@ class SampledObserverMode(ObserverMode):
             last tick, (A, b, geometry, rows y_i, their covariances Σ_i)
             with R̂y_i + p̂ = A y_i + b for the held frame moved to the
             tick's sample time (``kernel.held_frame_map``); None = ∞.
+        steps: with a delayed camera and ``replay_imu``, the recent steps
+            (start, dt, gyro, accel) whose readings a late frame's
+            increments are replayed from (``replay``; docs/math.md §2.6).
     """
 
     last_time: float = 0.0
     reading: tuple | None = None
     residual: float = math.inf
     held_map: tuple | None = None
+    steps: tuple = ()
 
 
 def stability_margins(geometry, k_R, k_v2, k_p, dt):
@@ -159,6 +163,9 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             (0, imu_period); the estimate still refers to the sample time.
         jumps: False = the flow alone, no jumps (``loop.estimator:
             flow_only``).
+        frame_latency_s: L, how long after its capture a frame arrives:
+            with ``replay_imu`` the steps' readings are kept to replay
+            the IMU from a late frame's capture (docs/math.md §2.6).
 
     Raises:
         ValueError: one line naming the field, for a bad config, a missing
@@ -168,7 +175,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
 
     def __init__(self, landmarks_W, gravity, config: ObserverConfig,
                  frame_rate_hz=None, imu_period=None, pickup_s=_PICKUP_S,
-                 jumps=True):
+                 jumps=True, frame_latency_s=0.0):
         super().__init__()
         config.validate()
         if frame_rate_hz is not None:
@@ -182,6 +189,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             raise ValueError(f"SampledHybridObserver: pickup_s ({pickup_s}) "
                              f"must be below imu_period ({imu_period})")
         self._set_constants(landmarks_W, gravity, config, jumps)
+        self._set_latency(frame_latency_s, frame_rate_hz)
         n = self._n
         self._floor = float(config.residual_floor_m)
         self._check_stability(config)
@@ -336,10 +344,11 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             np.reshape(A, (3, 3)), b, self._p_W[geometry.index], rows,
             Sigma, self._floor))
 
-    def _jump_map(self, R, v, p, q, geometry):
-        """``reference.jump`` on the float tuples of the state."""
-        R, v, p = reference.jump(np.reshape(R, (3, 3)), np.array(v),
-                                 np.array(p), q, geometry)
+    def _jump_map(self, R, v, p, q, geometry, tau=0.0):
+        """``_jump_now`` (``reference.jump``, or at the capture time τ
+        ago) on the float tuples of the state."""
+        R, v, p = self._jump_now(np.reshape(R, (3, 3)), np.array(v),
+                                 np.array(p), q, geometry, max(tau, 0.0))
         return (tuple(R.ravel().tolist()), tuple(v.tolist()),
                 tuple(p.tolist()))
 
@@ -377,7 +386,10 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
         mode = before
         picked_up = is_new_frame(t_c, before.frame_time)
         if picked_up:
-            increments = restarted_increments(gyro, accel, tau)
+            replayed = (replay.replayed_increments(before.steps, t_c, start)
+                        if self._replay and tau > 0.0 else None)
+            increments = (restarted_increments(gyro, accel, tau)
+                          if replayed is None else replayed)
             mode = replace(mode, frame_time=t_c)
         X, mode = self._kabsch_start(frame, X, gyro, accel, tau, mode)
         predicted = self._predict and t_c is not None
@@ -407,6 +419,10 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
         mode = replace(mode, last_time=now,
                        reading=(tuple(gyro), tuple(accel)),
                        residual=residual, held_map=held_map)
+        if self._replay:
+            mode = replace(mode, steps=replay.trimmed(
+                before.steps + ((start, now - start, tuple(gyro),
+                                 tuple(accel)),), now - self._buffer_s))
         if self._schedule is not None and t_c is None:
             scheduled_residual = residual  # no pickups to wait for
         # The noise floor only where the rule judges a residual (not at
@@ -457,7 +473,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
         X, statistics, jumps, last_q = jump_while_in_jump_set(
             X, statistics, geometry, self._geometry_floats(geometry)[2],
             lambda X: X[0],
-            lambda X, q: self._jump_map(*X, q, geometry), predict)
+            lambda X, q: self._jump_map(*X, q, geometry, tau), predict)
         if not jumps:
             return X, statistics, mode
         return X, statistics, replace(mode, jumps=mode.jumps + jumps,

@@ -57,7 +57,7 @@ from drake_vio.lie import (
     quaternion_to_rotation,
     rotation_from_rpy_deg,
 )
-from drake_vio.observer import kernel, reference
+from drake_vio.observer import kernel, reference, replay
 from drake_vio.observer.gains import ObserverGains, landmark_geometry
 from drake_vio.observer.housekeeping import (
     is_new_frame,
@@ -70,6 +70,7 @@ from drake_vio.observer.invariant_ekf import InvariantEkfConfig
 from drake_vio.observer.ports import declare_inputs
 from drake_vio.scratch import declare_scratch
 from drake_vio.validation import (
+    require_nonnegative,
     require_positive,
     require_shape,
 )
@@ -97,6 +98,9 @@ class ObserverMode:
         settled: the settled attitude gain is in use (``schedule``).
         below_since: since when the residual has been below the schedule's
             ``residual_m`` (NaN = it is not).
+        snapshots: with a delayed camera and ``replay_imu``, the IMU
+            increments at each recent capture time, (t_k, (ΔR, Δv, Δp))
+            from ``frame_time`` on (``replay``; docs/math.md §2.6).
     """
 
     jumps: int = 0
@@ -105,6 +109,7 @@ class ObserverMode:
     initialized: bool = True
     settled: bool = False
     below_since: float = float("nan")
+    snapshots: tuple = ()
 
     def __deepcopy__(self, memo):
         return self  # immutable; Drake clones abstract state often
@@ -139,6 +144,11 @@ class ObserverConfig(ObserverGains):
         residual_floor_m: σ₀ of the ``normalized_residual`` output, the
             floor of each landmark's noise for noise-free sensors [A]
             (docs/controller.md, "Start-up").
+        replay_imu: with a delayed camera (``stereo.latency_s`` > 0), keep
+            the IMU since each capture and replay it to move the frame to
+            the present, and jump at the capture time (docs/math.md §2.6);
+            false = extrapolate at constant ω, a from the frame's arrival.
+            No effect without latency.
     """
 
     ekf: InvariantEkfConfig = field(default_factory=InvariantEkfConfig)
@@ -152,6 +162,7 @@ class ObserverConfig(ObserverGains):
     reorthonormalize_hz: float = 10.0
     initialization: str = "given"
     residual_floor_m: float = 1e-4
+    replay_imu: bool = True
 
     def validate(self, prefix="observer"):
         """Raises ValueError naming the first bad field; returns ``self``."""
@@ -160,10 +171,10 @@ class ObserverConfig(ObserverGains):
         for name in ("initial_position", "initial_velocity",
                      "initial_rpy_deg"):
             require_shape(f"{prefix}.{name}", getattr(self, name), (3,))
-        if not isinstance(self.predict_held_measurements, bool):
-            raise ValueError(f"{prefix}.predict_held_measurements must be "
-                             f"true or false (got "
-                             f"{self.predict_held_measurements!r})")
+        for name in ("predict_held_measurements", "replay_imu"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{prefix}.{name} must be true or false "
+                                 f"(got {getattr(self, name)!r})")
         require_positive(f"{prefix}.reorthonormalize_hz",
                          self.reorthonormalize_hz)
         if self.initialization not in INITIALIZATIONS:
@@ -205,10 +216,30 @@ class HeldFrameMixin:
         self._geometries = {}
         self._floats = {}
 
+    def _set_latency(self, frame_latency_s, frame_rate_hz):
+        """The frames' latency L and whether the IMU is replayed over it
+        (``ObserverConfig.replay_imu``, with prediction and L > 0)."""
+        self._latency = float(require_nonnegative(
+            "frame_latency_s", frame_latency_s))
+        self._replay = bool(self._predict and self._gains.replay_imu
+                            and self._latency > 0 and frame_rate_hz)
+        # How far back the buffer reaches: the latency and two frames.
+        self._buffer_s = (self._latency + 2.0 / frame_rate_hz
+                          if self._replay else 0.0)
+
     @property
     def jumps(self):
         """Whether the observer jumps (False: the flow alone)."""
         return self._jumps
+
+    def _jump_now(self, R, v, p, q, geometry, tau):
+        """The jump map to candidate q: at the capture time τ ago with a
+        replayed IMU (``replay.capture_time_jump``), else now
+        (``reference.jump``); numpy in and out."""
+        if self._replay and tau:
+            return replay.capture_time_jump(R, v, p, q, geometry, tau,
+                                            self._g)
+        return reference.jump(R, v, p, q, geometry)
 
     def _covariance_now(self, context):
         """The ``landmark_covariance`` input (9n), or None unconnected."""
@@ -363,15 +394,21 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
             None = detect new frames at every step.
         jumps: False = the flow alone, no jumps (``loop.estimator:
             flow_only``, for comparisons).
+        frame_latency_s: L, how long after its capture a frame arrives
+            (``sensors.frame_delay``): the pickup follows L after each
+            capture, and with ``replay_imu`` (and a known frame rate) the
+            increments at each capture time are kept to replay the IMU
+            (``replay``; docs/math.md §2.6).
     """
 
     def __init__(self, landmarks_W, gravity, config: ObserverConfig,
-                 frame_rate_hz=None, jumps=True):
+                 frame_rate_hz=None, jumps=True, frame_latency_s=0.0):
         super().__init__()
         config.validate()
         if frame_rate_hz is not None:
             frame_rate_hz = require_positive("frame_rate_hz", frame_rate_hz)
         self._set_constants(landmarks_W, gravity, config, jumps)
+        self._set_latency(frame_latency_s, frame_rate_hz)
         n = self._n
         # Per context: the witness's last answer.
         self._scratch = declare_scratch(self, "observer scratch")
@@ -437,11 +474,16 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             1.0 / config.reorthonormalize_hz, 0.0, self._housekeeping)
         if self._predict and frame_rate_hz:
+            period = 1.0 / frame_rate_hz
             self.DeclarePeriodicUnrestrictedUpdateEvent(
-                1.0 / frame_rate_hz, _FRAME_PICKUP_S,
+                period, math.fmod(self._latency, period) + _FRAME_PICKUP_S,
                 self._housekeeping)
         elif self._predict:
             self.DeclarePerStepUnrestrictedUpdateEvent(self._housekeeping)
+        if self._replay:  # (then frame_rate_hz is known)
+            self._snapshot_period = 1.0 / frame_rate_hz
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                self._snapshot_period, 0.0, self._snapshot)
         self._witness = self.MakeWitnessFunction(
             "observer_jump_set",
             WitnessFunctionDirection.kPositiveThenNonPositive,
@@ -571,6 +613,10 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
         mode = self._jump(context, x, mode)
         mode = self._schedule_gain(context, x, mode,
                                    jumped=mode.jumps != before.jumps)
+        if self._replay and replay.is_capture_time(
+                context.get_time(), self._snapshot_period):
+            # (as ``_snapshot``, whichever of the two runs first)
+            mode = self._snapshot_mode(context.get_time(), x, mode)
         state.get_mutable_continuous_state().SetFromVector(x)
         state.get_mutable_abstract_state(self._mode).set_value(mode)
         return EventStatus.Succeeded()
@@ -582,12 +628,49 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
         t_c = self._capture(context)
         if not self._predict or not is_new_frame(t_c, mode.frame_time):
             return mode
-        gyro, accel = self._imu(context)
         tau = context.get_time() - t_c
+        base = (replay.snapshot_at(mode.snapshots, t_c) if self._replay
+                else None)
+        if base is not None:  # replayed: Γ(o → t_c)⁻¹ Γ(o → t)
+            D, dv, dp = replay.relative_increments(
+                base[1], self._increments_of(x), tau)
+            x[_DQ] = quaternion_from_rotation(np.reshape(D, (3, 3)))
+            x[_DV], x[_DP] = dv, dp
+            return replace(mode, frame_time=t_c, snapshots=(
+                replay.restart_snapshots(mode.snapshots, t_c)))
+        gyro, accel = self._imu(context)
         _, dv, dp = reference.extrapolated_increments(gyro, accel, tau)
         x[_DQ] = quaternion_exp(np.asarray(gyro) * tau)
         x[_DV], x[_DP] = dv, dp
+        if self._replay:  # the buffer did not reach back: start it anew
+            return replace(mode, frame_time=t_c, snapshots=())
         return replace(mode, frame_time=t_c)
+
+    @staticmethod
+    def _increments_of(x):
+        """(ΔR row-major, Δv, Δp) of the state x as float tuples."""
+        return (tuple(kernel.rotation(x[_DQ].tolist())),
+                tuple(x[_DV].tolist()), tuple(x[_DP].tolist()))
+
+    def _snapshot(self, context, state):
+        """With ``replay_imu`` and a delayed camera, at each capture time:
+        keep the increments now (``replay``; docs/math.md §2.6), the
+        buffer trimmed to ``_buffer_s``. Reads the mode from ``state``,
+        where a simultaneous housekeeping may have left it."""
+        x = context.get_continuous_state_vector().CopyToVector()
+        state.get_mutable_abstract_state(self._mode).set_value(
+            self._snapshot_mode(context.get_time(), x,
+                                state.get_abstract_state(
+                                    self._mode).get_value()))
+        return EventStatus.Succeeded()
+
+    def _snapshot_mode(self, t, x, mode):
+        """``mode`` with the increments of x kept at time t (once)."""
+        if replay.snapshot_at(mode.snapshots, t) is not None:
+            return mode
+        return replace(mode, snapshots=replay.trimmed(
+            mode.snapshots + ((t, self._increments_of(x)),),
+            t - self._buffer_s))
 
     def _kabsch_start(self, context, x, mode):
         """Job 2: with ``initialization: kabsch``, (q̂, p̂) of the first
@@ -623,9 +706,13 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
         if geometry is None:
             return mode
 
+        increments = self._increments_now(context, x.tolist(), mode)
+        tau = 0.0 if increments is None else increments[0]
+
         def jump(x, q):
-            R_new, v_new, p_new = reference.jump(
-                quaternion_to_rotation(x[_Q]), x[_V], x[_P], q, geometry)
+            R_new, v_new, p_new = self._jump_now(
+                quaternion_to_rotation(x[_Q]), x[_V], x[_P], q, geometry,
+                tau)
             x[_Q], x[_V], x[_P] = (quaternion_from_rotation(R_new), v_new,
                                    p_new)
             return x

@@ -14,12 +14,15 @@ z = f·b/d, x = (u − c_x)·z/f, y = (v − c_y)·z/f. To first order the depth
 error is σ_z ≈ z²·σ_d/(f·b) and the lateral error ≈ z·σ_uv/f.
 """
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import Box, Cylinder, Role, Sphere
 from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import (
     Diagram,
     DiagramBuilder,
@@ -28,12 +31,20 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import RandomSource
 
+from drake_vio.arm import add_hydraulic_arm
 from drake_vio.landmarks import validate_landmarks
 from drake_vio.validation import (
     require_nonnegative,
     require_positive,
     require_shape,
 )
+
+# The visibility rules of StereoConfig.visibility.
+VISIBILITIES = ("point", "tag")
+# Bounds a run survives [A]: a latency beyond 1 s leaves the estimator a
+# second of IMU alone; a tag beyond 1 m is no fiducial of this scene.
+MAX_LATENCY_S = 1.0
+MAX_TAG_SIZE_M = 1.0
 
 
 @dataclass
@@ -53,6 +64,15 @@ class StereoConfig:
         pixel_noise_px: σ_uv of the left-image feature position.
         disparity_noise_px: σ_d of the disparity.
         min_depth_m: landmarks closer than this (or behind) are not seen.
+        latency_s: how long after its capture a frame reaches the
+            estimator, stamped with its capture time (``frame_delay``;
+            docs/math.md §2.6); 0 = at once.
+        visibility: one of ``VISIBILITIES``: "point" = a landmark is seen
+            when its point is inside both images; "tag" = when the whole
+            tag of side ``tag_size_m`` centred on it is, and no arm
+            geometry hides it (``tag_visible``; docs/arm.md §4).
+        tag_size_m: side of the black square of each landmark's tag
+            [A] (a 0.16 m tag36h11 is decoded to 4 m at f = 525 px).
     """
 
     ideal: bool = False
@@ -66,6 +86,9 @@ class StereoConfig:
     pixel_noise_px: float = 0.3
     disparity_noise_px: float = 0.3
     min_depth_m: float = 0.1
+    latency_s: float = 0.0
+    visibility: str = "point"
+    tag_size_m: float = 0.16
 
     def validate(self, prefix="stereo"):
         """Raises ValueError naming the first bad field."""
@@ -84,6 +107,23 @@ class StereoConfig:
                       self.principal_point_px, (2,))
         for name in ("pixel_noise_px", "disparity_noise_px"):
             require_nonnegative(f"{prefix}.{name}", getattr(self, name))
+        require_nonnegative(f"{prefix}.latency_s", self.latency_s)
+        if not self.latency_s <= MAX_LATENCY_S:
+            raise ValueError(f"{prefix}.latency_s must be at most "
+                             f"{MAX_LATENCY_S:g} s (got {self.latency_s!r})")
+        if self.latency_s > 0 and self.rate_hz == 0:
+            raise ValueError(f"{prefix}.latency_s > 0 needs frames: set "
+                             f"{prefix}.rate_hz > 0 (a continuous camera "
+                             f"has no frame to delay)")
+        if self.visibility not in VISIBILITIES:
+            raise ValueError(f"{prefix}.visibility must be one of "
+                             f"{', '.join(VISIBILITIES)} (got "
+                             f"{self.visibility!r})")
+        require_positive(f"{prefix}.tag_size_m", self.tag_size_m)
+        if not self.tag_size_m <= MAX_TAG_SIZE_M:
+            raise ValueError(f"{prefix}.tag_size_m must be at most "
+                             f"{MAX_TAG_SIZE_M:g} m (got "
+                             f"{self.tag_size_m!r})")
 
 
 def project(p_C, config: StereoConfig):
@@ -137,6 +177,132 @@ def visible(p_C, config: StereoConfig):
     return out
 
 
+def tag_corners(p_W, size):
+    """The four corners (n×4×3, world) of the tags centred on p_W: squares
+    of side ``size`` in the horizontal plane, edges along world x and y,
+    facing up (+z) [A] (docs/arm.md §4, "Tags")."""
+    half = 0.5 * size
+    offsets = np.array([[-half, -half, 0.0], [half, -half, 0.0],
+                        [half, half, 0.0], [-half, half, 0.0]])
+    return np.asarray(p_W, dtype=float)[:, None, :] + offsets
+
+
+def segments_blocked(starts, ends, boxes):
+    """Whether each segment start → end passes through one of the boxes.
+
+    Args:
+        starts, ends: m×3 segment ends in world.
+        boxes: list of (X_WB RigidTransform, half extents (3,)).
+
+    Returns:
+        bool m-vector (the slab test, per box, in the box's frame).
+    """
+    blocked = np.zeros(len(starts), dtype=bool)
+    for X_WB, half in boxes:
+        X_BW = X_WB.inverse()
+        a = X_BW.multiply(starts.T).T
+        d = X_BW.multiply(ends.T).T - a
+        t_in = np.zeros(len(a))
+        t_out = np.ones(len(a))
+        for k in range(3):
+            parallel = np.abs(d[:, k]) < 1e-12
+            outside = parallel & (np.abs(a[:, k]) > half[k])
+            t_out[outside] = -1.0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1 = (-half[k] - a[:, k]) / d[:, k]
+                t2 = (half[k] - a[:, k]) / d[:, k]
+            lo = np.where(parallel, -np.inf, np.minimum(t1, t2))
+            hi = np.where(parallel, np.inf, np.maximum(t1, t2))
+            t_in = np.maximum(t_in, lo)
+            t_out = np.minimum(t_out, hi)
+        blocked |= t_in <= t_out
+    return blocked
+
+
+def tag_visible(p_W, X_WC, config: StereoConfig, boxes=()):
+    """The ``visibility: tag`` rule: a landmark is seen when its tag
+    (``tag_corners``) faces the camera, its four corners are inside both
+    images (``project``) and no box of ``boxes`` (the arm's geometry,
+    ``arm_occluders``) cuts a line of sight from either camera's centre
+    to a corner.
+
+    Returns:
+        bool n-vector.
+    """
+    corners = tag_corners(p_W, config.tag_size_m)
+    n = corners.shape[0]
+    flat = corners.reshape(-1, 3)
+    p_C = (flat - X_WC.translation()) @ X_WC.rotation().matrix()
+    inside = project(p_C, config)[1].reshape(n, 4).all(axis=1)
+    p_WC = X_WC.translation()
+    facing = p_WC[2] > np.asarray(p_W, dtype=float)[:, 2]
+    seen = inside & facing
+    if boxes and seen.any():
+        right = X_WC.multiply([config.baseline_m, 0.0, 0.0])
+        for centre in (p_WC, right):
+            starts = np.tile(centre, (len(flat), 1))
+            hidden = segments_blocked(starts, flat, boxes).reshape(n, 4)
+            seen &= ~hidden.any(axis=1)
+    return seen
+
+
+@functools.cache
+def _arm_boxes():
+    """The rigid arm's illustration geometry as boxes, by body name:
+    [(body name, X_BG, half extents)], a box for a box and the bounding
+    box of a cylinder or sphere (read once, from a plant of its own with
+    a SceneGraph: the loop's plant may have none)."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    arm = add_hydraulic_arm(plant)
+    plant.Finalize()
+    inspector = scene_graph.model_inspector()
+    out = []
+    for body_index in plant.GetBodyIndices(arm.model_instance):
+        frame_id = plant.GetBodyFrameIdIfExists(body_index)
+        if frame_id is None:
+            continue
+        for geometry in inspector.GetGeometries(frame_id,
+                                                Role.kIllustration):
+            shape = inspector.GetShape(geometry)
+            if isinstance(shape, Box):
+                half = 0.5 * np.array([shape.width(), shape.depth(),
+                                       shape.height()])
+            elif isinstance(shape, Cylinder):
+                half = np.array([shape.radius(), shape.radius(),
+                                 0.5 * shape.length()])
+            elif isinstance(shape, Sphere):
+                half = np.full(3, shape.radius())
+            else:
+                continue
+            out.append((plant.get_body(body_index).name(),
+                        inspector.GetPoseInFrame(geometry), half))
+    return tuple(out)
+
+
+def arm_occluders(plant, model_instance, frame, points_F=()):
+    """The arm's illustration geometry as boxes for ``tag_visible``:
+    [(body index in ``plant``, X_BG, half extents)] (``_arm_boxes``; a
+    body ``plant`` lacks is left out). A box that holds one of
+    ``points_F`` (in ``frame``: the cameras' centres, in the camera's
+    frame), in the plant's default configuration, is left out too: the
+    camera looks out of its own housing (welded to it)."""
+    context = plant.CreateDefaultContext()
+    X_WF = frame.CalcPoseInWorld(context)
+    points_W = [X_WF.multiply(np.asarray(p, dtype=float)) for p in points_F]
+    out = []
+    for name, X_BG, half in _arm_boxes():
+        if not plant.HasBodyNamed(name, model_instance):
+            continue
+        body = plant.GetBodyByName(name, model_instance)
+        X_GW = body.EvalPoseInWorld(context).multiply(X_BG).inverse()
+        holds = any(np.all(np.abs(X_GW.multiply(p)) <= half + 1e-9)
+                    for p in points_W)
+        if not holds:
+            out.append((int(body.index()), X_BG, half))
+    return out
+
+
 def triangulate(pixels, config: StereoConfig):
     """Inverts ``project``: pixels n×3 [u_L, v_L, d] (d > 0) → p_C n×3."""
     pixels = np.asarray(pixels, dtype=float)
@@ -180,6 +346,9 @@ class StereoLandmarkCamera(LeafSystem):
     3×3 covariance in the IMU frame, row-major, from ``landmark_covariance``;
     zeros where invalid and for an ideal sensor).
 
+    ``occluders``: with ``visibility: tag``, the arm's geometry as boxes
+    (``arm_occluders``) that hide a tag they cut the line of sight to.
+
     ``miscalibration``: None, or the transform X_SC_assumed X_SC⁻¹ applied
     to every y_i: the sensor expresses its camera-frame points in the IMU
     frame with a wrong camera-to-IMU transform X_SC_assumed (an extrinsic
@@ -195,7 +364,8 @@ class StereoLandmarkCamera(LeafSystem):
     """
 
     def __init__(self, camera_body_index, X_BC, imu_body_index, X_BS,
-                 landmarks_W, config: StereoConfig, miscalibration=None):
+                 landmarks_W, config: StereoConfig, miscalibration=None,
+                 occluders=()):
         super().__init__()
         config.validate()
         self._p_W = validate_landmarks(landmarks_W)
@@ -208,6 +378,9 @@ class StereoLandmarkCamera(LeafSystem):
         self._X_BS = RigidTransform(X_BS)
         self._miscalibration = (None if miscalibration is None
                                 else RigidTransform(miscalibration))
+        # With ``visibility: tag``: the arm's boxes that hide tags
+        # (``arm_occluders``), [(body index, X_BG, half extents)].
+        self._occluders = list(occluders)
         self._sigma = np.array([config.pixel_noise_px,
                                 config.pixel_noise_px,
                                 config.disparity_noise_px])
@@ -261,24 +434,34 @@ class StereoLandmarkCamera(LeafSystem):
     def num_landmarks(self):
         return self._n
 
-    def measure(self, X_WC, X_WS, noise=None):
+    def measure(self, X_WC, X_WS, noise=None, poses=None):
         """One frame from camera pose X_WC and IMU pose X_WS.
 
         Args:
             noise: n×3 standard normals (ignored when ideal).
+            poses: the plant's body poses, for the occluders of
+                ``visibility: tag`` (None: no occlusion).
 
         Returns:
             (y_S n×3, valid bool n, Σ_S n×3×3): y_S[i] = R_WSᵀ(p_i − p_WS)
             measured, and its covariance in S (zero when ideal or invalid).
         """
         p_C = (self._p_W - X_WC.translation()) @ X_WC.rotation().matrix()
+        seen = None
+        if self._config.visibility == "tag":
+            seen = tag_visible(self._p_W, X_WC, self._config,
+                               self.occluder_boxes(poses))
         if self._config.ideal:  # exact: skip the triangulation round trip
             valid = np.array(visible(p_C.tolist(), self._config))
+            if seen is not None:
+                valid &= seen
             y_S = (self._p_W - X_WS.translation()) @ X_WS.rotation().matrix()
             if not valid.all():
                 y_S[~valid] = 0.0
             return y_S, valid, np.zeros((len(y_S), 3, 3))
         pixels, valid = project(p_C, self._config)
+        if seen is not None:
+            valid &= seen
         if noise is not None:
             pixels = pixels + self._sigma * np.reshape(noise, (-1, 3))
             valid &= pixels[:, 2] > 0.0
@@ -293,12 +476,20 @@ class StereoLandmarkCamera(LeafSystem):
         Sigma_S[~valid] = 0.0
         return y_S, valid, Sigma_S
 
+    def occluder_boxes(self, poses):
+        """The occluders posed in world, [(X_WG, half extents)], from the
+        plant's body poses (none without them)."""
+        if poses is None:
+            return []
+        return [(poses[body].multiply(X_BG), half)
+                for body, X_BG, half in self._occluders]
+
     def _measure_now(self, context):
         poses = self._poses.Eval(context)
         X_WC = poses[self._camera_body].multiply(self._X_BC)
         X_WS = poses[self._imu_body].multiply(self._X_BS)
         noise = None if self._noise is None else self._noise.Eval(context)
-        y_S, valid, Sigma_S = self.measure(X_WC, X_WS, noise)
+        y_S, valid, Sigma_S = self.measure(X_WC, X_WS, noise, poses)
         if self._miscalibration is not None:
             y_S = self._miscalibration.multiply(y_S.T).T
             y_S[~valid] = 0.0
@@ -331,13 +522,13 @@ class StereoLandmarkSensor(Diagram):
     """
 
     def __init__(self, camera_frame, imu_frame, landmarks_W,
-                 config: StereoConfig, miscalibration=None):
+                 config: StereoConfig, miscalibration=None, occluders=()):
         super().__init__()
         builder = DiagramBuilder()
         camera = builder.AddNamedSystem("stereo_camera", StereoLandmarkCamera(
             camera_frame.body().index(), camera_frame.GetFixedPoseInBodyFrame(),
             imu_frame.body().index(), imu_frame.GetFixedPoseInBodyFrame(),
-            landmarks_W, config, miscalibration))
+            landmarks_W, config, miscalibration, occluders))
         builder.ExportInput(camera.GetInputPort("body_poses"), "body_poses")
         if not config.ideal:  # (then rate_hz > 0, see validate)
             source = builder.AddNamedSystem("stereo_noise_source", RandomSource(
@@ -361,9 +552,16 @@ def add_stereo_landmark_sensor(builder, plant, camera_frame, imu_frame,
                                landmarks_W, config: StereoConfig,
                                name="stereo", miscalibration=None):
     """Adds a StereoLandmarkSensor to ``builder``, wired to ``plant``
-    (``miscalibration``: see StereoLandmarkCamera)."""
+    (``miscalibration``: see StereoLandmarkCamera); with ``visibility:
+    tag``, the arm's geometry hides tags (``arm_occluders``)."""
+    occluders = ()
+    if config.visibility == "tag":
+        occluders = arm_occluders(
+            plant, camera_frame.body().model_instance(), camera_frame,
+            [[0.0, 0.0, 0.0], [config.baseline_m, 0.0, 0.0]])
     sensor = builder.AddNamedSystem(name, StereoLandmarkSensor(
-        camera_frame, imu_frame, landmarks_W, config, miscalibration))
+        camera_frame, imu_frame, landmarks_W, config, miscalibration,
+        occluders))
     builder.Connect(plant.get_body_poses_output_port(),
                     sensor.GetInputPort("body_poses"))
     return sensor
