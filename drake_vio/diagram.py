@@ -414,6 +414,12 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         for name in ports if log is True else log:
             logs[name] = LogVectorOutput(ports[name], builder,
                                          scenario.log_period_s)
+        if stereo is not None and (log is True or "landmarks_seen" in log):
+            # The ids each frame saw, once per frame (at its capture).
+            rate = scenario.stereo.rate_hz
+            logs["landmarks_seen"] = LogVectorOutput(
+                stereo.GetOutputPort("landmark_valid"), builder,
+                1.0 / rate if rate > 0 else scenario.log_period_s)
     visualizer = (visualize(builder, scene_graph)
                   if visualize is not None else None)
     diagram = builder.Build()

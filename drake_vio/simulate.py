@@ -395,10 +395,27 @@ def metrics(scenario, handles, data, wall, s, status=None):
             "fallbacks": fallbacks,
             "min_sigma_J": float(np.min(data["sigma_min"][1])),
         },
+        "stereo": stereo_metrics(scenario, data),
         **limits,
         **hydraulics,
         **flexible,
     }
+
+
+def stereo_metrics(scenario, data):
+    """The camera's frames: how many (None for a continuous camera), the
+    landmarks each saw (mean, min; the sensor's own ``landmark_valid``,
+    at capture) and the frames' latency."""
+    frames = seen_mean = seen_min = None
+    if data is not None and "landmarks_seen" in data:
+        seen = data["landmarks_seen"][1].sum(axis=1)
+        if scenario.stereo.rate_hz > 0:
+            frames = int(seen.size)
+        if seen.size:
+            seen_mean, seen_min = float(seen.mean()), int(seen.min())
+    return {"frames": frames, "landmarks_seen_mean": seen_mean,
+            "landmarks_seen_min": seen_min,
+            "latency_s": scenario.stereo.latency_s}
 
 
 VIBRATION_WINDOW_S = 0.5
@@ -483,9 +500,10 @@ def hydraulic_metrics(scenario, data, lap_of):
     }
 
 
-def _record_scene(meshcat, scenario, handles, s, states):
+def _record_scene(meshcat, scenario, handles, s, states, data=None):
     """The replay's scene: ``states``, the plant's [q; v] at each logged
-    sample (``plant_states``)."""
+    sample (``plant_states``); the landmarks each frame saw from
+    ``data`` (the run's logs), if given."""
     replay.add_landmarks(meshcat, scenario.landmarks)
     replay.add_frustum(meshcat, scenario.stereo, depth=1.2, path="camera")
     desired = np.array([X.translation() for X in s["X_WT_desired"]]).T
@@ -501,6 +519,10 @@ def _record_scene(meshcat, scenario, handles, s, states):
     replay.animate(meshcat, "tool_true", t[::step], s["X_WT"][::step])
     replay.animate(meshcat, "tool_estimate", t[::step],
                    s["X_WT_hat"][::step])
+    if data is not None and "landmarks_seen" in data:
+        # What the camera detected, frame by frame.
+        replay.add_detections(meshcat, scenario.landmarks)
+        replay.animate_detections(meshcat, *data["landmarks_seen"])
     if scenario.actuation.hydraulic:
         _record_cylinders(meshcat, scenario, handles, t[::step],
                           states[::step])
@@ -583,7 +605,7 @@ def write_results(scenario, out_dir, meshcat=None, progress=True,
         figures.closed_loop_figures(scenario, data, s, result, stage)
         if meshcat is not None and replay_file:
             _record_scene(meshcat, scenario, handles, s,
-                          plant_states(handles, data))
+                          plant_states(handles, data), data)
             replay.write_replay(meshcat, stage / "replay.html")
         (stage / "scenario.yaml").write_text(dump_scenario(scenario))
         with open(stage / "provenance.json", "w") as f:

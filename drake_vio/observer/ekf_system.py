@@ -350,9 +350,11 @@ class InvariantEkfObserver(LeafSystem):
                     R, p, points, y, Sigma, self._residual_floor)
             frame_time = t_c
         if now > t:
-            if self._replay:
-                history = self._kept(history + (
-                    (t, now, (R, v, p, bias, P), gyro, accel),), now)
+            if self._replay:  # (copies: R and P may view the state)
+                history = self._kept(history + ((t, now, (
+                    R.copy(), v.copy(), p.copy(),
+                    None if bias is None else bias.copy(), P.copy()),
+                    np.array(gyro), np.array(accel)),), now)
             R, v, p, P = ekf.propagate(R, v, p, bias, P, gyro, accel,
                                        self._g, now - t, self._Q_c)
         if not np.isfinite(P).all() or not np.isfinite(p).all():

@@ -50,6 +50,31 @@ def add_landmarks(meshcat, landmarks_W, radius=0.03, path="landmarks"):
         meshcat.SetTransform(f"{path}/{i}", RigidTransform(p_W))
 
 
+DETECTED_COLOR = Rgba(0.1, 0.9, 0.2, 0.5)
+
+
+def add_detections(meshcat, landmarks_W, radius=0.06, path="detected"):
+    """A translucent marker on each landmark, shown while the camera's
+    frame holds it (``animate_detections``)."""
+    for i, p_W in enumerate(np.asarray(landmarks_W)):
+        meshcat.SetObject(f"{path}/{i}", Sphere(radius), DETECTED_COLOR)
+        meshcat.SetTransform(f"{path}/{i}", RigidTransform(p_W))
+
+
+def animate_detections(meshcat, times, seen, path="detected"):
+    """Records each landmark's marker as visible where ``seen`` (frames ×
+    n of 0/1: the ids each frame saw) says, at the frames' ``times``;
+    only the changes are recorded."""
+    seen = np.asarray(seen) > 0.5
+    for i in range(seen.shape[1]):
+        last = None
+        for t, flag in zip(times, seen[:, i], strict=True):
+            if flag != last:
+                meshcat.SetProperty(f"{path}/{i}", "visible", bool(flag),
+                                    time_in_recording=float(t))
+                last = flag
+
+
 def frustum_segments(stereo_config, depth):
     """The left camera's view pyramid to ``depth`` as 3×N start/end
     points in the camera frame (Drake convention, +z forward)."""

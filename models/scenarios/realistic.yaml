@@ -22,13 +22,22 @@
 #   low speed by up to ~500 N m and doubles the tracking error.
 duration: 24.0
 seed: 0
+# Ten 0.16 m tags [A] in two staggered rows 0.09 m apart along x, two of
+# them on 0.25 m posts, so that with stereo.visibility: tag (the whole tag
+# inside both images, none hidden by the gripper) at least 4 are seen all
+# along the lap; the camera's view slides from x = 3.05-3.45 to 3.55-3.9 m
+# (docs/evidence.md, "Tag visibility and the layout").
 landmarks:
-  - [3.20, -0.50, 0.00]
-  - [3.54, -0.45, 0.00]
-  - [3.20, 0.55, 0.00]
-  - [3.54, 0.50, 0.00]
-  - [3.37, 0.25, 0.30]
-  - [3.37, -0.20, 0.25]
+  - [3.08, -0.25, 0.00]
+  - [3.17, 0.25, 0.00]
+  - [3.26, -0.25, 0.00]
+  - [3.35, 0.25, 0.25]
+  - [3.44, -0.25, 0.00]
+  - [3.53, 0.25, 0.00]
+  - [3.62, -0.25, 0.25]
+  - [3.71, 0.25, 0.00]
+  - [3.80, -0.25, 0.00]
+  - [3.89, 0.25, 0.00]
 trajectory:
   seconds_per_side: 5.0
   start_s: 3.0
@@ -46,6 +55,8 @@ stereo:
   baseline_m: 0.12
   pixel_noise_px: 0.3
   disparity_noise_px: 0.3
+  visibility: tag
+  tag_size_m: 0.16
 encoders:
   ideal: false
   rate_hz: 1000.0
