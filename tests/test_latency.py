@@ -233,7 +233,7 @@ def test_the_buffered_steps_replay_as_the_steps_themselves():
                    tuple(rng.normal(size=3) + (0, 0, 9.8)))
                   for k in range(20))
     direct = replay.IDENTITY
-    for start, dt, gyro, accel in steps[4:]:
+    for _, dt, gyro, accel in steps[4:]:
         direct = kernel.increment_step(*direct, kernel.imu_factor(
             gyro, accel, dt), dt)
     got = replay.replayed_increments(steps, 0.02, 0.1)
