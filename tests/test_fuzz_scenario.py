@@ -76,7 +76,8 @@ def _plausible(kind):
                                 "sampled", "hybrid", "flow_only",
                                 "invariant_ekf", "hybrid_task_space",
                                 "joint_space_ik", "visual_inertial",
-                                "proprioceptive", "bogus", ""])
+                                "proprioceptive", "point", "tag", "bogus",
+                                ""])
     if origin is list:
         (item,) = typing.get_args(kind)
         if typing.get_origin(item) is list:  # landmarks
