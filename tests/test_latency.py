@@ -1,4 +1,4 @@
-"""Late frames (docs/math.md §2.6): the FrameDelay block, the IMU
+"""Late frames (docs/math.md §2.7): the FrameDelay block, the IMU
 replay of the hybrid observer's two forms against the prescribed
 motion's exact increments, the capture-time jump against carrying the
 estimate back and forth by hand, the EKF's rollback against the same

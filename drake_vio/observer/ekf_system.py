@@ -71,7 +71,7 @@ class EkfMode:
             (None before the first tick).
         history: with a delayed camera and ``replay_imu``, the recent
             intervals (start, end, (R̂, v̂, p̂, b̂, P) at the start, gyro,
-            accel) a late frame rolls back through (docs/math.md §2.6).
+            accel) a late frame rolls back through (docs/math.md §2.7).
     """
 
     last_time: float = 0.0
@@ -119,7 +119,7 @@ class InvariantEkfObserver(LeafSystem):
         frame_latency_s: L, how long after its capture a frame arrives:
             with ``replay_imu`` the filter keeps L and a margin of its
             past (``_rolled_back``) and applies a late frame at its
-            capture time, replaying the IMU since (docs/math.md §2.6).
+            capture time, replaying the IMU since (docs/math.md §2.7).
     """
 
     def __init__(self, landmarks_W, gravity, config: ObserverConfig,

@@ -1,5 +1,5 @@
 """Frames that arrive late: the IMU buffer of the hybrid observer's two
-forms and the capture-time jump (docs/math.md §2.6).
+forms and the capture-time jump (docs/math.md §2.7).
 
 A frame captured at t_c reaches the observer at t_c + L (``sensors.
 frame_delay``). The held-frame prediction moves it to the present with

@@ -107,7 +107,7 @@ class SampledObserverMode(ObserverMode):
             tick's sample time (``kernel.held_frame_map``); None = ∞.
         steps: with a delayed camera and ``replay_imu``, the recent steps
             (start, dt, gyro, accel) whose readings a late frame's
-            increments are replayed from (``replay``; docs/math.md §2.6).
+            increments are replayed from (``replay``; docs/math.md §2.7).
     """
 
     last_time: float = 0.0
@@ -165,7 +165,7 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             flow_only``).
         frame_latency_s: L, how long after its capture a frame arrives:
             with ``replay_imu`` the steps' readings are kept to replay
-            the IMU from a late frame's capture (docs/math.md §2.6).
+            the IMU from a late frame's capture (docs/math.md §2.7).
 
     Raises:
         ValueError: one line naming the field, for a bad config, a missing

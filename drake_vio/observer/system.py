@@ -100,7 +100,7 @@ class ObserverMode:
             ``residual_m`` (NaN = it is not).
         snapshots: with a delayed camera and ``replay_imu``, the IMU
             increments at each recent capture time, (t_k, (ΔR, Δv, Δp))
-            from ``frame_time`` on (``replay``; docs/math.md §2.6).
+            from ``frame_time`` on (``replay``; docs/math.md §2.7).
     """
 
     jumps: int = 0
@@ -146,7 +146,7 @@ class ObserverConfig(ObserverGains):
             (docs/controller.md, "Start-up").
         replay_imu: with a delayed camera (``stereo.latency_s`` > 0), keep
             the IMU since each capture and replay it to move the frame to
-            the present, and jump at the capture time (docs/math.md §2.6);
+            the present, and jump at the capture time (docs/math.md §2.7);
             false = extrapolate at constant ω, a from the frame's arrival.
             No effect without latency.
     """
@@ -398,7 +398,7 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
             (``sensors.frame_delay``): the pickup follows L after each
             capture, and with ``replay_imu`` (and a known frame rate) the
             increments at each capture time are kept to replay the IMU
-            (``replay``; docs/math.md §2.6).
+            (``replay``; docs/math.md §2.7).
     """
 
     def __init__(self, landmarks_W, gravity, config: ObserverConfig,
@@ -654,7 +654,7 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
 
     def _snapshot(self, context, state):
         """With ``replay_imu`` and a delayed camera, at each capture time:
-        keep the increments now (``replay``; docs/math.md §2.6), the
+        keep the increments now (``replay``; docs/math.md §2.7), the
         buffer trimmed to ``_buffer_s``. Reads the mode from ``state``,
         where a simultaneous housekeeping may have left it."""
         x = context.get_continuous_state_vector().CopyToVector()

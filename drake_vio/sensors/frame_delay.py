@@ -1,5 +1,5 @@
 """The frame delay block: a stereo frame captured at t reaches the
-estimator at t + L, stamped with its capture time (docs/math.md §2.6).
+estimator at t + L, stamped with its capture time (docs/math.md §2.7).
 
 It sits between a stereo sensor's four outputs (``landmarks``,
 ``landmark_valid``, ``capture_time``, ``landmark_covariance``) and the

@@ -66,7 +66,7 @@ class StereoConfig:
         min_depth_m: landmarks closer than this (or behind) are not seen.
         latency_s: how long after its capture a frame reaches the
             estimator, stamped with its capture time (``frame_delay``;
-            docs/math.md §2.6); 0 = at once.
+            docs/math.md §2.7); 0 = at once.
         visibility: one of ``VISIBILITIES``: "point" = a landmark is seen
             when its point is inside both images; "tag" = when the whole
             tag of side ``tag_size_m`` centred on it is, and no arm
