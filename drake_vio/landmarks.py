@@ -62,3 +62,23 @@ DEFAULT_LANDMARKS_W = np.array([
     [3.37, 0.25, 0.30],
     [3.37, -0.20, 0.25],
 ])
+
+
+# Ten tags for ``stereo.visibility: tag`` [A] (``realistic``, ``hydraulic``):
+# two staggered rows 0.09 m apart along x, two tags on 0.25 m posts. The
+# camera's view along x slides from x = 3.05-3.45 m to 3.55-3.90 m over the
+# lap and the gripper hides the tags on its side, so no fixed tag is seen
+# all lap; this keeps at least 4 whole tags in both images throughout
+# (docs/evidence.md, "Tag visibility and the layout").
+TAG_LANDMARKS_W = np.array([
+    [3.08, -0.25, 0.00],
+    [3.17, 0.25, 0.00],
+    [3.26, -0.25, 0.00],
+    [3.35, 0.25, 0.25],
+    [3.44, -0.25, 0.00],
+    [3.53, 0.25, 0.00],
+    [3.62, -0.25, 0.25],
+    [3.71, 0.25, 0.00],
+    [3.80, -0.25, 0.00],
+    [3.89, 0.25, 0.00],
+])

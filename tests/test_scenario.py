@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from drake_vio.controller.system import ControllerConfig
-from drake_vio.landmarks import DEFAULT_LANDMARKS_W
+from drake_vio.landmarks import DEFAULT_LANDMARKS_W, TAG_LANDMARKS_W
 from drake_vio.observer.system import ObserverConfig
 from drake_vio.scenario import (
     MOVED_FIELDS,
@@ -106,13 +106,18 @@ def test_the_blocks_defaults_are_the_paper_scenario():
     assert Scenario().controller == paper.controller
 
 
-@pytest.mark.parametrize("name", ["paper", "realistic", "hydraulic"])
-def test_the_scenario_files_state_the_default_landmarks(name):
+@pytest.mark.parametrize("name, layout", [
+    ("paper", DEFAULT_LANDMARKS_W), ("realistic", TAG_LANDMARKS_W),
+    ("hydraulic", TAG_LANDMARKS_W)])
+def test_the_scenario_files_state_their_landmarks(name, layout):
     """The built-in scenarios list their landmarks in full (their files'
-    content is part of a shipped sweep's state, test_sweep_state.py); the
-    layout is ``landmarks.DEFAULT_LANDMARKS_W``, the scenario default."""
+    content is part of a shipped sweep's state, test_sweep_state.py):
+    ``paper`` the scenario default ``landmarks.DEFAULT_LANDMARKS_W``, the
+    two with ``visibility: tag`` the tag layout ``TAG_LANDMARKS_W``."""
     scenario = load_scenario(name=name)
-    assert scenario.landmarks == DEFAULT_LANDMARKS_W.tolist()
+    assert scenario.landmarks == layout.tolist()
+    assert scenario.stereo.visibility == (
+        "point" if name == "paper" else "tag")
 
 
 @pytest.mark.parametrize("text, path, value", [

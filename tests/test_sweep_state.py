@@ -606,12 +606,13 @@ def test_the_shipped_specs_keep_their_state():
     """The spec and scenario parts of a shipped sweep's (and an experiment
     cell's) state: the spec parts recorded before the specs were typed,
     the scenario part (the hash of realistic.yaml's content) since its
-    model errors moved to the loop section (issue 17): folders swept then
-    still resume (the code part changes with any edit)."""
+    camera took the tag rule and the ten-tag layout (issue 29; a folder
+    swept before measured another camera and is refused): folders swept
+    since still resume (the code part changes with any edit)."""
     state = sweep.load_spec("models/sweeps/realistic_convergence.yaml").state()
     assert (state["spec"], state["scenario"]) == ("0a7c21e9feebcbbb",
-                                                  "9222d1f1aeb4c7f3")
+                                                  "640ad1bf218a30c6")
     hydraulic = load_experiment("models/experiments/hydraulic.yaml")
     state = cell_spec(hydraulic, "vi_hybrid", "torque_rigid").state()
     assert (state["spec"], state["scenario"]) == ("9c4ef7089fd23490",
-                                                  "9222d1f1aeb4c7f3")
+                                                  "640ad1bf218a30c6")
