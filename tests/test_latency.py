@@ -180,6 +180,7 @@ def test_the_continuous_observer_replays_the_imu_from_the_capture():
     assert errors[False][0] > 30 * errors[True][0], errors
 
 
+@pytest.mark.slow
 def test_the_sampled_observer_replays_its_steps_from_the_capture():
     """The same for the sampled form's buffer of readings (a 1 kHz
     sampling of the continuous motion: first-order in the period)."""
@@ -294,6 +295,7 @@ class _StoppingTruth(rb.RigidBodyTruth):
                    math.floor(self._stop / T + 1e-9) * T)
 
 
+@pytest.mark.slow
 def test_the_ekf_applies_a_late_frame_where_it_was_taken():
     """The filter given each frame 80 ms late ends where the same filter
     given it at once ends, once both have had every frame: the rollback
