@@ -338,3 +338,27 @@ def test_the_ekf_applies_a_late_frame_where_it_was_taken():
         np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-12)
     # (and the frames did move it: without the rollback it ends elsewhere)
     assert np.linalg.norm(a[2] - np.asarray([1.05, 0.02, 1.0])) > 1e-3
+
+
+@pytest.mark.slow
+def test_late_noise_free_frames_leave_the_estimate_exact_with_the_replay():
+    """The prescribed motion, noise-free frames 80 ms late, from 0.2 rad
+    and 6 cm off: with the IMU replayed the continuous observer converges
+    as it does on current frames (within 0.05 mm from 1.5 s); without the
+    buffer the extrapolation over the delay leaves 0.3 mm or more."""
+    worst = {}
+    for replay_imu in (True, False):
+        observer = HybridObserver(
+            rb.LANDMARKS_6_1, rb.GRAVITY, ObserverConfig(
+                replay_imu=replay_imu), frame_rate_hz=RATE,
+            frame_latency_s=0.08)
+        simulator = Simulator(_delayed_loop(observer, 0.08))
+        R0, p0, v0, _ = rb.pose(0.0)
+        observer.set_estimate(
+            observer.GetMyMutableContextFromRoot(
+                simulator.get_mutable_context()),
+            rodrigues(0.2, [1.0, 0.0, 0.0]).T @ R0, v0 + 0.05,
+            p0 + np.array([0.05, -0.03, 0.02]))
+        log = rb.error_log(simulator, observer, np.arange(1.5, 2.01, 0.1))
+        worst[replay_imu] = log[:, 2].max()
+    assert worst[True] < 5e-5 and worst[False] > 3e-4, worst
