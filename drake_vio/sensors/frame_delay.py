@@ -24,7 +24,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-# Frame sizes of the four ports, for n landmarks.
+# The four landmark ports of a stereo sensor and of the estimators.
 PORTS = ("landmarks", "landmark_valid", "capture_time",
          "landmark_covariance")
 # Slack in "captured at least L ago" for the event times' rounding [A].
