@@ -320,7 +320,9 @@ def metrics(scenario, handles, data, wall, s, status=None):
     count_t, count = data["landmark_count"]
     lost_spans = _spans(count_t, count[:, 0] < 3)
     seen = visible_landmarks(scenario, handles)
-    if not all(seen):
+    # (a tag layout is laid out for the view to slide over it: the tags
+    # seen frame by frame are metrics.stereo's)
+    if not all(seen) and scenario.stereo.visibility == "point":
         warnings.append(
             f"landmarks {[i for i, v in enumerate(seen) if not v]} are out "
             f"of the camera's view at the start pose")

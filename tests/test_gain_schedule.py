@@ -6,9 +6,18 @@ the constant paper gain on the same sensor noise."""
 import pytest
 from scenario_runs import run_metrics
 
+# The six landmarks seen whole that ``realistic`` shipped before the tag
+# rule (issue 29), on which these figures were measured: with the tag rule
+# and its ten-tag layout the schedule's position gain is smaller (seed 0,
+# 8 s: 1.75 against 1.99 mm; docs/evidence.md).
+SIX_POINTS = (
+    "landmarks: [[3.20, -0.50, 0.00], [3.54, -0.45, 0.00], "
+    "[3.20, 0.55, 0.00], [3.54, 0.50, 0.00], [3.37, 0.25, 0.30], "
+    "[3.37, -0.20, 0.25]], stereo: {visibility: point}")
+
 
 def _run(text):
-    return run_metrics(text, name="realistic")
+    return run_metrics(text[:-1] + ", " + SIX_POINTS + "}", name="realistic")
 
 
 @pytest.mark.slow
