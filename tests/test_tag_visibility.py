@@ -115,3 +115,26 @@ def test_a_run_logs_the_ids_each_frame_saw_and_counts_them():
     assert result["landmarks_seen_min"] == int(seen.sum(axis=1).min()) >= 4
     assert result["landmarks_seen_mean"] == pytest.approx(
         seen.sum(axis=1).mean())
+
+
+def test_the_replay_marks_what_each_frame_detected_at_its_changes():
+    """``animate_detections`` records a landmark's marker visible where
+    the frame saw it, once per change (not once per frame)."""
+    from drake_vio.report.replay import animate_detections
+
+    class Recorder:
+        def __init__(self):
+            self.calls = []
+
+        def SetProperty(self, path, name, value, time_in_recording):
+            self.calls.append((path, name, value, time_in_recording))
+
+    meshcat = Recorder()
+    seen = np.array([[1, 0], [1, 0], [0, 0], [1, 1]])
+    animate_detections(meshcat, [0.0, 0.1, 0.2, 0.3], seen)
+    assert meshcat.calls == [
+        ("detected/0", "visible", True, 0.0),
+        ("detected/0", "visible", False, 0.2),
+        ("detected/0", "visible", True, 0.3),
+        ("detected/1", "visible", False, 0.0),
+        ("detected/1", "visible", True, 0.3)]
