@@ -95,7 +95,9 @@ NUMERIC_METRICS = (
     "tracking.engaged_estimation_error_deg",
     "tracking.engaged_estimation_error_m", "tracking.fallbacks",
     "tracking.min_sigma_J", "torque.peak_demand_fraction",
-    "torque.saturated_fraction", "joints.peak_speed_fraction")
+    "torque.saturated_fraction", "joints.peak_speed_fraction",
+    "stereo.frames", "stereo.landmarks_seen_mean",
+    "stereo.landmarks_seen_min", "stereo.latency_s")
 # With actuation.kind: hydraulic only (docs/hydraulics.md §8).
 HYDRAULIC_METRICS = (
     "hydraulics.peak_pressure_bar", "hydraulics.min_pressure_bar",
