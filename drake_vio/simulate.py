@@ -53,7 +53,9 @@ from drake_vio.run_status import (
     status_of_exception,
 )
 from drake_vio.scenario import dump_scenario
-from drake_vio.sensors.rendered import stereo_metrics
+from drake_vio.sensors.rendered import (
+    stereo_metrics as rendered_stereo_metrics,
+)
 from drake_vio.sensors.stereo import visible
 from drake_vio.trajectory import square_corners
 
@@ -371,7 +373,9 @@ def metrics(scenario, handles, data, wall, s, status=None):
     count_t, count = data["landmark_count"]
     lost_spans = _spans(count_t, count[:, 0] < 3)
     seen = visible_landmarks(scenario, handles)
-    if not all(seen):
+    # (a tag layout is laid out for the view to slide over it: the tags
+    # seen frame by frame are metrics.stereo's)
+    if not all(seen) and scenario.stereo.visibility == "point":
         warnings.append(
             f"landmarks {[i for i, v in enumerate(seen) if not v]} are out "
             f"of the camera's view at the start pose")
@@ -409,7 +413,7 @@ def metrics(scenario, handles, data, wall, s, status=None):
         arm["modes_hz"] = modes_hz(scenario)
     flexible = {"arm": arm} if arm else {}
     # The rendered camera's own measures (docs/camera.md).
-    camera = ({"stereo": stereo_metrics(data["stereo_stats"][1][-1])}
+    camera = (rendered_stereo_metrics(data["stereo_stats"][1][-1])
               if "stereo_stats" in data and len(data["stereo_stats"][1])
               else {})
     return {
@@ -454,11 +458,27 @@ def metrics(scenario, handles, data, wall, s, status=None):
             "fallbacks": fallbacks,
             "min_sigma_J": float(np.min(data["sigma_min"][1])),
         },
+        "stereo": {**stereo_metrics(scenario, data), **camera},
         **limits,
         **hydraulics,
         **flexible,
-        **camera,
     }
+
+
+def stereo_metrics(scenario, data):
+    """The camera's frames: how many (None for a continuous camera), the
+    landmarks each saw (mean, min; the sensor's own ``landmark_valid``,
+    at capture) and the frames' latency."""
+    frames = seen_mean = seen_min = None
+    if data is not None and "landmarks_seen" in data:
+        seen = data["landmarks_seen"][1].sum(axis=1)
+        if scenario.stereo.rate_hz > 0:
+            frames = int(seen.size)
+        if seen.size:
+            seen_mean, seen_min = float(seen.mean()), int(seen.min())
+    return {"frames": frames, "landmarks_seen_mean": seen_mean,
+            "landmarks_seen_min": seen_min,
+            "latency_s": scenario.stereo.latency_s}
 
 
 VIBRATION_WINDOW_S = 0.5
@@ -547,9 +567,10 @@ def hydraulic_metrics(scenario, data, lap_of):
     }
 
 
-def _record_scene(meshcat, scenario, handles, s, states):
+def _record_scene(meshcat, scenario, handles, s, states, data=None):
     """The replay's scene: ``states``, the plant's [q; v] at each logged
-    sample (``plant_states``)."""
+    sample (``plant_states``); the landmarks each frame saw from
+    ``data`` (the run's logs), if given."""
     replay.add_landmarks(meshcat, scenario.landmarks)
     replay.add_frustum(meshcat, scenario.stereo, depth=1.2, path="camera")
     desired = np.array([X.translation() for X in s["X_WT_desired"]]).T
@@ -565,6 +586,10 @@ def _record_scene(meshcat, scenario, handles, s, states):
     replay.animate(meshcat, "tool_true", t[::step], s["X_WT"][::step])
     replay.animate(meshcat, "tool_estimate", t[::step],
                    s["X_WT_hat"][::step])
+    if data is not None and "landmarks_seen" in data:
+        # What the camera detected, frame by frame.
+        replay.add_detections(meshcat, scenario.landmarks)
+        replay.animate_detections(meshcat, *data["landmarks_seen"])
     if scenario.actuation.hydraulic:
         _record_cylinders(meshcat, scenario, handles, t[::step],
                           states[::step])
@@ -670,7 +695,7 @@ def _write_outputs(scenario, run, s, result, stage, meshcat, replay_file):
         if meshcat is not None and replay_file:
             steps.append(("replay.html", lambda: (
                 _record_scene(meshcat, scenario, handles, s,
-                              plant_states(handles, data)),
+                              plant_states(handles, data), data),
                 replay.write_replay(meshcat, stage / "replay.html"))))
     for name, step in steps:
         if not failed:

@@ -89,7 +89,7 @@ def _plausible(kind):
                                 "proprioceptive_compensated",
                                 "zhu_piedboeuf", "tanh",
                                 "return_line", "cavitation_floor",
-                                "bogus", ""])
+                                "point", "tag", "bogus", ""])
     if origin is list:
         (item,) = typing.get_args(kind)
         if typing.get_origin(item) is list:  # landmarks
