@@ -50,6 +50,11 @@ stereo:
   principal_point_px: [320.0, 240.0]
   baseline_m: 0.12
   tag_size_m: 0.16
+  visibility: tag
+  # A frame reaches the observer 60 ms after its capture (exposure,
+  # transfer, detection: 30-80 ms in a real pipeline [A], docs/camera.md),
+  # stamped with its capture time (docs/math.md §2.7).
+  latency_s: 0.06
   pixel_noise_px: 0.15
   disparity_noise_px: 0.2
   image_noise: {grey_sigma: 3.0, blur_px: 0.8}
