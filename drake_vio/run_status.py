@@ -118,14 +118,17 @@ class LimitsConfig:
     ``demand_fraction`` x its effort limit, for ``for_s`` seconds of the
     logged samples in all (0: a single sample).
 
-    The defaults leave the shipped scenarios (24 s peaks 0.34x-0.43x
-    speed, 0.26x-0.29x demand) a factor of 2.6 or more, and end the 4 Hz
-    jib on ``hydraulic`` (issue 30: the wrist's speed above 1.1x for
-    0.45 s of its 4 s, peak 2.8x) [A]."""
+    The defaults are the limits themselves, with 50 ms (five samples of
+    the 10 ms log) of slack for a single transient [A]: "ok" means within
+    the limits. They leave the shipped scenarios (24 s peaks 0.34x-0.43x
+    speed, 0.26x-0.29x demand) a factor of 2.3 or more, and end the 4 Hz
+    jib on ``hydraulic`` with the shipped gains (issue 30: the tilt's
+    torque demand above its limit for 0.1 s of its 4 s, peak 1.26x; the
+    wrist's speed 1.47x)."""
 
-    speed_fraction: float = 1.1
-    demand_fraction: float = 1.1
-    for_s: float = 0.1
+    speed_fraction: float = 1.0
+    demand_fraction: float = 1.0
+    for_s: float = 0.05
 
     def validate(self, prefix="limits"):
         for name in ("speed_fraction", "demand_fraction"):

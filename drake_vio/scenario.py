@@ -527,9 +527,25 @@ def _parse(text, source):
     if written:
         text = yaml.safe_dump(data, sort_keys=False)
     check_fields(data)
+    _check_huge_integers(data)
     if written:
         _check_moved(data, written)
     return text, data
+
+
+def _check_huge_integers(node, path=""):
+    """Raises ValueError naming the first integer too large for a float
+    (10**400 is an int to YAML; Drake's loader overflows converting it)."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            _check_huge_integers(value, f"{path}{key}.")
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            _check_huge_integers(value, f"{path}{i}.")
+    elif (isinstance(node, int) and not isinstance(node, bool)
+          and abs(node) > 1.7e308):
+        raise ValueError(f"{path.rstrip('.')} is too large (an integer of "
+                         f"{len(str(abs(node)))} digits)")
 
 
 def scenario_file(name):
@@ -575,7 +591,8 @@ def _load_scenario(filename, name, text, allow_long):
         try:
             scenario = yaml_load_typed(schema=Scenario, data=data,
                                        defaults=scenario)
-        except (RuntimeError, ValueError, TypeError) as e:
+        except (RuntimeError, ValueError, TypeError, OverflowError) as e:
+            # (OverflowError: an integer too large for a float field)
             raise ValueError(f"{source}: {str(e).splitlines()[0]}") from None
     return scenario.validate(allow_long=allow_long)
 

@@ -273,7 +273,7 @@ def test_payloads_build_or_fail_in_one_line(payload, flexible, compensated,
         assert "\n" not in message.strip(), message
         assert any(name in message for name in (
             "arm.payload", "arm.flexibility", "jib_compliance_error",
-            "scenario field")), message
+            "scenario field", "--scenario-text")), message
 
 
 def test_the_paper_defaults_form_a_scenario():

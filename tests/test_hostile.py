@@ -496,7 +496,11 @@ def test_every_file_of_a_run_and_a_sweep_parses_strictly(tmp_path):
                                progress=False, keep_failed=True)
     failed = _strict((tmp_path / "failed" / "metrics.json").read_text())
     assert failed["status"] == "diverged"
-    assert failed["non_finite"], failed.get("non_finite")
+    # (whether this run's figures hold NaN depends on how far it got
+    # before the speed rule ended it; the nulling itself is
+    # test_json_ready_replaces_every_non_finite_value's)
+    assert all(isinstance(name, str) for name in failed.get("non_finite",
+                                                            []))
     spec = _spec(tmp_path, samples=1, overrides={"duration": 1.5},
                  vary={"controller.k_d": {"choice": [1e308]}})
     with _thread_pool() as pool:
@@ -510,7 +514,7 @@ def test_every_file_of_a_run_and_a_sweep_parses_strictly(tmp_path):
         _strict(path.read_text())
     diverged = [_strict(p.read_text()) for p in
                 (tmp_path / "sweep" / "rows").glob("[0-9]*.json")]
-    assert any(row.get("non_finite") for row in diverged)
+    assert diverged and all(row["status"] == "diverged" for row in diverged)
 
 
 # --------------------------------------------------------------------------
@@ -550,6 +554,12 @@ EFFORT = np.array([1e4, 3e4, 2e4, 3e3, 3e3, 1.5e3])
 NAMES = ["slew", "lift", "tilt", "wrist_roll", "wrist_pitch", "wrist_yaw"]
 
 
+# The mechanism at a tolerance of 1.1x for 0.1 s (the defaults are the
+# limits themselves for 0.05 s: run_status.LimitsConfig).
+_TOLERANCE = LimitsConfig(speed_fraction=1.1, demand_fraction=1.1,
+                          for_s=0.1)
+
+
 def _vibration(peak, joint=4, seconds=4.0, hz=12.0, period=0.01):
     """A speed log: a joint vibrating at ``hz`` with ``peak`` x its
     limit, the others at rest."""
@@ -564,7 +574,7 @@ def test_a_vibration_beyond_the_limit_is_limits_exceeded():
     wrist vibrating at 2.8x (issue 30) spends 62 % of the time above
     1.1x (arcsin), far more than 0.1 s."""
     t, v = _vibration(2.8)
-    status = limits_status(LimitsConfig(), t, v, LIMIT, NAMES, t,
+    status = limits_status(_TOLERANCE, t, v, LIMIT, NAMES, t,
                            np.zeros_like(v), EFFORT)
     assert status.status == "limits_exceeded"
     assert "wrist_pitch joint's speed" in status.reason
@@ -580,10 +590,10 @@ def test_a_vibration_beyond_the_limit_is_limits_exceeded():
 
 def test_within_the_tolerance_or_briefly_beyond_is_ok():
     t, v = _vibration(1.05)  # inside the tolerance
-    assert limits_status(LimitsConfig(), t, v, LIMIT, NAMES, t,
+    assert limits_status(_TOLERANCE, t, v, LIMIT, NAMES, t,
                          np.zeros_like(v), EFFORT) is None
     t, v = _vibration(2.8, seconds=0.1)  # beyond it, for 0.06 s in all
-    assert limits_status(LimitsConfig(), t, v, LIMIT, NAMES, t,
+    assert limits_status(_TOLERANCE, t, v, LIMIT, NAMES, t,
                          np.zeros_like(v), EFFORT) is None
 
 
@@ -591,7 +601,7 @@ def test_a_torque_demand_beyond_its_limit_is_named():
     t = np.arange(0.0, 1.0, 0.01)
     torque = np.zeros((len(t), 6))
     torque[50:70, 1] = 1.5 * EFFORT[1]  # the lift, 0.2 s at 1.5x
-    status = limits_status(LimitsConfig(), t, np.zeros_like(torque), LIMIT,
+    status = limits_status(_TOLERANCE, t, np.zeros_like(torque), LIMIT,
                            NAMES, t, torque, EFFORT)
     assert status.status == "limits_exceeded"
     assert "lift joint's torque demand" in status.reason
@@ -622,8 +632,8 @@ def test_the_jib_beyond_the_hydraulics_ends_limits_exceeded(tmp_path):
     assert done.returncode == 2, done.stderr[-500:]
     line = done.stderr.strip().splitlines()[-1]
     assert "status limits_exceeded" in line
-    assert "wrist_pitch joint's speed" in line
-    assert "limits.speed_fraction" in line
+    assert "tilt joint's torque demand" in line
+    assert "limits.demand_fraction" in line
     assert not (tmp_path / "X").exists()
 
 

@@ -16,8 +16,12 @@ from drake_vio.simulate import write_results
 def test_the_replay_opens_on_the_workspace(tmp_path):
     # A short lap, so that the whole square is drawn (one the controller
     # follows: with 0.6 s a side it fell back to its hold, not_engaged).
+    # It drives the tilt joint at 2.4x its speed limit, which would end
+    # the run limits_exceeded: this test is about the replay, so the
+    # speed tolerance is raised for it.
     scenario = load_scenario(text=(
-        "{duration: 4.4, trajectory: {start_s: 1.2, seconds_per_side: 0.8}}"))
+        "{duration: 4.4, trajectory: {start_s: 1.2, seconds_per_side: 0.8},"
+        " limits: {speed_fraction: 3.0}}"))
     write_results(scenario, tmp_path / "run", meshcat=make_meshcat(),
                   progress=False)
     shot = tmp_path / "shot.png"

@@ -39,6 +39,8 @@ def test_scenario_yaml_reproduces_the_metrics(tmp_path):
 def test_provenance_and_a_folder_replaced_whole(tmp_path):
     out = tmp_path / "run"
     out.mkdir()
+    # an older run's folder (a run replaces only a run's own folder)
+    (out / "metrics.json").write_text('{"status": "ok"}')
     (out / "replay.html").write_text("an older run's replay")
     write_results(load_scenario(text="{duration: 0.3}"), out,
                   progress=False)
