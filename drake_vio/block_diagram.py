@@ -9,15 +9,14 @@ the SHA-256 of that text in a comment, so a test can check that the
 committed ``diagrams/closed_loop.svg`` matches the code without Graphviz.
 """
 
-import contextlib
 import hashlib
-import os
 import re
 import shutil
 import subprocess
 from pathlib import Path
 
 from drake_vio.diagram import build_closed_loop
+from drake_vio.report.output import write_atomic
 from drake_vio.scenario import load_scenario
 
 DIAGRAM_DIR = Path(__file__).resolve().parents[1] / "diagrams"
@@ -88,25 +87,11 @@ def write_block_diagram(out, scenario_name="realistic"):
                          "x.dot writes the DOT text without it")
     dot = closed_loop_dot(load_scenario(name=scenario_name))
     if suffix == ".dot":
-        _write_whole(out, dot)
+        write_atomic(out, dot)
         return
     svg = subprocess.run([dot_binary, "-Tsvg"], input=dot, text=True,
                          capture_output=True, check=True).stdout
     marker = f"<!-- {_MARK}{dot_digest(dot)} -->\n"
     svg = svg.replace("<svg", marker + "<svg", 1)
-    _write_whole(out, svg)
-    _write_whole(out.with_suffix(".dot"), dot)
-
-
-def _write_whole(path, text):
-    """``path`` replaced by ``text`` at once: written beside it, then
-    renamed over it (a rename replaces a symbolic link, never its
-    target)."""
-    temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        temporary.write_text(text, encoding="utf-8")
-        os.replace(temporary, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            temporary.unlink()
-        raise
+    write_atomic(out, svg)
+    write_atomic(out.with_suffix(".dot"), dot)

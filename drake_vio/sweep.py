@@ -51,7 +51,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from drake_vio.report.output import LOCK_NAME, json_ready, strict_dumps
+from drake_vio.report.output import (
+    LOCK_NAME,
+    json_ready,
+    strict_dumps,
+    write_atomic,
+)
 from drake_vio.scenario import (
     RUNTIME,
     SCENARIO_DIR,
@@ -1064,19 +1069,6 @@ def _columns(spec, rows):
     return first + rest
 
 
-def _write_atomic(path, text):
-    """``path`` replaced whole by ``text`` (no partial file is left, even
-    when interrupted)."""
-    temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        temporary.write_text(text, encoding="utf-8")
-        os.replace(temporary, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            temporary.unlink()
-        raise
-
-
 def write_table(spec, rows, out, summary):
     """runs.csv, summary.json, summary.png and samples/<i>.yaml of the
     failed samples, each file replaced whole."""
@@ -1095,13 +1087,13 @@ def write_table(spec, rows, out, summary):
                 text = dump_scenario(sample_scenario(spec, r["index"]))
             except ValueError as e:
                 text = f"# sample {r['index']} does not load: {e}\n"
-            _write_atomic(samples / f"{r['index']}.yaml", text)
+            write_atomic(samples / f"{r['index']}.yaml", text)
     from drake_vio.report.figures import sweep_figure
     temporary = out / f".summary.png.tmp-{os.getpid()}.png"
     sweep_figure(rows, summary, temporary)
     os.replace(temporary, out / "summary.png")
-    _write_atomic(out / "summary.json", strict_dumps(summary, indent=2))
-    _write_atomic(out / "runs.csv", buffer.getvalue())
+    write_atomic(out / "summary.json", strict_dumps(summary, indent=2))
+    write_atomic(out / "runs.csv", buffer.getvalue())
 
 
 def _progress(done, total, failed, started, file=sys.stderr):
@@ -1285,12 +1277,12 @@ def _run_locked(spec, out, jobs, scheduler, progress, progress_every, pool):
         for row in stream:
             if not marker.exists():  # the first row: nothing written before
                 rows_dir.mkdir(parents=True, exist_ok=True)
-                _write_atomic(rows_dir / "state.json", strict_dumps(
+                write_atomic(rows_dir / "state.json", strict_dumps(
                     {**spec.state(), "digest": digest,
                      "scenario_file": spec.scenario_file,
                      "spec_source": spec.source}, indent=2))
-                _write_atomic(marker, digest + "\n")
-            _write_atomic(rows_dir / f"{row['index']}.json",
+                write_atomic(marker, digest + "\n")
+            write_atomic(rows_dir / f"{row['index']}.json",
                           strict_dumps(row))
             rows[row["index"]] = row
             failed += not row["success"]

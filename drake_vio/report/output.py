@@ -203,3 +203,18 @@ def with_null_reasons(metrics):
             f"{len(names)} value(s) were NaN or infinite and are null: "
             f"{', '.join(names[:5])}{' …' if len(names) > 5 else ''}")
     return clean
+
+
+def write_atomic(path, text):
+    """``path`` replaced whole by ``text``: written beside it, then renamed
+    over it, so no partial file is left, even when interrupted (a rename
+    replaces a symbolic link, never its target)."""
+    path = Path(path)
+    temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        temporary.write_text(text, encoding="utf-8")
+        os.replace(temporary, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            temporary.unlink()
+        raise
