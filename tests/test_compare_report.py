@@ -105,8 +105,8 @@ def test_the_headline_names_only_what_the_experiment_has():
             check_cells=False)
 
 
-@pytest.mark.parametrize("name", ["calibration", "estimators", "hydraulic",
-                                  "sensor_envelope"])
+@pytest.mark.parametrize("name", sorted(
+    p.stem for p in compare.EXPERIMENT_DIR.glob("*.yaml")))
 def test_every_shipped_experiment_has_a_headline(name):
     path = compare.EXPERIMENT_DIR / f"{name}.yaml"
     experiment = parse_experiment(yaml.safe_load(path.read_text("utf-8")),

@@ -45,6 +45,13 @@ methods:
   vi_hybrid: {}
   proprioceptive: {loop: {feedback: proprioceptive}}
   joint_space_ik: {loop: {controller_law: joint_space_ik}}
+# The report's claim (docs/compare.md, "The headline"): the paper's scheme
+# against the schemes that take the pose from the encoders, for each
+# camera model, latency and machine.
+headline:
+  method: vi_hybrid
+  against: [proprioceptive, joint_space_ik]
+  metric: tracking_position
 conditions:
   rigid_point_0ms:
     group: rigid, latency 0 ms

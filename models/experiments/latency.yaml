@@ -17,6 +17,12 @@ methods:
   imu_buffer: {}
   no_buffer:
     observer: {replay_imu: false}
+# The report's claim (docs/compare.md, "The headline"): what the IMU
+# buffer saves in the estimate at each latency.
+headline:
+  method: imu_buffer
+  against: no_buffer
+  metric: estimate_position
 conditions:
   L0: {group: latency, level: 0, overrides: {stereo: {latency_s: 0.0}}}
   L20: {group: latency, level: 20, overrides: {stereo: {latency_s: 0.02}}}
