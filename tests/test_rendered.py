@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from pupil_apriltags import Detector
 from pydrake.geometry import (
     Box,
     GeometryInstance,
@@ -55,7 +54,7 @@ def test_the_tag_images_decode_to_their_ids(tag_id):
     big = np.kron(image, np.ones((12, 12), np.uint8))
     canvas = np.full((200, 200), 255, np.uint8)
     canvas[40:160, 40:160] = big
-    (found,) = Detector(families="tag36h11",
+    (found,) = tags.make_detector(families="tag36h11",
                         quad_decimate=1.0).detect(canvas)
     assert found.tag_id == tag_id and found.hamming == 0
 
@@ -70,7 +69,7 @@ def test_the_detector_reports_pixel_edges_at_integers():
     canvas = np.full((200, 200), 255, np.uint8)
     canvas[40:160, 40:160] = big  # the black square: pixels 52..147
     for decimate in (1.0, rendered.QUAD_DECIMATE):
-        (found,) = Detector(families="tag36h11",
+        (found,) = tags.make_detector(families="tag36h11",
                             quad_decimate=decimate).detect(canvas)
         edges = np.sort(np.unique(np.round(found.corners, 3)))
         assert edges == pytest.approx([52.0, 148.0], abs=0.15), edges
@@ -289,7 +288,7 @@ def test_apriltag_corners_match_the_exact_projection_at_1_to_3_m():
     landmarks = np.array([[0.0, 0.0, 0.0], [0.3, 0.1, 0.0],
                           [-0.3, -0.2, 0.0]])
     render = _scene(config, landmarks)
-    detector = Detector(families="tag36h11",
+    detector = tags.make_detector(families="tag36h11",
                         quad_decimate=rendered.QUAD_DECIMATE)
     corners_W = tags.black_square_corners_W(landmarks, config.tag_size_m)
     rng = np.random.default_rng(7)

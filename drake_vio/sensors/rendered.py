@@ -273,7 +273,6 @@ class TagStereoDetector(LeafSystem):
     def __init__(self, camera_body_index, X_BC, imu_body_index, X_BS,
                  landmarks_W, config: StereoConfig, miscalibration=None):
         super().__init__()
-        from pupil_apriltags import Detector
 
         self._p_W = validate_landmarks(landmarks_W)
         n = self._n = self._p_W.shape[0]
@@ -287,8 +286,8 @@ class TagStereoDetector(LeafSystem):
                                 else RigidTransform(miscalibration))
         self._corners_W = tags.black_square_corners_W(self._p_W,
                                                       config.tag_size_m)
-        self._detector = Detector(families=tags.FAMILY, nthreads=1,
-                                  quad_decimate=QUAD_DECIMATE)
+        self._detector = tags.make_detector(
+            families=tags.FAMILY, nthreads=1, quad_decimate=QUAD_DECIMATE)
         image = AbstractValue.Make(ImageRgba8U())
         self._left = self.DeclareAbstractInputPort("left_image", image)
         self._right = self.DeclareAbstractInputPort("right_image",

@@ -56,14 +56,39 @@ LABEL_BASE = 100
 tags apart from the arm, whose labels the plant assigns)."""
 
 
+def make_detector(**params):
+    """A ``pupil_apriltags.Detector`` of ``params`` that frees itself in a
+    safe order. The package's own ``__del__`` destroys the tag families
+    first and then the detector, whose destructor reads each family's
+    decode table (AprilTag 3's ``apriltag_detector_clear_families``): a
+    use-after-free that crashed a test process now and then. This one
+    destroys the detector first, then the families."""
+    from pupil_apriltags import Detector
+
+    class _Detector(Detector):
+        def __del__(self):
+            pointer = getattr(self, "tag_detector_ptr", None)
+            if pointer is None:
+                return
+            self.tag_detector_ptr = None
+            self.libc.apriltag_detector_destroy.restype = None
+            self.libc.apriltag_detector_destroy(pointer)
+            for family, tf in self.tag_families.items():
+                destroy = getattr(self.libc, f"{family}_destroy")
+                destroy.restype = None
+                destroy(tf)
+            self.tag_families = {}
+
+    return _Detector(**params)
+
+
 @cache
 def _library():
     """The AprilTag 3 library the detector loads (its ``libc``), with the
     generator's signatures declared."""
-    from pupil_apriltags import Detector
     from pupil_apriltags.bindings import _ApriltagFamily
 
-    lib = Detector(families=FAMILY).libc
+    lib = make_detector(families=FAMILY).libc
     lib.tag36h11_create.restype = ctypes.POINTER(_ApriltagFamily)
     lib.tag36h11_destroy.argtypes = [ctypes.POINTER(_ApriltagFamily)]
     return lib
