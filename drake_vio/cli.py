@@ -263,6 +263,19 @@ def _demo_parser(commands, name, default_out, help_text):
     return demo
 
 
+def _scenario_flags(parser):
+    """The flags that choose a scenario (``scenario.load_scenario``'s
+    arguments): --scenario, --scenario-name, --scenario-text."""
+    parser.add_argument("--scenario", default=None, metavar="FILE",
+                        help="scenario YAML file")
+    parser.add_argument("--scenario-name", default=None, metavar="NAME",
+                        help="built-in scenario in models/scenarios "
+                             "(default: paper)")
+    parser.add_argument("--scenario-text", default=None, metavar="YAML",
+                        help="YAML merged over the scenario, e.g. "
+                             "'controller: {hybrid: false}'")
+
+
 def make_parser():
     parser = argparse.ArgumentParser(
         prog="drake-vio",
@@ -275,14 +288,7 @@ def make_parser():
         "simulate",
         help="run the paper's closed-loop experiment (a scenario) and write "
              "its results")
-    sim.add_argument("--scenario", default=None, metavar="FILE",
-                     help="scenario YAML file")
-    sim.add_argument("--scenario-name", default=None, metavar="NAME",
-                     help="built-in scenario in models/scenarios (default: "
-                          "paper)")
-    sim.add_argument("--scenario-text", default=None, metavar="YAML",
-                     help="YAML merged over the scenario, e.g. "
-                          "'controller: {hybrid: false}'")
+    _scenario_flags(sim)
     sim.add_argument("--out", default="results/paper",
                      help="output folder (default: %(default)s)")
     sim.add_argument("--meshcat", action="store_true",
@@ -300,12 +306,7 @@ def make_parser():
         "modes",
         help="the plant's coupled modes at the start pose, no controller "
              "(oil columns, jib): Hz, damping, shapes by joint")
-    modes.add_argument("--scenario", default=None, metavar="FILE",
-                       help="scenario YAML file")
-    modes.add_argument("--scenario-name", default=None, metavar="NAME",
-                       help="built-in scenario (default: paper)")
-    modes.add_argument("--scenario-text", default=None, metavar="YAML",
-                       help="YAML merged over the scenario")
+    _scenario_flags(modes)
     modes.set_defaults(func=_modes)
 
     sweep = commands.add_parser(

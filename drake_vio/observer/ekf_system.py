@@ -329,25 +329,16 @@ class InvariantEkfObserver(LeafSystem):
                 frame_time = t_c
                 t_c = None
         if t_c is not None and t_c <= now:
-            geometry, index, y, Sigma = self._frame(context)
-            points = self._p_W[index]
             if t_c > t:  # (else the frame is from this tick's start)
                 R, v, p, P = ekf.propagate(R, v, p, bias, P, gyro, accel,
                                            self._g, t_c - t, self._Q_c)
                 t = t_c
-            if not initialized and geometry is not None:
-                R, p = reference.kabsch(points, y, geometry.weights)
-                P = ekf.initial_covariance(self._settings, v, p)
-                initialized = True
-                residual = self._residual(R, p, points, y)
-            elif initialized and index.size:
-                R, v, p, bias, P, _ = ekf.update(R, v, p, bias, P, points,
-                                                 y, Sigma)
-                R = project_to_so3(R)
-                residual = self._residual(R, p, points, y)
-            if initialized and index.size:
-                normalized = reference.normalized_residual(
-                    R, p, points, y, Sigma, self._residual_floor)
+            R, v, p, bias, P, initialized, new_residual, new_normalized = \
+                self._apply_frame(context, R, v, p, bias, P, initialized)
+            if new_residual is not None:
+                residual = new_residual
+            if new_normalized is not None:
+                normalized = new_normalized
             frame_time = t_c
         if now > t:
             if self._replay:  # (copies: R and P may view the state)
