@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from scenario_runs import start_simulate
 
 from drake_vio import cli, simulate, sweep
 from drake_vio.report.output import (
@@ -222,16 +223,8 @@ def test_a_blow_up_is_diverged_not_lost_landmarks():
 
 
 def _paced_run(tmp_path, signum):
-    process = subprocess.Popen(
-        [sys.executable, "-m", "drake_vio.cli", "simulate", "--no-replay",
-         "--out", "X", "--scenario-text",
-         "{duration: 2, simulator: {target_realtime_rate: 0.05}}"],
-        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True)
-    deadline = time.time() + 120
-    while not list(tmp_path.glob(".X.partial-*")):  # the run has started
-        assert time.time() < deadline and process.poll() is None
-        time.sleep(0.1)
+    process = start_simulate(
+        tmp_path, "{duration: 2, simulator: {target_realtime_rate: 0.05}}")
     time.sleep(1.5)  # inside the paced run (2 s take 40 s)
     sent = time.monotonic()
     process.send_signal(signum)

@@ -8,6 +8,7 @@ import sys
 import time
 
 import pytest
+from scenario_runs import start_simulate
 
 from drake_vio import cli
 
@@ -104,15 +105,7 @@ def test_a_file_with_only_a_duration_runs(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
 def test_a_signal_leaves_no_staging_folder(tmp_path, signum):
-    process = subprocess.Popen(
-        [sys.executable, "-m", "drake_vio.cli", "simulate", "--no-replay",
-         "--out", "X", "--scenario-text", "{duration: 60.0}"],
-        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True)
-    deadline = time.time() + 120
-    while not list(tmp_path.glob(".X.partial-*")):  # the run has started
-        assert time.time() < deadline and process.poll() is None
-        time.sleep(0.1)
+    process = start_simulate(tmp_path, "{duration: 60.0}")
     time.sleep(1.0)
     process.send_signal(signum)
     _, err = process.communicate(timeout=120)
