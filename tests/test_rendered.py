@@ -26,7 +26,7 @@ from drake_vio.arm import solve_tool_pose_ik
 from drake_vio.diagram import build_closed_loop
 from drake_vio.scenario import load_scenario
 from drake_vio.sensors import rendered, tags
-from drake_vio.sensors.stereo import StereoConfig
+from drake_vio.sensors.stereo import StereoConfig, arm_occluders, tag_visible
 from drake_vio.simulate import metrics, series, simulate
 from drake_vio.validation import ScenarioError
 
@@ -349,10 +349,12 @@ def _geometric_visible(loop, context, config, landmarks, white_border):
 @pytest.mark.slow
 def test_the_decoded_set_agrees_with_the_geometric_rule():
     """On poses sampled along realistic_rendered's lap (joints perturbed
-    by up to 0.08 rad), the tags decoded in both images and the tags whole
-    in both images and unhidden by the arm agree in >= 95 % of (pose,
-    landmark) pairs; the arm hides some tag in some pose (the occlusion
-    is real)."""
+    by up to 0.08 rad), the tags decoded in both images agree in >= 95 %
+    of (pose, landmark) pairs with the tags whole in both images and
+    unhidden by the arm in a label render, and with the projected model's
+    ``visibility: tag`` rule (``stereo.tag_visible`` with the arm's boxes,
+    what the projected sensor counts); the arm hides some tag in some
+    pose (the occlusion is real)."""
     scenario = load_scenario(name=RENDERED)
     loop = build_closed_loop(scenario, log=False)
     config, landmarks = scenario.stereo, np.array(scenario.landmarks)
@@ -360,8 +362,11 @@ def test_the_decoded_set_agrees_with_the_geometric_rule():
     plant, arm = loop.plant, loop.arm
     plant_context = plant.GetMyMutableContextFromRoot(context)
     detector = loop.stereo.detector
+    occluders = arm_occluders(
+        plant, arm.model_instance, arm.camera_frame,
+        [[0.0, 0.0, 0.0], [config.baseline_m, 0.0, 0.0]])
     rng = np.random.default_rng(3)
-    agree = total = hidden = 0
+    agree = agree_projected = total = hidden = 0
     q = loop.q0
     for t in np.linspace(0.0, 23.0, 12):
         q = solve_tool_pose_ik(plant, arm, loop.trajectory.motion(t)[0], q)
@@ -378,12 +383,18 @@ def test_the_decoded_set_agrees_with_the_geometric_rule():
             for c in loop.stereo.cameras)
         _, decoded, _, _ = detector.measure(left, right, X_WC, X_WS)
         agree += int((decoded == geometric).sum())
+        poses = plant.get_body_poses_output_port().Eval(plant_context)
+        projected = tag_visible(landmarks, X_WC, config, [
+            (poses[body].multiply(X_BG), half)
+            for body, X_BG, half in occluders])
+        agree_projected += int((decoded == projected).sum())
         total += len(landmarks)
         inside = rendered.tag_inside_images(
             X_WC, X_WC.multiply(RigidTransform([config.baseline_m, 0, 0])),
             landmarks, config)
         hidden += int((inside & ~geometric).sum())
     assert agree / total >= 0.95, (agree, total)
+    assert agree_projected / total >= 0.95, (agree_projected, total)
     assert hidden > 0
 
 

@@ -74,7 +74,8 @@ def _attitude_innovation(R, C, h):
                  - (r3 * c2 + r4 * c5 + r5 * c8)))
 
 
-def flow(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
+def flow(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity,
+         age=0.0):
     """The observer's 20 state derivatives: ``reference.flow`` (§2.3) for
     X̂ = (q̂, v̂, p̂) with the statistics (C, s) now, then the IMU
     increments (Δq, Δv, Δp) of ``reference.predict_measurements``:
@@ -84,6 +85,10 @@ def flow(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
     = ½k_R((R̂C)ᵀ − R̂C) = hat(δ) (M3 is symmetric); the quaternion
     follows dq̂/dt = ½ (0, δ) ⊗ q̂ + ½ q̂ ⊗ (0, ω).
     ``C`` None = IMU-only propagation (no valid landmark geometry).
+    ``age`` > 0: the frame was captured that long ago and its innovation
+    is applied at its capture time, carried to now (``carried_innovation``;
+    docs/math.md §2.7), which adds −age δ×g to dv̂/dt and
+    age k_v2 ē − ½age² δ×g to dp̂/dt.
 
     Returns:
         list of 20 floats.
@@ -110,6 +115,12 @@ def flow(x, gyro, accel, C, s, k_c, p_c, k_R, k_v2, k_p, gravity):
         out_p[1] += x12 * o2 - x01 * o0 + k_p * e1
         out_p[2] += k_p * e2 - x02 * o0 - x12 * o1
         delta = (-x12, x02, -x01)
+        if age:
+            turn = cross(delta, gravity)
+            half = 0.5 * age * age
+            for i, e in enumerate((e0, e1, e2)):
+                out_v[i] -= age * turn[i]
+                out_p[i] += age * k_v2 * e - half * turn[i]
     d0, d1, d2, d3, d4, d5, d6, d7, d8 = D
     return (_quaternion_rate(x[0:4], gyro, delta) + out_v + out_p
             + _quaternion_rate(x[10:14], gyro, ZERO3)
@@ -223,6 +234,19 @@ def innovation(R, p, C, s, k_c, p_c, k_R, k_v2, k_p):
     turn = cross(delta, p_c)
     return (delta, tuple(k_v2 * e for e in e_bar),
             tuple(k_p * e_bar[i] - turn[i] for i in range(3)))
+
+
+def carried_innovation(delta, gravity, age):
+    """The innovation (δ, Δ_v, Δ_p) of a frame captured ``age`` ago,
+    applied at its capture time and carried to now by the estimate's flow
+    (docs/math.md §2.7): a world-frame correction at t_c moves X̂(t) by
+    (δ, Δ_v − age δ×g, Δ_p + age Δ_v − ½age² δ×g), the IMU's part of the
+    flow acting on the other side."""
+    d_R, d_v, d_p = delta
+    turn = cross(d_R, gravity)
+    half = 0.5 * age * age
+    return (d_R, tuple(d_v[i] - age * turn[i] for i in range(3)),
+            tuple(d_p[i] + age * d_v[i] - half * turn[i] for i in range(3)))
 
 
 def _exp_coefficients(t2):

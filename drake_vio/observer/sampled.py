@@ -408,7 +408,9 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
         if self._schedule is not None and before.settled and not jumped:
             k_R = self._schedule.k_R
         X, increments = self._step(frame, X, statistics, increments, gyro,
-                                   accel, now - start, k_R)
+                                   accel, now - start, k_R,
+                                   tau if self._replay and tau > 0.0
+                                   else 0.0)
         if not math.isfinite(sum(X[0]) + sum(X[1]) + sum(X[2])):
             raise RuntimeError(
                 f"SampledHybridObserver: the estimate became non-finite at "
@@ -480,11 +482,13 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
                                       last_q=last_q)
 
     def _step(self, frame, X, statistics, increments, gyro, accel, dt,
-              k_R):
+              k_R, age=0.0):
         """Job 4: X ← expm(dt (G + Δ)) X expm(dt U) and the increments
         Γ ← Γ expm(dt U) (``kernel.exact_step``, ``kernel.
         increment_step``), Δ the innovation of ``statistics`` at the
-        attitude gain k_R (none without a usable frame); nothing for
+        attitude gain k_R (none without a usable frame), for a frame
+        captured ``age`` > 0 before the step applied at its capture time
+        (``kernel.carried_innovation``; docs/math.md §2.7); nothing for
         dt = 0. Returns (X, increments)."""
         if not dt > 0.0:
             return X, increments
@@ -496,6 +500,9 @@ class SampledHybridObserver(HeldFrameMixin, LeafSystem):
             C, s = statistics
             delta = kernel.innovation(X[0], X[2], C, s, k_c, p_c, k_R,
                                       self._gains.k_v2, self._gains.k_p)
+            if age:
+                delta = kernel.carried_innovation(delta, self._g_floats,
+                                                  age)
         factor = kernel.imu_factor(gyro, accel, dt)
         X = kernel.exact_step(*X, factor, delta, self._g_floats, dt)
         return X, kernel.increment_step(*increments, factor, dt)

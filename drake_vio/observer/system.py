@@ -551,7 +551,10 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
         """docs/math.md §2.3 and the IMU increments (``kernel.flow``)."""
         x = context.get_continuous_state_vector().CopyToVector().tolist()
         gyro, accel = self._imu(context)
-        geometry, C, s, _ = self._now_cache.Eval(context)
+        geometry, C, s, increments = self._now_cache.Eval(context)
+        # A late frame's innovation is applied at its capture time.
+        age = (increments[0] if self._replay and increments is not None
+               else 0.0)
         if geometry is None:
             k_c = p_c = None
         else:
@@ -562,7 +565,7 @@ class HybridObserver(HeldFrameMixin, LeafSystem):
             k_R = self._schedule.k_R
         derivatives.get_mutable_vector().SetFromVector(kernel.flow(
             x, gyro, accel, C, s, k_c, p_c, k_R,
-            self._gains.k_v2, self._gains.k_p, self._g_floats))
+            self._gains.k_v2, self._gains.k_p, self._g_floats, age))
 
     def DoGetWitnessFunctions(self, context):
         return [self._witness]

@@ -33,6 +33,7 @@ from pydrake.systems.primitives import RandomSource
 
 from drake_vio.arm import add_hydraulic_arm
 from drake_vio.landmarks import validate_landmarks
+from drake_vio.sensors.tags import BLACK_CELLS, TOTAL_CELLS
 from drake_vio.validation import (
     require_nonnegative,
     require_positive,
@@ -295,15 +296,17 @@ def segments_blocked(starts, ends, boxes):
 
 def tag_visible(p_W, X_WC, config: StereoConfig, boxes=()):
     """The ``visibility: tag`` rule: a landmark is seen when its tag
-    (``tag_corners``) faces the camera, its four corners are inside both
-    images (``project``) and no box of ``boxes`` (the arm's geometry,
-    ``arm_occluders``) cuts a line of sight from either camera's centre
-    to a corner.
+    (``tag_corners``, with the one-cell white border the detector needs
+    around the black square: ``tags.TOTAL_CELLS / tags.BLACK_CELLS`` of
+    ``tag_size_m`` across) faces the camera, its four outer corners are
+    inside both images (``project``) and no box of ``boxes`` (the arm's
+    geometry, ``arm_occluders``) cuts a line of sight from either camera's
+    centre to one of them (docs/camera.md, "The projected model's rule").
 
     Returns:
         bool n-vector.
     """
-    corners = tag_corners(p_W, config.tag_size_m)
+    corners = tag_corners(p_W, config.tag_size_m * TOTAL_CELLS / BLACK_CELLS)
     n = corners.shape[0]
     flat = corners.reshape(-1, 3)
     p_C = (flat - X_WC.translation()) @ X_WC.rotation().matrix()
