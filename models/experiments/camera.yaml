@@ -12,8 +12,10 @@
 # disparity noise are the rendered model's assumed 0.15 / 0.2 px. Groups:
 # the rigid hydraulic arm and the 4 Hz jib (with hydraulic.yaml's jib
 # gains), each at latency 0 and 60 ms (stereo.latency_s).
-# stereo.visibility and stereo.latency_s come with the latency / layout
-# branch of issue 29: this file loads once both branches are merged.
+# The encoders' schemes are the plain encoders, the joint-space baseline
+# and, on the jib, the encoders with the sag compensated from the tilt
+# pressures (proprioceptive_compensated, docs/arm.md §7; on a rigid arm it
+# is the plain encoders, so the rigid conditions leave it out).
 # A rendered hydraulic run costs about 3x a projected one: 3 seeds.
 scenario: hydraulic
 seeds: 3
@@ -45,25 +47,29 @@ methods:
   vi_hybrid: {}
   proprioceptive: {loop: {feedback: proprioceptive}}
   joint_space_ik: {loop: {controller_law: joint_space_ik}}
+  proprioceptive_compensated: {loop: {feedback: proprioceptive_compensated}}
 # The report's claim (docs/compare.md, "The headline"): the paper's scheme
 # against the schemes that take the pose from the encoders, for each
 # camera model, latency and machine.
 headline:
   method: vi_hybrid
-  against: [proprioceptive, joint_space_ik]
+  against: [proprioceptive, joint_space_ik, proprioceptive_compensated]
   metric: tracking_position
 conditions:
   rigid_point_0ms:
+    methods: &rigid [vi_hybrid, proprioceptive, joint_space_ik]
     group: rigid, latency 0 ms
     level: 0.0
     overrides:
       stereo: {model: projected, visibility: point, latency_s: 0.0}
   rigid_tag_0ms:
+    methods: *rigid
     group: rigid, latency 0 ms
     level: 1.0
     overrides:
       stereo: {model: projected, visibility: tag, latency_s: 0.0}
   rigid_rendered_0ms:
+    methods: *rigid
     group: rigid, latency 0 ms
     level: 2.0
     overrides:
@@ -71,16 +77,19 @@ conditions:
         {model: rendered, visibility: tag, latency_s: 0.0,
          image_noise: {grey_sigma: 3.0, blur_px: 0.8}}
   rigid_point_60ms:
+    methods: *rigid
     group: rigid, latency 60 ms
     level: 0.0
     overrides:
       stereo: {model: projected, visibility: point, latency_s: 0.06}
   rigid_tag_60ms:
+    methods: *rigid
     group: rigid, latency 60 ms
     level: 1.0
     overrides:
       stereo: {model: projected, visibility: tag, latency_s: 0.06}
   rigid_rendered_60ms:
+    methods: *rigid
     group: rigid, latency 60 ms
     level: 2.0
     overrides:
