@@ -10,6 +10,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram
 from pydrake.systems.primitives import (
+    Adder,
     FirstOrderLowPassFilter,
     VectorLogSink,
     ZeroOrderHold,
@@ -23,6 +24,7 @@ from drake_vio.controller.encoder_pose import EncoderPose
 from drake_vio.controller.integral import TaskSpaceIntegral
 from drake_vio.controller.joint_space import JointSpaceIkController
 from drake_vio.controller.system import HybridTaskSpaceController
+from drake_vio.controller.weighing import PayloadWeighing
 from drake_vio.friction import Friction
 from drake_vio.jib import JibCompliance
 from drake_vio.observer.ekf_system import InvariantEkfObserver
@@ -92,6 +94,13 @@ class ClosedLoop:
             and tilt limits are lifted (docs/hydraulics.md §10).
         pressure_filter: The compensated encoder scheme's filter of the
             tilt pressures, or None (docs/arm.md §7).
+        payload_weighing: The load weighed at rest and its torque
+            (``loop.calibration.payload_weighed``), or None (docs/arm.md
+            §6).
+        torque_demand: With a weighed load, the sum of the controller's
+            demand and the load's torque, what the actuation receives (its
+            output is the run's torque demand); None: the controller's
+            demand goes to the actuation as it is.
     """
 
     diagram: Diagram
@@ -121,6 +130,8 @@ class ClosedLoop:
     rotary_actuators: FirstOrderLowPassFilter | None
     effort_limit_nm: np.ndarray | None = None
     pressure_filter: FirstOrderLowPassFilter | None = None
+    payload_weighing: PayloadWeighing | None = None
+    torque_demand: Adder | None = None
 
     @property
     def cylinders(self) -> tuple[HydraulicCylinder, ...]:

@@ -75,6 +75,7 @@ from drake_vio.controller.model import make_controller_plant
 from drake_vio.controller.system import (
     HybridTaskSpaceController,
 )
+from drake_vio.controller.weighing import PayloadWeighing
 from drake_vio.friction import Friction, FrictionParams, default_friction
 from drake_vio.jib import (
     add_flexible_hydraulic_arm,
@@ -444,11 +445,31 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         demand = hold.get_output_port()
     hydraulic_logs = {}
     lift_cylinder = tilt_cylinder = actuator_controller = None
-    rotary_actuators = pressure_filter = None
+    rotary_actuators = pressure_filter = weighing = demand_sum = None
+    if calibration.payload_weighed:
+        # The load weighed at rest, its gravity added to the demand
+        # (docs/arm.md §6).
+        weighing = builder.AddNamedSystem("payload_weighing", PayloadWeighing(
+            controller_plant, controller_arm,
+            [(name, CylinderModel(scenario.actuation, name))
+             for name in CYLINDER_JOINTS], 1.0 / scenario.controller.rate_hz,
+            joint_offsets=joint_offsets))
+        demand_sum = builder.AddNamedSystem("torque_demand", Adder(
+            2, plant.num_actuators()))
+        builder.Connect(demand, demand_sum.get_input_port(0))
+        builder.Connect(weighing.GetOutputPort("torque"),
+                        demand_sum.get_input_port(1))
+        builder.Connect(encoders.GetOutputPort("joint_state"),
+                        weighing.GetInputPort("joint_state"))
+        demand = demand_sum.get_output_port()
     if scenario.actuation.hydraulic:
         (hydraulic_logs, (lift_cylinder, tilt_cylinder), actuator_controller,
          rotary_actuators, measured) = _add_hydraulic_actuation(
             builder, scenario, plant, state, demand, encoders)
+        if weighing is not None:
+            builder.Connect(measured, weighing.GetInputPort("pressures"))
+            hydraulic_logs["payload_weighed_kg"] = weighing.GetOutputPort(
+                "payload_kg")
         if isinstance(encoder_pose, CompensatedEncoderPose):
             pressure_filter = _filtered_tilt_pressures(builder, measured)
             builder.Connect(pressure_filter.get_output_port(),
@@ -468,7 +489,7 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
                     observer.GetOutputPort("normalized_residual")})
         if rendered:
             ports["stereo_stats"] = stereo.GetOutputPort("frame_stats")
-        ports.update({"torque": torque,
+        ports.update({"torque": torque if demand_sum is None else demand,
                       "controller_mode": controller.GetOutputPort("mode"),
                       "sigma_min": controller.GetOutputPort("sigma_min"),
                       **hydraulic_logs, **jib_logs})
@@ -496,7 +517,8 @@ def _build_closed_loop(scenario, visualize, log, geometry, estimation=True,
         estimate_in_loop=estimate_in_loop, lift_cylinder=lift_cylinder,
         tilt_cylinder=tilt_cylinder, actuator_controller=actuator_controller,
         rotary_actuators=rotary_actuators, effort_limit_nm=effort_limits,
-        pressure_filter=pressure_filter)
+        pressure_filter=pressure_filter, payload_weighing=weighing,
+        torque_demand=demand_sum)
 
 
 def _split_state(builder, plant, arm, state):

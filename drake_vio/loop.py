@@ -12,8 +12,7 @@ diagram decided (a constructor argument, a port connection).
   ``hybrid`` = the hybrid observer of docs/math.md §2 (the default);
   ``flow_only`` = the same observer without its jumps (for comparisons);
   ``invariant_ekf`` = the right-invariant EKF (docs/invariant_ekf.md),
-  with its settings in ``observer.ekf``. Was ``observer.kind`` (and before
-  that ``observer.hybrid: true | false``).
+  with its settings in ``observer.ekf``.
 * ``observer_form``: ``continuous`` = the HybridObserver, which integrates
   the flow of docs/math.md §2.3 and jumps through a witness function (the
   default; the paper's form); ``sampled`` = the same observer as one
@@ -27,7 +26,7 @@ diagram decided (a constructor argument, a port connection).
   user would write (``controller.joint_space.JointSpaceIkController``: an
   IK spline and Drake's InverseDynamicsController on the encoders; it
   reads ``controller.k_c``, ``k_d`` and the friction fields, and no
-  estimate). Was ``controller.law``.
+  estimate).
 * ``feedback``: where the pose the task-space law acts on comes from
   (``FEEDBACKS``): ``visual_inertial`` = the estimator's estimate (the
   paper's scheme; the default); ``proprioceptive`` = the encoders through
@@ -42,9 +41,8 @@ diagram decided (a constructor argument, a port connection).
   (``controller.deflection.CompensatedEncoderPose``, docs/arm.md §7; on
   a rigid arm there is nothing to compensate and it is
   ``proprioceptive``; a flexible jib needs ``actuation.kind:
-  hydraulic``, whose pressure sensors it reads). Was
-  ``controller.feedback`` (docs/controller.md, "Model errors and
-  feedback").
+  hydraulic``, whose pressure sensors it reads; docs/controller.md,
+  "Model errors and feedback").
 * ``controller_form``: ``continuous`` = the HybridTaskSpaceController,
   whose θ is a continuous state and whose jumps fire through a witness
   function, sampled by a zero-order hold at ``controller.rate_hz`` (the
@@ -57,15 +55,19 @@ diagram decided (a constructor argument, a port connection).
   feedback"): ``model_errors`` (``controller.model.ModelErrors``: the
   diagram builds the controller's plant with them, scales its friction
   compensation, and gives the controller and the encoder pose the joint
-  offsets; was ``controller.model_errors``), ``extrinsic_error``
+  offsets), ``extrinsic_error``
   (``calibration.ExtrinsicError``: applied to the camera-to-IMU transform
-  of the measurements and to the controller's IMU-to-tool transform; was
-  ``observer.extrinsic_error``) and ``landmark_map_error_m`` (the RMS of a
+  of the measurements and to the controller's IMU-to-tool transform)
+  and ``landmark_map_error_m`` (the RMS of a
   seeded error of the map the estimator is given, ``calibration.
-  perturbed_landmarks``; was ``observer.landmark_map_error_m``),
+  perturbed_landmarks``),
   ``payload_known`` (the controller's model, and with it the encoders'
   schemes, carries the scenario's ``arm.payload``; by default they do
-  not, docs/arm.md §6) and ``jib_compliance_error`` (the compensated
+  not, docs/arm.md §6), ``payload_weighed`` (the load the model lacks is
+  weighed from the lift and tilt pressures at the first encoder sample,
+  at rest, and its gravity added to the torque demand:
+  ``controller.weighing.PayloadWeighing``, docs/arm.md §6; hydraulic
+  actuation only) and ``jib_compliance_error`` (the compensated
   scheme's jib compliance, from its one-time calibration, × (1 + value),
   > -1; docs/arm.md §7). They are
   not any one block's parameter: each is the gap between what one block
@@ -113,6 +115,7 @@ class Calibration:
     extrinsic_error: ExtrinsicError = field(default_factory=ExtrinsicError)
     landmark_map_error_m: float = 0.0
     payload_known: bool = False
+    payload_weighed: bool = False
     jib_compliance_error: float = 0.0
 
     def validate(self, prefix="loop.calibration"):
@@ -125,9 +128,15 @@ class Calibration:
         name = f"{prefix}.landmark_map_error_m"
         require_nonnegative(name, require_shape(
             name, self.landmark_map_error_m, ()))
-        if not isinstance(self.payload_known, bool):
-            raise ValueError(f"{prefix}.payload_known must be true or false "
-                             f"(got {self.payload_known!r})")
+        for name in ("payload_known", "payload_weighed"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{prefix}.{name} must be true or false "
+                                 f"(got {getattr(self, name)!r})")
+        if self.payload_known and self.payload_weighed:
+            raise ValueError(
+                f"{prefix}.payload_weighed weighs the load the model lacks: "
+                f"it cannot be set with payload_known (the model carries "
+                f"the payload already)")
         name = f"{prefix}.jib_compliance_error"
         if not float(require_shape(name, self.jib_compliance_error,
                                    ())) > -1.0:

@@ -286,9 +286,12 @@ class RunMonitor:
         self._observer = handles.observer
         self._controller = handles.controller
         self._trajectory = handles.trajectory
-        self._torque = (handles.control_hold.get_output_port()
-                        if handles.control_hold is not None else
-                        self._controller.GetOutputPort("torque"))
+        self._torque = (
+            handles.torque_demand.get_output_port()
+            if handles.torque_demand is not None else
+            handles.control_hold.get_output_port()
+            if handles.control_hold is not None else
+            self._controller.GetOutputPort("torque"))
         self._X_ST = handles.X_ST
         # The law's torque bounds (the URDF's: with hydraulic actuation the
         # plant's own lift and tilt limits are lifted).

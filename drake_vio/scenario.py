@@ -158,6 +158,12 @@ class Scenario:
             raise ValueError(
                 "loop.observer_form: sampled steps at the IMU's rate: it "
                 "needs a sampled IMU (imu: {ideal: false, rate_hz: > 0})")
+        if (self.loop.calibration.payload_weighed
+                and not self.actuation.hydraulic):
+            raise ValueError(
+                "loop.calibration.payload_weighed weighs the load from the "
+                "lift and tilt cylinders' pressures: set actuation.kind: "
+                "hydraulic")
         if self.actuation.hydraulic and not self.controller.rate_hz > 0:
             raise ValueError(
                 "actuation.kind: hydraulic needs a sampled controller (its "
@@ -486,8 +492,8 @@ def _move_old_fields(data, source, written):
 
 
 def _translate_observer_hybrid(data, source, written):
-    """The old ``observer.hybrid: true | false`` reads as ``loop.estimator:
-    hybrid | flow_only`` (it was ``observer.kind`` in between)."""
+    """The old spelling ``observer.hybrid: true | false`` reads as
+    ``loop.estimator: hybrid | flow_only``."""
     node = data.get("observer") if isinstance(data, dict) else None
     if not isinstance(node, dict) or "hybrid" not in node:
         return

@@ -284,14 +284,17 @@ def _run(text, name="hydraulic"):
 
 
 @pytest.mark.slow
-def test_a_weighed_500_kg_payload_is_held_and_tracked():
-    """``hydraulic`` with 500 kg at the tool, weighed (the model carries
-    it): ok, tracking within 10 mm, the force demand within the cylinders'
-    capacity, and while the arm holds its start pose before the lap
-    (4.5-6 s) the chamber pressures' torque balances the gravity torque of
-    Drake's loaded plant within 1 % on the mean (statics, not the valve
-    model: the sensor noise keeps the arm jittering at up to 0.03 rad/s,
-    so friction and inertia move each sample by a few per cent)."""
+@pytest.mark.parametrize("weighing", ["payload_known", "payload_weighed"])
+def test_a_weighed_500_kg_payload_is_held_and_tracked(weighing):
+    """``hydraulic`` with 500 kg at the tool, weighed beforehand (the
+    model carries it: ``payload_known``) or at rest by the run itself
+    from the hold pressures (``payload_weighed``): ok, tracking within
+    10 mm, the force demand within the cylinders' capacity, and while the
+    arm holds its start pose before the lap (4.5-6 s) the chamber
+    pressures' torque balances the gravity torque of Drake's loaded plant
+    within 1 % on the mean (statics, not the valve model: the sensor noise
+    keeps the arm jittering at up to 0.03 rad/s, so friction and inertia
+    move each sample by a few per cent)."""
     # The lap starts at 6 s, so that the arm holds its start pose from
     # engagement (about 2.2 s) on, still by 4.5 s. The tanh friction
     # vanishes at rest, so the pressures alone hold the load; Petrović's
@@ -299,8 +302,8 @@ def test_a_weighed_500_kg_payload_is_held_and_tracked():
     # standstill (presliding), which the pressures then need not.
     scenario, handles, data, m = _run(
         "{duration: 6.5, trajectory: {start_s: 6.0}, arm: {payload: "
-        "{mass_kg: 500}}, loop: {calibration: {payload_known: true}}, "
-        "actuation: {friction: {model: tanh}}}")
+        "{mass_kg: 500}}, loop: {calibration: {%s: true}}, "
+        "actuation: {friction: {model: tanh}}}" % weighing)
     assert m["status"] == "ok", m["reason"]
     assert m["tracking"]["rms_position_error_m"] <= 0.010
     assert max(m["hydraulics"]["peak_force_demand_fraction"]) <= 1.0
@@ -359,3 +362,48 @@ def test_the_compensated_encoders_put_the_bent_tool_on_the_path():
     assert errors["proprioceptive"] > 0.012
     assert errors["proprioceptive_compensated"] < errors[
         "proprioceptive"] / 3
+
+
+@pytest.mark.parametrize("payload_kg", [0.0, 300.0, 500.0])
+def test_the_weighing_finds_the_payload_from_the_hold_pressures(payload_kg):
+    """``loop.calibration.payload_weighed`` on an exact model: at rest at
+    the start pose, the cylinders' hold pressures (set from Drake's
+    gravity torque of the loaded plant) weigh the payload the model lacks
+    to 1e-6 kg, and the torque the block then adds is what Drake's loaded
+    plant needs beyond the unloaded one to hold still."""
+    text = (", loop: {calibration: {model_errors: {mass_error: 0.0, "
+            "friction_error: 0.0}, payload_weighed: true}}")
+    if payload_kg:
+        text += ", arm: {payload: {mass_kg: %r}}" % payload_kg
+    scenario = _hydraulic(text)
+    loop = build_closed_loop(scenario, log=False)
+    context = loop.diagram.CreateDefaultContext()
+    set_actuation_state(scenario, loop, context, loop.q0)
+    weighing = loop.payload_weighing
+    q = np.array([loop.q0[j.position_start()] for j in loop.arm.joints])
+    pressures = np.concatenate([
+        c.GetOutputPort("pressures").Eval(c.GetMyContextFromRoot(context))
+        for c in loop.cylinders])
+    own = weighing.GetMyContextFromRoot(context)
+    assert weighing.weigh(own, q, pressures) == pytest.approx(
+        payload_kg, abs=1e-6)
+    # Weighed: the block's state as its first update leaves it.
+    own.SetDiscreteState(np.array([1.0, payload_kg]))
+    weighing.GetInputPort("joint_state").FixValue(
+        own, np.concatenate([q, np.zeros(6)]))
+    added = weighing.GetOutputPort("torque").Eval(own)
+    loaded, _ = hold_torques(loop.plant, loop.arm, loop.q0)
+    bare = build_closed_loop(_hydraulic(), log=False)
+    unloaded, _ = hold_torques(bare.plant, bare.arm, bare.q0)
+    np.testing.assert_allclose(added, loaded - unloaded, rtol=1e-9,
+                               atol=1e-6)
+
+
+def test_weighing_is_refused_where_it_cannot_weigh():
+    for text, field in (
+            (", loop: {calibration: {payload_known: true, "
+             "payload_weighed: true}}", "payload_weighed"),
+            (", actuation: {kind: torque}, loop: {calibration: "
+             "{payload_weighed: true}}", "payload_weighed")):
+        with pytest.raises(ScenarioError, match=field):
+            _hydraulic(text)

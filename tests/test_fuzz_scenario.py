@@ -232,6 +232,7 @@ def test_the_fuzz_walks_the_friction_and_valve_circuit_fields():
 def test_the_fuzz_walks_the_payload_and_the_compensation():
     for name in ("arm.payload", "arm.payload.mass_kg", "arm.payload.com_m",
                  "arm.payload.inertia", "loop.calibration.payload_known",
+                 "loop.calibration.payload_weighed",
                  "loop.calibration.jib_compliance_error"):
         assert name in NAMES, name
 
@@ -249,16 +250,18 @@ _PAYLOADS = st.fixed_dictionaries({}, optional={
           suppress_health_check=[HealthCheck.too_slow])
 @given(payload=_PAYLOADS, flexible=st.booleans(),
        compensated=st.booleans(), known=st.booleans(),
+       weighed=st.booleans(),
        error=st.one_of(st.floats(-2, 12), st.sampled_from(EXTREME)))
 @pytest.mark.slow
 def test_payloads_build_or_fail_in_one_line(payload, flexible, compensated,
-                                            known, error):
+                                            known, weighed, error):
     """A payload on the hydraulic arm, rigid or flexible, with or without
     the compensated encoders: it builds (mass >= 0, within what the
     cylinders hold at the start pose, a sag the lumped jib holds), or
     fails in one line naming the field."""
     tree = {"arm": {"payload": payload},
             "loop": {"calibration": {"payload_known": known,
+                                     "payload_weighed": weighed,
                                      "jib_compliance_error": error}}}
     if flexible:
         tree["arm"]["flexibility"] = {"mode_hz": 4.0, "damping_ratio": 0.02}
@@ -273,7 +276,7 @@ def test_payloads_build_or_fail_in_one_line(payload, flexible, compensated,
         assert "\n" not in message.strip(), message
         assert any(name in message for name in (
             "arm.payload", "arm.flexibility", "jib_compliance_error",
-            "scenario field", "--scenario-text")), message
+            "payload_weighed", "scenario field", "--scenario-text")), message
 
 
 def test_the_paper_defaults_form_a_scenario():

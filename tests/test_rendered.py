@@ -4,6 +4,7 @@ the pixel-centre conventions of Drake's renderer and of AprilTag 3 against
 the exact pinhole projection, the visible set against the geometric rule,
 a short closed loop, and the one-line errors of bad input."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -352,9 +353,9 @@ def test_the_decoded_set_agrees_with_the_geometric_rule():
     by up to 0.08 rad), the tags decoded in both images agree in >= 95 %
     of (pose, landmark) pairs with the tags whole in both images and
     unhidden by the arm in a label render, and with the projected model's
-    ``visibility: tag`` rule (``stereo.tag_visible`` with the arm's boxes,
-    what the projected sensor counts); the arm hides some tag in some
-    pose (the occlusion is real)."""
+    ``visibility: tag_border`` rule (``stereo.tag_visible`` with the arm's
+    boxes, what the projected sensor counts with that rule); the arm hides
+    some tag in some pose (the occlusion is real)."""
     scenario = load_scenario(name=RENDERED)
     loop = build_closed_loop(scenario, log=False)
     config, landmarks = scenario.stereo, np.array(scenario.landmarks)
@@ -362,6 +363,7 @@ def test_the_decoded_set_agrees_with_the_geometric_rule():
     plant, arm = loop.plant, loop.arm
     plant_context = plant.GetMyMutableContextFromRoot(context)
     detector = loop.stereo.detector
+    border = replace(config, visibility="tag_border")
     occluders = arm_occluders(
         plant, arm.model_instance, arm.camera_frame,
         [[0.0, 0.0, 0.0], [config.baseline_m, 0.0, 0.0]])
@@ -384,7 +386,7 @@ def test_the_decoded_set_agrees_with_the_geometric_rule():
         _, decoded, _, _ = detector.measure(left, right, X_WC, X_WS)
         agree += int((decoded == geometric).sum())
         poses = plant.get_body_poses_output_port().Eval(plant_context)
-        projected = tag_visible(landmarks, X_WC, config, [
+        projected = tag_visible(landmarks, X_WC, border, [
             (poses[body].multiply(X_BG), half)
             for body, X_BG, half in occluders])
         agree_projected += int((decoded == projected).sum())

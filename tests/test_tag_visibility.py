@@ -40,6 +40,22 @@ def test_a_tag_cut_by_the_image_edge_is_not_seen_though_its_centre_is():
         assert tag_visible(p_W, X_WC, config)[0] == seen
 
 
+def test_the_border_rule_needs_the_white_border_inside_too():
+    """``tag_border``: the tag with its one-cell white border, 10/8 of the
+    black square (0.2 m for 0.16 m): its near corners are 0.1 m · 700 px/m
+    = 70 px from the centre, the black square's 56 px. With the centre
+    63 px inside the bottom edge, only the black square is inside."""
+    f, cy = 700.0, 360.0
+    x = (720.0 - 63.0 - cy) / f
+    p_W = np.array([[x, 0.0, 0.0]])
+    assert tag_visible(p_W, X_WC, StereoConfig(visibility="tag"))[0]
+    assert not tag_visible(p_W, X_WC, StereoConfig(
+        visibility="tag_border"))[0]
+    x = (720.0 - 75.0 - cy) / f
+    assert tag_visible(np.array([[x, 0.0, 0.0]]), X_WC, StereoConfig(
+        visibility="tag_border"))[0]
+
+
 def test_a_tag_above_the_camera_faces_away():
     config = StereoConfig(visibility="tag")
     X_up = RigidTransform(RotationMatrix.MakeXRotation(np.pi).multiply(

@@ -41,7 +41,9 @@ from drake_vio.validation import (
 )
 
 # The visibility rules of StereoConfig.visibility.
-VISIBILITIES = ("point", "tag")
+VISIBILITIES = ("point", "tag", "tag_border")
+# The rules that see tags (``tag_visible``).
+TAG_VISIBILITIES = ("tag", "tag_border")
 # Bounds a run survives [A]: a latency beyond 1 s leaves the estimator a
 # second of IMU alone; a tag beyond 1 m is no fiducial of this scene.
 MAX_LATENCY_S = 1.0
@@ -102,8 +104,11 @@ class StereoConfig:
             docs/math.md §2.7); 0 = at once.
         visibility: one of ``VISIBILITIES``: "point" = a landmark is seen
             when its point is inside both images; "tag" = when the whole
-            tag of side ``tag_size_m`` centred on it is, and no arm
-            geometry hides it (``tag_visible``; docs/arm.md §4).
+            black square of side ``tag_size_m`` centred on it is, and no
+            arm geometry hides it (``tag_visible``; docs/arm.md §4);
+            "tag_border" = the same for the tag with its white border,
+            which the detector needs (docs/camera.md, "The projected
+            model's rule").
         tag_size_m: side of the black square of each landmark's tag
             [A] (a 0.16 m tag36h11 is decoded to 4 m at f = 525 px).
         model: ``projected`` (the points projected, the default) or
@@ -295,18 +300,22 @@ def segments_blocked(starts, ends, boxes):
 
 
 def tag_visible(p_W, X_WC, config: StereoConfig, boxes=()):
-    """The ``visibility: tag`` rule: a landmark is seen when its tag
-    (``tag_corners``, with the one-cell white border the detector needs
-    around the black square: ``tags.TOTAL_CELLS / tags.BLACK_CELLS`` of
-    ``tag_size_m`` across) faces the camera, its four outer corners are
-    inside both images (``project``) and no box of ``boxes`` (the arm's
-    geometry, ``arm_occluders``) cuts a line of sight from either camera's
-    centre to one of them (docs/camera.md, "The projected model's rule").
+    """The ``visibility: tag`` and ``tag_border`` rules: a landmark is
+    seen when its tag (``tag_corners``: the black square of
+    ``tag_size_m``, or with ``tag_border`` the tag with the one-cell white
+    border the detector needs, ``tags.TOTAL_CELLS / tags.BLACK_CELLS`` of
+    it across) faces the camera, its four corners are inside both images
+    (``project``) and no box of ``boxes`` (the arm's geometry,
+    ``arm_occluders``) cuts a line of sight from either camera's centre to
+    one of them (docs/camera.md, "The projected model's rule").
 
     Returns:
         bool n-vector.
     """
-    corners = tag_corners(p_W, config.tag_size_m * TOTAL_CELLS / BLACK_CELLS)
+    size = config.tag_size_m
+    if config.visibility == "tag_border":
+        size *= TOTAL_CELLS / BLACK_CELLS
+    corners = tag_corners(p_W, size)
     n = corners.shape[0]
     flat = corners.reshape(-1, 3)
     p_C = (flat - X_WC.translation()) @ X_WC.rotation().matrix()
@@ -525,7 +534,7 @@ class StereoLandmarkCamera(LeafSystem):
         """
         p_C = (self._p_W - X_WC.translation()) @ X_WC.rotation().matrix()
         seen = None
-        if self._config.visibility == "tag":
+        if self._config.visibility in TAG_VISIBILITIES:
             seen = tag_visible(self._p_W, X_WC, self._config,
                                self.occluder_boxes(poses))
         if self._config.ideal:  # exact: skip the triangulation round trip
@@ -632,7 +641,7 @@ def add_stereo_landmark_sensor(builder, plant, camera_frame, imu_frame,
     (``miscalibration``: see StereoLandmarkCamera); with ``visibility:
     tag``, the arm's geometry hides tags (``arm_occluders``)."""
     occluders = ()
-    if config.visibility == "tag":
+    if config.visibility in TAG_VISIBILITIES:
         occluders = arm_occluders(
             plant, camera_frame.body().model_instance(), camera_frame,
             [[0.0, 0.0, 0.0], [config.baseline_m, 0.0, 0.0]])
