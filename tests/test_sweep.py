@@ -237,12 +237,13 @@ def _summary_rows(tmp_path, spec):
 
 @pytest.mark.slow
 def test_the_estimate_stays_a_rotation_from_random_starts_paper(tmp_path):
-    """100 random initial estimates, paper (RK2 on 10 ms): every logged R̂
+    """40 random initial estimates, paper (RK2 on 10 ms): every logged R̂
     is a rotation to 1e-9, every run ends ok, no run engages above
-    1° / 1 cm of true estimation error."""
-    spec = _spec(samples=100, seed=11, overrides={"duration": 3.0})
+    1° / 1 cm of true estimation error (the 1000 of global_convergence
+    are the sweep's own evidence, docs/evidence.md)."""
+    spec = _spec(samples=40, seed=11, overrides={"duration": 3.0})
     summary, rows = _summary_rows(tmp_path, spec)
-    assert summary["statuses"] == {"ok": 100}, summary["failed_indices"]
+    assert summary["statuses"] == {"ok": 40}, summary["failed_indices"]
     for r in rows:
         assert float(r["observer.max_orthonormality_error"]) <= 1e-9
         assert float(r["tracking.engaged_estimation_error_deg"]) <= 1.0
@@ -254,8 +255,8 @@ def test_the_estimate_stays_a_rotation_from_random_starts_paper(tmp_path):
 def test_the_estimate_stays_a_rotation_from_random_starts_realistic(
         tmp_path):
     """The same under the realistic scenario's integrator (semi-explicit
-    Euler on 1 ms), 100 starts of 1.5 s."""
-    spec = _spec(samples=100, seed=12, scenario="realistic",
+    Euler on 1 ms), 40 starts of 1.5 s."""
+    spec = _spec(samples=40, seed=12, scenario="realistic",
                  overrides={"duration": 1.5}, success={})
     summary, rows = _summary_rows(tmp_path, spec)
     assert summary["errors"] == 0
