@@ -110,25 +110,31 @@ class PayloadWeighing(LeafSystem):
                 0, context.get_discrete_state(self._state).value()[1]),
             prerequisites_of_calc={self.all_state_ticket()})
 
-    def _load_gravity(self, context, q):
-        """J_T(q)ᵀ g in the model's velocity order, at the model's angles
-        ``q`` (the encoders plus the offsets), and G(q)."""
+    def _posed(self, context, q):
+        """The model's context at the model's angles ``q`` (the encoders
+        plus the offsets)."""
         plant = self._plant
         plant_context = self._context.Eval(context)
         positions = plant.GetPositions(plant_context)
         positions[self._q_index] = q
         plant.SetPositions(plant_context, positions)
-        J = plant.CalcJacobianTranslationalVelocity(
+        return plant_context
+
+    def _load_gravity(self, plant_context):
+        """J_T(q)ᵀ g in the model's velocity order at ``plant_context``."""
+        J = self._plant.CalcJacobianTranslationalVelocity(
             plant_context, JacobianWrtVariable.kV, self._T, np.zeros(3),
             self._W, self._W)
-        return self._g @ J, plant.CalcGravityGeneralizedForces(plant_context)
+        return self._g @ J
 
     def weigh(self, context, q, pressures):
         """Δm [kg] for the model angles ``q`` and the cylinders'
         ``pressures``, at rest (module docstring): the least-squares point
         load at T that the held torques carry beyond the model's
         gravity."""
-        a, G = self._load_gravity(context, q)
+        plant_context = self._posed(context, q)
+        a = self._load_gravity(plant_context)
+        G = self._plant.CalcGravityGeneralizedForces(plant_context)
         num = den = 0.0
         for c, (k, model) in enumerate(self._cylinders):
             lever = model.lever(float(q[k]))
@@ -157,6 +163,6 @@ class PayloadWeighing(LeafSystem):
             output.SetFromVector(np.zeros(self._n))
             return
         joint_state = self._joint_state.Eval(context)
-        a, _ = self._load_gravity(
-            context, joint_state[:self._n] + self._offsets)
+        a = self._load_gravity(self._posed(
+            context, joint_state[:self._n] + self._offsets))
         output.SetFromVector(-load * a[self._v_index])
