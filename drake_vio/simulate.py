@@ -140,6 +140,18 @@ def run_closed_loop(scenario, meshcat=None, progress=True, geometry=None,
     return ClosedLoopRun(handles, simulator, data, wall, status)
 
 
+def set_initial_estimate(scenario, handles, context):
+    """Sets the estimator's estimate in the root ``context`` to the
+    scenario's initial estimate (``observer.initial_*``). It comes from the
+    scenario, not from the diagram's defaults, so that a diagram built for
+    another sample can be reused."""
+    o, observer = scenario.observer, handles.observer
+    observer.set_estimate(
+        observer.GetMyMutableContextFromRoot(context),
+        o.initial_rotation().matrix(), o.initial_velocity,
+        o.initial_position)
+
+
 def _advance(scenario, handles, simulator, monitor, started):
     """Runs a started simulator to the scenario's duration under
     ``monitor``; returns None (the monitor's status holds the outcome),
@@ -147,13 +159,7 @@ def _advance(scenario, handles, simulator, monitor, started):
     landmarks from the start pose (the run is not started). Appends the
     wall time at which the run started to ``started``."""
     context = simulator.get_mutable_context()
-    # The initial estimate comes from the scenario, not from the diagram's
-    # defaults, so that a diagram built for another sample can be reused.
-    o, observer = scenario.observer, handles.observer
-    observer.set_estimate(
-        observer.GetMyMutableContextFromRoot(context),
-        o.initial_rotation().matrix(), o.initial_velocity,
-        o.initial_position)
+    set_initial_estimate(scenario, handles, context)
     simulator.set_monitor(monitor)
     if handles.visualizer is not None:
         handles.visualizer.StartRecording()

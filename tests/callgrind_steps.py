@@ -64,7 +64,11 @@ def main(name, start, window):
     from drake_vio.report.progress import progress_monitor  # noqa: F401
     from drake_vio.run_status import RunMonitor
     from drake_vio.scenario import load_scenario
-    from drake_vio.simulate import build_closed_loop, start_simulator
+    from drake_vio.simulate import (
+        build_closed_loop,
+        set_initial_estimate,
+        start_simulator,
+    )
 
     scenario = load_scenario(name=name)
     scenario.duration = start + window
@@ -73,11 +77,7 @@ def main(name, start, window):
     handles = build_closed_loop(scenario, None)
     simulator = start_simulator(scenario, handles)
     context = simulator.get_mutable_context()
-    o, observer = scenario.observer, handles.observer
-    observer.set_estimate(
-        observer.GetMyMutableContextFromRoot(context),
-        o.initial_rotation().matrix(), o.initial_velocity,
-        o.initial_position)
+    set_initial_estimate(scenario, handles, context)
     monitor = RunMonitor(handles, scenario.failure, None,
                          estimate_in_loop=handles.estimate_in_loop)
     simulator.set_monitor(monitor)

@@ -119,25 +119,31 @@ def _exact_increments(t_c, t):
             R0.T @ (p1 - p0 - v0 * tau - 0.5 * g * tau * tau))
 
 
-def _delayed_loop(observer, latency):
-    builder = DiagramBuilder()
-    truth = builder.AddNamedSystem("truth", rb.RigidBodyTruth(
-        rb.LANDMARKS_6_1, RATE))
-    delay = builder.AddNamedSystem("delay", FrameDelay(
-        len(rb.LANDMARKS_6_1), RATE, latency))
-    zeros = builder.AddSystem(ConstantVectorSource(
-        np.zeros(9 * len(rb.LANDMARKS_6_1))))
+def _connect_late(builder, truth, observer, latency):
+    """Wires ``observer`` (in ``builder`` already) to ``truth``: the IMU at
+    once, the frames through a FrameDelay of ``latency`` with zero
+    covariances. Returns the zero-covariance source."""
+    delay = builder.AddNamedSystem("delay", FrameDelay(N, RATE, latency))
+    zeros = builder.AddSystem(ConstantVectorSource(np.zeros(9 * N)))
     for port in PORTS[:3]:
         builder.Connect(truth.GetOutputPort(port), delay.GetInputPort(port))
     builder.Connect(zeros.get_output_port(),
                     delay.GetInputPort("landmark_covariance"))
-    builder.AddNamedSystem("observer", observer)
     for port in ("gyro", "accel"):
         builder.Connect(truth.GetOutputPort(port),
                         observer.GetInputPort(port))
     for port in PORTS:
         builder.Connect(delay.GetOutputPort(port),
                         observer.GetInputPort(port))
+    return zeros
+
+
+def _delayed_loop(observer, latency):
+    builder = DiagramBuilder()
+    truth = builder.AddNamedSystem("truth", rb.RigidBodyTruth(
+        rb.LANDMARKS_6_1, RATE))
+    builder.AddNamedSystem("observer", observer)
+    _connect_late(builder, truth, observer, latency)
     return builder.Build()
 
 
@@ -370,18 +376,8 @@ def test_the_ekf_applies_a_late_frame_where_it_was_taken():
         rb.LANDMARKS_6_1, last))
     at_once = builder.AddNamedSystem("at_once", make(0.0))
     rb.connect(builder, truth, at_once)
-    late = make(latency)
-    delay = builder.AddNamedSystem("delay", FrameDelay(N, RATE, latency))
-    zeros = builder.AddSystem(ConstantVectorSource(np.zeros(9 * N)))
-    for port in PORTS[:3]:
-        builder.Connect(truth.GetOutputPort(port), delay.GetInputPort(port))
-    builder.Connect(zeros.get_output_port(),
-                    delay.GetInputPort("landmark_covariance"))
-    builder.AddNamedSystem("late", late)
-    for port in ("gyro", "accel"):
-        builder.Connect(truth.GetOutputPort(port), late.GetInputPort(port))
-    for port in PORTS:
-        builder.Connect(delay.GetOutputPort(port), late.GetInputPort(port))
+    late = builder.AddNamedSystem("late", make(latency))
+    zeros = _connect_late(builder, truth, late, latency)
     builder.Connect(zeros.get_output_port(),
                     at_once.GetInputPort("landmark_covariance"))
     diagram = builder.Build()
