@@ -3,6 +3,8 @@ docs/arm.md §6-§7): the cylinders, not the URDF, set the torque the plant
 receives; a payload at the tool; the encoders' deflection compensation from
 the chamber pressures."""
 
+import functools
+
 import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
@@ -393,10 +395,16 @@ def test_the_weighing_finds_the_payload_from_the_hold_pressures(payload_kg):
         own, np.concatenate([q, np.zeros(6)]))
     added = weighing.GetOutputPort("torque").Eval(own)
     loaded, _ = hold_torques(loop.plant, loop.arm, loop.q0)
-    bare = build_closed_loop(_hydraulic(), log=False)
-    unloaded, _ = hold_torques(bare.plant, bare.arm, bare.q0)
-    np.testing.assert_allclose(added, loaded - unloaded, rtol=1e-9,
+    np.testing.assert_allclose(added, loaded - _unloaded_hold(), rtol=1e-9,
                                atol=1e-6)
+
+
+@functools.cache
+def _unloaded_hold():
+    """The torques that hold ``hydraulic``'s arm, without a payload, still
+    at its start pose (Drake's plant)."""
+    bare = build_closed_loop(_hydraulic(), log=False)
+    return hold_torques(bare.plant, bare.arm, bare.q0)[0]
 
 
 def test_weighing_is_refused_where_it_cannot_weigh():
